@@ -18,14 +18,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vehicle_models.actuators import SteeringActuator
-from vehicle_models.integrate import rk4_step
+from vehicle_models.effects import EffectChain
+from vehicle_models.integrate import run_plant
 from vehicle_models.plant import LinearPlant, NonlinearPlant
+from vehicle_models.response import simulate_models
 from observers.bank import ObserverBank
 
 from .driver import PathFollower
+from .errors import ConfigError
 from .faults import fault_active_mask
 from .metrics import run_metrics
-from .residuals import SENSORS, ResidualResult, make_evaluator
+from .residuals import ResidualResult, make_evaluator
+from .signals import SENSORS
 from .sensors import SensorBank, run_generators
 
 __all__ = ["BatchResult", "simulate", "simulate_plant", "TRUE_SIGNALS"]
@@ -85,150 +89,114 @@ class BatchResult:
         return out
 
 
-def _plant_class(model: str):
-    return NonlinearPlant if model == "nonlinear" else LinearPlant
-
-
-class _InputEffects:
-    """Steer-path effects between the measured steer and the tyres: dead time, then lag (per plant step)."""
-
-    def __init__(self, effects, dt: float, n: int):
-        delay = sum(e.input_delay() for e in effects)
-        if delay < 0:
-            from .errors import ConfigError
-
-            raise ConfigError("effects.steering_dead_time: a negative dead time describes logging latency of a "
-                              "measurement, not the vehicle; it cannot be simulated in a scenario")
-        self.n_delay = int(round(delay / dt))
-        self.buf = np.zeros((self.n_delay + 1, n))
-        taus = [-1.0 / f[0] for f in (e.input_filter(None) for e in effects) if f is not None]
-        self.alphas = [float(np.exp(-dt / tau)) for tau in taus]
-        self.state = [np.zeros(n) for _ in self.alphas]
-        self.k = 0
-
-    def step(self, steer: np.ndarray) -> np.ndarray:
-        """The steer reaching the tyres over the coming plant step.
-
-        Before the dead time has passed the first value is held (no invented
-        step); the lag is the exact discretisation of a held input, as in
-        :mod:`diagbench.validation.model`: ``y[k] = a y[k-1] + (1 - a) u[k-1]``.
-        """
-        if self.k == 0:
-            self.buf[:] = steer
-            self.state = [np.array(steer, float) for _ in self.alphas]
-            self.prev = np.array(steer, float)
-        if self.n_delay:
-            self.buf[self.k % (self.n_delay + 1)] = steer
-            out = self.buf[(self.k + 1) % (self.n_delay + 1)].copy()
-        else:
-            out = np.array(steer, float)
-        self.k += 1
-        if not self.alphas:
-            return out
-        u_prev, self.prev = self.prev, out
-        for i, a in enumerate(self.alphas):
-            new = a * self.state[i] + (1.0 - a) * u_prev
-            u_prev, self.state[i] = self.state[i], new
-        return self.state[-1]
+def _make_plant(model: str, vehicle, chain: EffectChain):
+    sigma = chain.relaxation_length
+    if model == "nonlinear":
+        return NonlinearPlant(vehicle, relaxation_length=sigma if sigma > 0 else None)
+    if sigma > 0:
+        raise ConfigError("effects.tire_relaxation: needs plant.model 'nonlinear' in a scenario")
+    return LinearPlant(vehicle)
 
 
 def simulate_plant(scenario, n_runs: int = 1, record_every: int | None = None, model: str | None = None):
-    """Closed-loop plant + driver + steering actuator for ``n_runs`` identical runs.
+    """Closed-loop plant + driver + steering actuator + the vehicle's steer-path effects.
 
-    Returns ``(t_rec, rec, steer_plant, speed_plant)``: recorded times, a dict
-    of recorded signals (n, T_rec), the measured road-wheel steer at every plant
-    step (n, N) and the speed at every plant step (N,) (so that a linear model
-    can be replayed with the same inputs).
+    Parameters
+    ----------
+    scenario : Scenario
+    n_runs : int
+        Batch size (the plant is deterministic: the runs are identical).
+    record_every : int, optional
+        Record every this many plant steps; default the ECU period.
+    model : {'nonlinear', 'linear'}, optional
+        Plant model; default the scenario's ``plant.model``.
+
+    Returns
+    -------
+    t_rec : (R,) array
+        Recorded times [s].
+    rec : dict
+        Recorded signals (n, R): the plant outputs, ``X, Y, yaw``, ``steer``
+        (the actuator's road-wheel angle, what a steer sensor reads) and ``speed``.
+    steer_plant : (n, N) array
+        The actuator's road-wheel angle at every plant step.
+    speed_plant : (N,) array
+        The speed at every plant step (to replay a linear model with the same inputs).
     """
-    from vehicle_models.effects import TireRelaxation, effects_of
-
     v, man = scenario.vehicle, scenario.maneuver
-    effects = effects_of(v.effects)
-    v_plant = v
-    for e in effects:
-        v_plant = e.vehicle(v_plant)
+    chain = EffectChain.of(v)
     dt = 1.0 / scenario.plant_rate
     ratio = record_every or int(round(scenario.plant_rate / scenario.diagnosis.ecu_rate))
     n_steps = int(round(scenario.duration / dt))
     t_plant = np.arange(n_steps + 1) * dt
     speed = np.broadcast_to(np.asarray(man.speed(t_plant), dtype=float), (n_steps + 1,))
-    sigma = sum(e.values["relaxation_length"] for e in effects if isinstance(e, TireRelaxation))
-    cls = _plant_class(model or scenario.plant_model)
-    if sigma > 0 and cls is NonlinearPlant:
-        plant = cls(v_plant, relaxation_length=sigma)
-    elif sigma > 0:
-        from .errors import ConfigError
-
-        raise ConfigError("effects.tire_relaxation: needs plant.model 'nonlinear' in a scenario")
-    else:
-        plant = cls(v_plant)
+    plant = _make_plant(model or scenario.plant_model, chain.vehicle(v), chain)
     act = SteeringActuator(v.steering, dt, n_runs)
-    inp = _InputEffects(effects, dt, n_runs)
-    x = plant.x0(n_runs)
-    if man.closed_loop:
-        path = man.path
-        driver_every = max(1, int(round(scenario.plant_rate / scenario.driver.rate)))
-        driver = PathFollower(path, scenario.driver, v.wheelbase, v.understeer_gradient, dt * driver_every, n_runs)
-        driver.reset()
-        ix = {s: plant.state_names.index(s) for s in ("yaw", "X", "Y")}
-        x[:, ix["X"]] = path.X[0]
-        x[:, ix["Y"]] = path.Y[0]
-        x[:, ix["yaw"]] = path.heading[0]
-    else:
-        cmd_ol = np.asarray(man.steer(t_plant), dtype=float)
     act.reset(0.0)
-    rec_idx = np.arange(0, n_steps + 1, ratio)
-    rec = {}
+    path = chain.steer_stream(dt, n_runs)
+    x = plant.x0(n_runs)
     steer_plant = np.empty((n_runs, n_steps + 1))
-    u = np.empty((n_runs, 2))
     si = plant.state_names
     iX, iY, iyaw = si.index("X"), si.index("Y"), si.index("yaw")
-    r = 0
-    for k in range(n_steps + 1):
-        t = t_plant[k]
-        if man.closed_loop:
+    if man.closed_loop:
+        driver_every = max(1, int(round(scenario.plant_rate / scenario.driver.rate)))
+        driver = PathFollower(man.path, scenario.driver, v.wheelbase, v.understeer_gradient, dt * driver_every,
+                              n_runs)
+        driver.reset()
+        x[:, iX], x[:, iY], x[:, iyaw] = man.path.X[0], man.path.Y[0], man.path.heading[0]
+        cmd = np.zeros(n_runs)
+
+        def command(k, t, xk):
+            nonlocal cmd
             if k % driver_every == 0:  # the command is held between driver updates
-                cmd = driver.command(t, x[:, iX], x[:, iY], x[:, iyaw], np.full(n_runs, speed[k]))
-        else:
-            cmd = np.full(n_runs, cmd_ol[k])
-        measured_steer = act.step(cmd)
-        u[:, 0] = inp.step(measured_steer)
-        u[:, 1] = speed[k]
-        steer_plant[:, k] = measured_steer
-        if r < rec_idx.size and k == rec_idx[r]:
-            out = plant.outputs(t, x, u)
-            for name in TRUE_SIGNALS:
-                rec.setdefault(name, np.empty((n_runs, rec_idx.size)))[:, r] = out[name]
-            for name in ("X", "Y", "yaw"):
-                rec.setdefault(name, np.empty((n_runs, rec_idx.size)))[:, r] = x[:, si.index(name)]
-            rec.setdefault("yaw_acc", np.empty((n_runs, rec_idx.size)))[:, r] = out["yaw_acc"]
-            rec.setdefault("steer", np.empty((n_runs, rec_idx.size)))[:, r] = measured_steer
-            rec.setdefault("speed", np.empty((n_runs, rec_idx.size)))[:, r] = u[:, 1]
-            r += 1
-        if k < n_steps:
-            x = rk4_step(plant.derivatives, t, x, u, dt)
-    return t_plant[rec_idx], rec, steer_plant, speed
+                cmd = driver.command(t, xk[:, iX], xk[:, iY], xk[:, iyaw], np.full(n_runs, speed[k]))
+            return cmd
+    else:
+        cmd_ol = np.asarray(man.steer(t_plant), dtype=float)
+
+        def command(k, t, xk):
+            return np.full(n_runs, cmd_ol[k])
+
+    def steer_at_tyres(k, t, xk):
+        steer_plant[:, k] = act.step(command(k, t, xk))
+        return path.step(steer_plant[:, k])
+
+    rec_idx = np.arange(0, n_steps + 1, ratio)
+    t_rec, rec = run_plant(plant, t_plant, speed, steer_at_tyres, x0=x, record=rec_idx,
+                           signals=TRUE_SIGNALS + ("X", "Y", "yaw", "yaw_acc"))
+    rec["steer"] = steer_plant[:, rec_idx]
+    rec["speed"] = np.broadcast_to(speed[rec_idx], (n_runs, rec_idx.size)).copy()
+    return t_rec, rec, steer_plant, speed
 
 
 def replay_linear(scenario, steer_plant: np.ndarray, speed_plant: np.ndarray, record_every: int) -> dict:
     """The linear model the observers use, driven open loop by the plant's measured steer and speed.
 
-    It carries the vehicle's linear *vehicle* effects (dead time, lag,
-    relaxation, parameter changes) but not its measurement-chain effects, so
-    that it compares with the plant's CG signals (``result.true``).
+    Parameters
+    ----------
+    scenario : Scenario
+    steer_plant : (n, N) array
+        The actuator's road-wheel angle at every plant step.
+    speed_plant : (N,) array
+        Speed at every plant step [m/s].
+    record_every : int
+        Plant steps per recorded sample.
+
+    Returns
+    -------
+    dict
+        ``ay, yaw_rate, roll_rate`` -> (n, R) arrays: the vehicle's linear
+        *vehicle* effects (dead time, lag, relaxation, parameter changes) but
+        not its measurement chain, so that it compares with ``result.true``.
     """
-    from vehicle_models.effects import effects_of
-
-    from .validation.model import simulate_models
-
-    effs = [e for e in effects_of(scenario.vehicle.effects) if e.category != "sensor" and not e.nonlinear]
+    chain = EffectChain.of(scenario.vehicle).vehicle_part().linear_part()
     n, N = steer_plant.shape
     t = np.arange(N) / scenario.plant_rate
     idx = np.arange(0, N, record_every)
-    rec = {k: np.empty((n, idx.size)) for k in ("ay", "yaw_rate", "roll_rate")}
+    rec = {k: np.empty((n, idx.size)) for k in SENSORS}
     for i in range(n):
-        y = simulate_models([(scenario.vehicle, effs)], t, steer_plant[i], speed_plant)[0]
-        for j, k in enumerate(("ay", "yaw_rate", "roll_rate")):
+        y = simulate_models([(scenario.vehicle, chain)], t, steer_plant[i], speed_plant)[0]
+        for j, k in enumerate(SENSORS):
             rec[k][i] = y[idx, j]
     return rec
 
@@ -236,15 +204,19 @@ def replay_linear(scenario, steer_plant: np.ndarray, speed_plant: np.ndarray, re
 def sensor_frame_signals(vehicle, rec: dict) -> dict:
     """What the sensors see: the CG signals plus the vehicle's measurement-chain effects.
 
-    (accelerometer lever arm and roll with the body, sensor offsets; see
-    :mod:`vehicle_models.effects`).  Without such effects these are the true
-    CG signals.
-    """
-    from vehicle_models.effects import effects_of
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    rec : dict
+        Recorded ``ay, yaw_rate, roll_rate, roll, yaw_acc`` (n, R).
 
-    sig = {k: rec[k] for k in ("ay", "yaw_rate", "roll_rate", "roll", "yaw_acc")}
-    for e in effects_of(vehicle.effects):
-        e.nonlinear_output(sig)
+    Returns
+    -------
+    dict
+        ``ay, yaw_rate, roll_rate`` -> (n, R) (the true CG signals without such effects).
+    """
+    sig = EffectChain.of(vehicle).sensor_signals({k: rec[k] for k in ("ay", "yaw_rate", "roll_rate", "roll",
+                                                                      "yaw_acc")})
     return {s: sig[s] for s in SENSORS}
 
 

@@ -34,11 +34,11 @@ from __future__ import annotations
 from typing import NamedTuple, Sequence
 
 import numpy as np
-import scipy.linalg
 from scipy.signal import place_poles
 
 from diagbench.errors import ConfigError, ObservabilityError
 from vehicle_models.linear import STATES
+from vehicle_models.lti import discretise  # re-exported: the one ZOH of the project
 
 __all__ = [
     "ObservabilityReport",
@@ -296,33 +296,3 @@ def discrete_observer_gain(Ad, C, poles, dt: float, name: str = "") -> np.ndarra
     C = np.atleast_2d(np.asarray(C, dtype=float))
     p = check_poles(poles, Ad.shape[0], f"observer '{name}' poles" if name else "poles", dt=dt)
     return _place(Ad, C, np.exp(p * dt), name)
-
-
-def discretise(A, B, dt: float):
-    """Exact zero-order-hold discretisation, batched over leading axes.
-
-    ``expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]``.
-
-    Parameters
-    ----------
-    A : (..., n, n) array
-    B : (..., n, m) array
-    dt : float
-        Sample time [s] (> 0).
-
-    Returns
-    -------
-    Ad : (..., n, n) array
-    Bd : (..., n, m) array
-    """
-    if not (np.isfinite(dt) and dt > 0):
-        raise ConfigError(f"sample time dt must be > 0 s, got {dt!r}")
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float)
-    n, m = A.shape[-1], B.shape[-1]
-    batch = np.broadcast_shapes(A.shape[:-2], B.shape[:-2])
-    aug = np.zeros(batch + (n + m, n + m))
-    aug[..., :n, :n] = A
-    aug[..., :n, n:] = B
-    E = scipy.linalg.expm(aug * dt)
-    return E[..., :n, :n].copy(), E[..., :n, n:].copy()

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from diagbench.errors import ConfigError
+from .lti import DeadTime, FirstOrderLag
 from .params import SteeringParams
 
 __all__ = ["SteeringActuator"]
@@ -29,6 +30,11 @@ __all__ = ["SteeringActuator"]
 
 class SteeringActuator:
     """Batched steering actuator: ``n_batch`` independent actuators stepped together.
+
+    The dead time is :class:`~vehicle_models.lti.DeadTime` rounded to whole
+    steps (the command of call ``k`` reaches the limiter at call ``k + N``); the
+    low pass is :class:`~vehicle_models.lti.FirstOrderLag`, whose state the rate
+    limit then moves.
 
     Parameters
     ----------
@@ -38,6 +44,11 @@ class SteeringActuator:
         Step [s].
     n_batch : int
         Number of runs.
+
+    Raises
+    ------
+    ConfigError
+        If ``dt`` is not positive.
     """
 
     def __init__(self, params: SteeringParams, dt: float, n_batch: int = 1):
@@ -47,33 +58,27 @@ class SteeringActuator:
         self.dt = float(dt)
         self.n_batch = int(n_batch)
         self.delay_samples = int(round(params.dead_time / self.dt))
-        self.alpha = float(np.exp(-self.dt / params.time_constant)) if params.time_constant > 0.0 else 0.0
+        self._lag = FirstOrderLag(params.time_constant, self.dt, self.n_batch)
+        self.alpha = self._lag.alpha
         self.max_step = params.max_rate * self.dt
         self.reset()
 
     def reset(self, value=0.0) -> None:
         """Set the buffer and the angle to ``value`` (scalar or shape ``(n_batch,)``)."""
         value = np.broadcast_to(np.asarray(value, dtype=float), (self.n_batch,))
-        self._angle = np.array(value)
-        self._buffer = np.tile(value, (self.delay_samples, 1))
-        self._head = 0
+        self._delay = DeadTime(self.delay_samples * self.dt, self.dt, self.n_batch, fill=np.array(value))
+        self._lag.reset(value)
 
     @property
     def angle(self) -> np.ndarray:
         """Current road-wheel angle, shape ``(n_batch,)``."""
-        return self._angle.copy()
+        return self._lag.value.copy()
 
     def step(self, cmd) -> np.ndarray:
         """Advance by ``dt`` with command ``cmd`` (shape ``(n_batch,)``) held; return the angle."""
-        cmd = np.broadcast_to(np.asarray(cmd, dtype=float), (self.n_batch,))
-        if self.delay_samples:
-            delayed = self._buffer[self._head].copy()
-            self._buffer[self._head] = cmd
-            self._head = (self._head + 1) % self.delay_samples
-        else:
-            delayed = cmd
         p = self.params
-        limited = np.clip(delayed, -p.max_angle, p.max_angle)
-        filtered = self.alpha * self._angle + (1.0 - self.alpha) * limited
-        self._angle = self._angle + np.clip(filtered - self._angle, -self.max_step, self.max_step)
-        return self._angle.copy()
+        delayed = self._delay.step(cmd)
+        angle = self._lag.value
+        filtered = self._lag.step(np.clip(delayed, -p.max_angle, p.max_angle))
+        self._lag.reset(angle + np.clip(filtered - angle, -self.max_step, self.max_step))
+        return self._lag.value.copy()

@@ -11,14 +11,26 @@ up to four hooks, all optional:
 ``input_delay()``
     a pure delay of the steer input [s] (exact shift in simulations; Padé
     state in the observers).
-``input_filter(vx)``
-    a linear SISO filter ``(a, b, c, d)`` in series with the steer input.
+``input_lag()``
+    the time constant [s] of a first-order lag in series with the steer input
+    (exact discretisation in simulations; one filter state in the observers).
+``relaxation_length()``
+    a tyre relaxation length [m] (two lagged-slip states in the plant and the
+    observers).
 ``output_terms(model)``
-    add to the output rows ``C``, ``D`` or the constant output offset.
+    add to the output rows ``C``, ``D`` or the constant output offset (linear form).
+``nonlinear_output(sig)``
+    the same measurement-chain change on simulated signals.
+
+:class:`EffectChain` collects a vehicle's effects and answers, for each stage
+of the pipeline, what they do there (the steer path, the plant, the sensors,
+the observer model), so that the simulation and the validation model ask the
+chain instead of testing effect types.  The dynamic blocks themselves (dead
+time, lag, Padé, ZOH) are those of :mod:`vehicle_models.lti`.
 
 ``tire_relaxation`` changes the body model itself (two lagged slip states)
-and ``tire_saturation`` switches to the nonlinear plant; both are flagged
-on their class.  See :func:`augmented_matrices` for how the linear ones reach
+and ``tire_saturation`` switches to the nonlinear plant (flagged
+``nonlinear`` on its class).  See :func:`augmented_matrices` for how the linear ones reach
 the observers.  Writing a new effect: subclass :class:`Effect`, set ``name``,
 ``params`` and ``doc``, implement the hooks you need, decorate with
 :func:`register`.
@@ -33,11 +45,13 @@ import numpy as np
 
 from diagbench.errors import ConfigError, closest
 from diagbench.units import parse_quantity
-from .params import G
+from diagbench.signals import G
+from .linear import body_matrices, output_rows
+from .lti import DeadTime, FirstOrderLag, append_input_filter, pade_filter
 
 __all__ = [
     "ParamSpec", "Effect", "EFFECTS", "register", "make_effect", "validate_effects", "effects_of",
-    "augmented_matrices", "AugmentedModel",
+    "augmented_matrices", "AugmentedModel", "EffectChain", "SteerPath",
 ]
 
 
@@ -84,8 +98,11 @@ class Effect:
     def input_delay(self) -> float:
         return 0.0
 
-    def input_filter(self, vx):
-        return None
+    def input_lag(self) -> float:
+        return 0.0
+
+    def relaxation_length(self) -> float:
+        return 0.0
 
     def output_terms(self, model: "AugmentedModel") -> None:
         return None
@@ -160,11 +177,8 @@ class SteeringLag(Effect):
     doc = "First-order lag between steer and road-wheel angle (steering compliance, actuator bandwidth)."
     observers = "one filter state in series with the steer input"
 
-    def input_filter(self, vx):
-        tau = self.values["time_constant"]
-        if tau <= 1e-6:
-            return None
-        return (-1.0 / tau, 1.0 / tau, 1.0, 0.0)
+    def input_lag(self) -> float:
+        return self.values["time_constant"]
 
 
 @register
@@ -186,6 +200,9 @@ class TireRelaxation(Effect):
     params = {"relaxation_length": ParamSpec("length", 0.5, 0.01, 3.0, 0.3, "tyre relaxation length [m]")}
     doc = "Tyre lateral force builds up over a rolling distance: slip angles lag with time constant sigma / v_x."
     observers = "two lagged-slip states (front, rear) in the body model, scheduled with speed"
+
+    def relaxation_length(self) -> float:
+        return self.values["relaxation_length"]
 
 
 @register
@@ -255,10 +272,22 @@ class CorneringStiffnessScale(Effect):
                                    cornering_stiffness_rear=v.cornering_stiffness_rear * s)
 
 
-# --------------------------------------------------------------------------- linear state space with effects
+# --------------------------------------------------------------------------- what the effects do, stage by stage
 @dataclass
 class AugmentedModel:
-    """``x' = A x + B delta``, ``y = C x + D delta + offset`` (batched over speed), state names."""
+    """The linear model with effects: ``x' = A x + B delta``, ``y = C x + D delta + offset``.
+
+    Parameters
+    ----------
+    A, B, C, D : arrays (..., n, n), (..., n, 1), (..., 3, n), (..., 3, 1)
+        Batched over speed; outputs ``ay, yaw_rate, roll_rate``.
+    offset : (3,) array
+        Constant output offset (known sensor offsets).
+    states : tuple of str
+        The ``n`` state names.
+    delay : float
+        Steer dead time [s] left for an exact shift of the input (``pade=False``), else 0.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -269,92 +298,253 @@ class AugmentedModel:
     delay: float = 0.0
 
 
-def _relaxed_body(v, vx, sigma):
-    """3-DOF body with lagged slip angles a_f, a_r: a' = (v_x/sigma)(alpha - a)."""
-    from .linear import mass_matrix
+class SteerPath:
+    """The steer between the actuator and the tyres, streamed per plant step: dead time, then lags.
 
-    vx = np.asarray(vx, float)
-    shp = vx.shape
-    M, mh = v.mass, v.sprung_mass * v.roll_arm
-    cf, cr, lf, lr = v.cornering_stiffness_front, v.cornering_stiffness_rear, v.lf, v.lr
-    cs = v.camber_thrust_front * v.camber_per_roll_front / cf
-    P = np.eye(6)
-    P[:4, :4] = mass_matrix(v)
-    F = np.zeros(shp + (6, 6))
-    E = np.zeros(shp + (6, 1))
-    F[..., 0, 1] = -M * vx
-    F[..., 0, 4], F[..., 0, 5] = cf, cr
-    F[..., 1, 4], F[..., 1, 5] = lf * cf, -lr * cr
-    F[..., 2, 1] = mh * vx
-    F[..., 2, 2] = -v.roll_damping
-    F[..., 2, 3] = v.sprung_mass * v.roll_arm * G - v.roll_stiffness
-    F[..., 3, 2] = 1.0
-    k = vx / sigma
-    # alpha_f = delta - (vy + lf r)/vx + cs phi ; alpha_r = rs phi - (vy - lr r)/vx
-    F[..., 4, 0], F[..., 4, 1], F[..., 4, 3], F[..., 4, 4] = -k / vx, -k * lf / vx, k * cs, -k
-    F[..., 5, 0], F[..., 5, 1], F[..., 5, 3], F[..., 5, 5] = -k / vx, k * lr / vx, k * v.roll_steer_rear, -k
-    E[..., 4, 0] = k
-    Pinv = np.linalg.inv(P)
-    return Pinv @ F, Pinv @ E
+    Before the dead time has passed the first value is held (no invented
+    step).  Each lag is :class:`~vehicle_models.lti.FirstOrderLag` driven by
+    the value upstream of it at the previous step, so that the stream equals
+    :meth:`EffectChain.steer_series` sample for sample.
+
+    Parameters
+    ----------
+    delay : float
+        Dead time [s] (>= 0).
+    lags : sequence of float
+        Time constants [s], in order from the actuator to the tyres.
+    dt : float
+        Plant step [s].
+    n : int
+        Batch size.
+    """
+
+    def __init__(self, delay: float, lags, dt: float, n: int):
+        self.dead_time = DeadTime(delay, dt, n)
+        self.lags = [FirstOrderLag(tau, dt, n) for tau in lags]
+        self._prev = None
+
+    def step(self, steer) -> np.ndarray:
+        """Push the actuator's steer (n,) of this step; return the steer at the tyres (n,)."""
+        d = self.dead_time.step(steer)
+        if not self.lags:
+            return d
+        if self._prev is None:
+            for lag in self.lags:
+                lag.reset(d)
+            self._prev = d
+        inp = self._prev
+        for lag in self.lags:
+            old = lag.value.copy()
+            lag.step(inp)
+            inp = old
+        self._prev = d
+        return self.lags[-1].value.copy()
+
+
+class EffectChain:
+    """A vehicle's effects and what they do to each stage of the pipeline.
+
+    Parameters
+    ----------
+    effects : sequence of Effect
+        In catalogue order (as :func:`effects_of` returns them).
+
+    Examples
+    --------
+    >>> chain = EffectChain(effects_of({"steering_dead_time": {"dead_time": 0.05}}))
+    >>> chain.steer_delay, chain.nonlinear
+    (0.05, False)
+    """
+
+    def __init__(self, effects=()):
+        self.effects = list(effects)
+
+    @classmethod
+    def of(cls, vehicle) -> "EffectChain":
+        """The chain of a vehicle's own ``effects:`` (a VehicleParams or a validated mapping).
+
+        Parameters
+        ----------
+        vehicle : VehicleParams or mapping name -> params
+
+        Returns
+        -------
+        EffectChain
+        """
+        mapping = vehicle if isinstance(vehicle, Mapping) else vehicle.effects
+        return cls(effects_of(mapping))
+
+    def __iter__(self):
+        return iter(self.effects)
+
+    def __len__(self) -> int:
+        return len(self.effects)
+
+    def __repr__(self) -> str:
+        return f"EffectChain([{', '.join(map(repr, self.effects))}])"
+
+    # -- selections
+    def vehicle_part(self) -> "EffectChain":
+        """The effects of the vehicle itself (without the measurement chain)."""
+        return EffectChain([e for e in self.effects if e.category != "sensor"])
+
+    def linear_part(self) -> "EffectChain":
+        """The effects the linear observer model can express (without ``tire_saturation``)."""
+        return EffectChain([e for e in self.effects if not e.nonlinear])
+
+    # -- the vehicle and the plant
+    def vehicle(self, v):
+        """The vehicle parameters with the parameter-changing effects applied.
+
+        Parameters
+        ----------
+        v : VehicleParams
+
+        Returns
+        -------
+        VehicleParams
+        """
+        for e in self.effects:
+            v = e.vehicle(v)
+        return v
+
+    @property
+    def nonlinear(self) -> bool:
+        """True if an effect needs the nonlinear plant."""
+        return any(e.nonlinear for e in self.effects)
+
+    @property
+    def relaxation_length(self) -> float:
+        """Tyre relaxation length [m] (0: none)."""
+        return float(sum(e.relaxation_length() for e in self.effects))
+
+    # -- the steer path
+    @property
+    def steer_delay(self) -> float:
+        """Dead time of the steer input [s] (negative: the logged steer lags the vehicle)."""
+        return float(sum(e.input_delay() for e in self.effects))
+
+    @property
+    def steer_lags(self) -> tuple:
+        """Time constants [s] of the first-order lags in the steer path (those > 1 us)."""
+        return tuple(e.input_lag() for e in self.effects if e.input_lag() > 1e-6)
+
+    def steer_stream(self, dt: float, n: int) -> SteerPath:
+        """A streamed steer path for a plant loop.
+
+        Parameters
+        ----------
+        dt : float
+            Plant step [s].
+        n : int
+            Batch size.
+
+        Returns
+        -------
+        SteerPath
+
+        Raises
+        ------
+        ConfigError
+            For a negative dead time (a logging latency of a measurement, not the vehicle).
+        """
+        if self.steer_delay < 0:
+            raise ConfigError("effects.steering_dead_time: a negative dead time describes logging latency of a "
+                              "measurement, not the vehicle; it cannot be simulated in a scenario")
+        return SteerPath(self.steer_delay, self.steer_lags, dt, n)
+
+    def steer_series(self, steer, dt: float) -> np.ndarray:
+        """The steer at the tyres for a whole uniformly sampled steer series (negative dead time allowed).
+
+        Parameters
+        ----------
+        steer : (T,) array
+            Road-wheel angle [rad].
+        dt : float
+            Sample step [s].
+
+        Returns
+        -------
+        (T,) array
+        """
+        s = DeadTime.shift(steer, self.steer_delay, dt)
+        for tau in self.steer_lags:
+            s = FirstOrderLag.series(s, tau, dt)
+        return s
+
+    # -- the sensors
+    def sensor_signals(self, sig: Mapping) -> dict:
+        """What the sensors see: the CG signals changed by the measurement-chain effects.
+
+        Parameters
+        ----------
+        sig : mapping
+            ``ay, yaw_rate, roll_rate, roll, yaw_acc`` arrays (SI); not modified.
+
+        Returns
+        -------
+        dict
+            A new mapping with the same keys.
+        """
+        out = dict(sig)
+        for e in self.effects:
+            e.nonlinear_output(out)
+        return out
+
+    # -- the observer model
+    def observer_model(self, v, vx, pade: bool = True) -> AugmentedModel:
+        """The linear model with the linear effects, batched over speed(s) ``vx``.
+
+        Parameters
+        ----------
+        v : VehicleParams
+            The vehicle (the chain's parameter effects are applied here).
+        vx : float or array
+            Speed(s) [m/s].
+        pade : bool
+            Represent a positive steering dead time by a first-order Padé state
+            (observers; a negative one, a logging artefact, is dropped);
+            otherwise the delay is returned in ``.delay`` for an exact shift.
+
+        Returns
+        -------
+        AugmentedModel
+        """
+        v = self.vehicle(v)
+        vx = np.asarray(vx, float)
+        A, B, states = body_matrices(v, vx, self.relaxation_length)
+        C, D = output_rows(A, B, vx)
+        # input dynamics, closest to the body first: lag, then dead time (actuator order: dead time -> lag)
+        filters = [(f"{e.name}_state", (-1.0 / e.input_lag(), 1.0 / e.input_lag(), 1.0, 0.0))
+                   for e in self.effects if e.input_lag() > 1e-6]
+        delay = self.steer_delay
+        if pade:
+            if delay > 1e-6:
+                filters.append(("steer_pade_state", pade_filter(delay)))
+            delay = 0.0
+        for name, flt in filters:
+            A, B, C, D = append_input_filter(A, B, C, D, flt)
+            states = states + (name,)
+        m = AugmentedModel(A=A, B=B, C=C, D=D, offset=np.zeros(3), states=states, delay=float(delay))
+        for e in self.effects:
+            e.output_terms(m)
+        return m
 
 
 def augmented_matrices(v, vx, effects=(), pade: bool = False) -> AugmentedModel:
-    """The linear model with the linear effects, batched over speed(s) ``vx``.
+    """``EffectChain(effects).observer_model(v, vx, pade)`` (non-linear effects are skipped).
 
     Parameters
     ----------
     v : VehicleParams
     vx : float or array
+        Speed(s) [m/s].
     effects : sequence of Effect
-        Non-linear effects (``tire_saturation``) are skipped here.
     pade : bool
-        Represent a positive steering dead time by a first-order Padé state
-        (observers); otherwise the delay is returned in ``.delay`` for an exact
-        shift of the input (simulations).
-    """
-    from .linear import STATES, linear_matrices
+        See :meth:`EffectChain.observer_model`.
 
-    for e in effects:
-        v = e.vehicle(v)
-    vx = np.asarray(vx, float)
-    relax = [e for e in effects if isinstance(e, TireRelaxation) and e.values["relaxation_length"] > 1e-6]
-    if relax:
-        A, B = _relaxed_body(v, vx, relax[0].values["relaxation_length"])
-        states = STATES + ("slip_front_lag", "slip_rear_lag")
-    else:
-        A, B, _, _ = linear_matrices(v, vx)
-        states = STATES
-    n = A.shape[-1]
-    C = np.zeros(vx.shape + (3, n))
-    D = np.zeros(vx.shape + (3, 1))
-    C[..., 0, :] = A[..., 0, :]
-    C[..., 0, 1] += vx
-    D[..., 0, :] = B[..., 0, :]
-    C[..., 1, 1] = 1.0
-    C[..., 2, 2] = 1.0
-    # input dynamics, closest to the body first: lag, then dead time (actuator order: dead time -> lag)
-    filters = [(e.name, e.input_filter(vx)) for e in effects]
-    delay = sum(e.input_delay() for e in effects)
-    if pade and delay > 1e-6:
-        tau = delay
-        filters.append(("steer_pade", (-2.0 / tau, 2.0 / tau, 2.0, -1.0)))
-        delay = 0.0
-    elif pade:
-        delay = 0.0
-    for name, flt in filters:
-        if flt is None:
-            continue
-        a, b, c, d = flt
-        k = A.shape[-1]
-        A2 = np.zeros(vx.shape + (k + 1, k + 1))
-        A2[..., :k, :k] = A
-        A2[..., :k, k] = B[..., :, 0] * c
-        A2[..., k, k] = a
-        B2 = np.concatenate([B * d, np.full(vx.shape + (1, 1), b)], axis=-2)
-        C2 = np.concatenate([C, D * c], axis=-1)
-        A, B, C, D = A2, B2, C2, D * d
-        states = states + (f"{name}_state",)
-    m = AugmentedModel(A=A, B=B, C=C, D=D, offset=np.zeros(3), states=states, delay=float(delay))
-    for e in effects:
-        e.output_terms(m)
-    return m
+    Returns
+    -------
+    AugmentedModel
+    """
+    return EffectChain(effects).observer_model(v, vx, pade)

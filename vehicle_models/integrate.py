@@ -1,7 +1,9 @@
 """Fixed-step integration of batched dynamics ``xdot = f(t, x, u)``.
 
 The integrators are independent of the models: ``f`` takes a state of shape
-``(n, nx)`` and an input of shape ``(n, nu)`` and returns ``(n, nx)``.  The
+``(n, nx)`` and an input of shape ``(n, nu)`` and returns ``(n, nx)``.
+:func:`run_plant` is the one loop that steps a vehicle plant (scenario runs
+with a driver in the loop, and the validation model on measured inputs).  The
 input is held constant over each step (zero-order hold), as an ECU or a
 driver model would output it.  The loop runs over time only; the batch is
 handled by numpy.
@@ -14,7 +16,7 @@ import numpy as np
 
 from diagbench.errors import ConfigError
 
-__all__ = ["rk4_step", "simulate"]
+__all__ = ["rk4_step", "simulate", "run_plant"]
 
 
 def rk4_step(f: Callable, t: float, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
@@ -72,3 +74,75 @@ def simulate(f: Callable, x0, t_grid, u) -> np.ndarray:
         x = rk4_step(f, t, x, u_at(k), t_grid[k + 1] - t)
         out[:, k + 1] = x
     return out
+
+
+def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None):
+    """Step a vehicle plant with RK4 over a time grid; the one plant loop of diagbench.
+
+    At step ``k`` the input ``u = [steer_k, speed_k]`` is held over
+    ``[t_k, t_{k+1})``; outputs are evaluated at the recorded steps from the
+    state and the input of that step.
+
+    Parameters
+    ----------
+    plant : NonlinearPlant or LinearPlant
+        Anything with ``derivatives(t, x, u)``, ``outputs(t, x, u)``,
+        ``x0(n)`` and ``state_names``.
+    t : (N,) array
+        Time grid [s] (steps may differ).
+    speed : (N,) array
+        Forward speed [m/s] at each step (the same for all runs).
+    steer : (n, N) array or callable
+        The road-wheel angle at the tyres [rad] per run and step, or
+        ``steer(k, t_k, x) -> (n,)`` called once per step in order (closed loop:
+        a driver and an actuator).
+    x0 : (n, nx) array, optional
+        Initial state; default ``plant.x0(n)`` (rest).  ``n`` is taken from
+        ``x0``, else from ``steer``.
+    record : array of int, optional
+        Steps to record (increasing); default all.
+    signals : sequence of str, optional
+        Outputs (keys of ``plant.outputs``) or state names to record; default
+        all outputs and states.
+
+    Returns
+    -------
+    t_rec : (R,) array
+    rec : dict name -> (n, R) array
+    """
+    t = np.asarray(t, dtype=float)
+    speed = np.asarray(speed, dtype=float)
+    N = t.size
+    if callable(steer):
+        steer_of = steer
+        n = None
+    else:
+        steer_arr = np.asarray(steer, dtype=float)
+        n = steer_arr.shape[0]
+
+        def steer_of(k, tk, x):
+            return steer_arr[:, k]
+    if x0 is None:
+        x = plant.x0(n)
+    else:
+        x = np.array(x0, dtype=float)
+    n = x.shape[0]
+    rec_idx = np.arange(N) if record is None else np.asarray(record, dtype=int)
+    names = list(plant.state_names)
+    rec: dict = {}
+    u = np.empty((n, 2))
+    r = 0
+    for k in range(N):
+        u[:, 0] = steer_of(k, t[k], x)
+        u[:, 1] = speed[k]
+        if r < rec_idx.size and k == rec_idx[r]:
+            out = plant.outputs(t[k], x, u)
+            if not rec:
+                keys = list(out) + names if signals is None else list(signals)
+                rec = {key: np.empty((n, rec_idx.size)) for key in keys}
+            for key in rec:
+                rec[key][:, r] = out[key] if key in out else x[:, names.index(key)]
+            r += 1
+        if k < N - 1:
+            x = rk4_step(plant.derivatives, t[k], x, u, t[k + 1] - t[k])
+    return t[rec_idx], rec

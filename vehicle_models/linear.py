@@ -20,11 +20,15 @@ a_y change sign, roll does not; :func:`paper_matrices` builds the paper's
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from diagbench.errors import ConfigError
-from .params import G, VehicleParams
+from diagbench.signals import G, SENSORS
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .params import VehicleParams
 
 __all__ = [
     "STATES",
@@ -32,6 +36,8 @@ __all__ = [
     "MIN_SPEED",
     "stability_derivatives",
     "mass_matrix",
+    "body_matrices",
+    "output_rows",
     "linear_matrices",
     "LinearModel",
     "linear_model",
@@ -42,7 +48,7 @@ __all__ = [
 ]
 
 STATES = ("vy", "yaw_rate", "roll_rate", "roll")
-OUTPUTS = ("ay", "yaw_rate", "roll_rate")
+OUTPUTS = SENSORS
 #: Below this speed the 1/v_x terms make the model meaningless.
 MIN_SPEED = 1.0
 #: x_iso = T x_sae for x = [v_y, r, p, phi]; delta_iso = -delta_sae, a_y,iso = -a_y,sae.
@@ -94,44 +100,120 @@ def mass_matrix(v: VehicleParams) -> np.ndarray:
     )
 
 
-def linear_matrices(v: VehicleParams, vx):
-    """``A, B, C, D`` for speed(s) ``vx``; a leading batch axis if ``vx`` is an array.
+def body_matrices(v: VehicleParams, vx, relaxation_length: float | None = None):
+    """The one builder of the body's state matrices: ``x' = A x + B delta``.
 
-    Returns arrays of shapes ``(..., 4, 4)``, ``(..., 4, 1)``, ``(..., 3, 4)``,
-    ``(..., 3, 1)``.
+    Written in axle forces, so that the plain and the relaxed tyre forms share
+    every term::
+
+        P x' = F0 x + Gf Fy,      Fy = [F_yf, F_yr]
+        alpha = S x + s_delta delta           (kinematic slips, camber slip included)
+
+    with linear tyres ``Fy = diag(C_af, C_ar) alpha``, or, with a relaxation
+    length ``sigma``, two lagged slips ``a`` appended to the state,
+    ``a' = (v_x / sigma) (alpha - a)`` and ``Fy = diag(C_af, C_ar) a``.
+    The plain form equals the paper's stability derivatives
+    (:func:`stability_derivatives`; tested).
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle.
+    vx : float or array
+        Speed(s) [m/s]; a leading batch axis if an array.
+    relaxation_length : float, optional
+        Tyre relaxation length ``sigma`` [m]; ``None`` or ``<= 1e-6`` for none.
+
+    Returns
+    -------
+    A : (..., n, n) array
+    B : (..., n, 1) array
+    states : tuple of str
+        :data:`STATES`, then ``slip_front_lag, slip_rear_lag`` with relaxation.
+
+    Raises
+    ------
+    ConfigError
+        For a speed below :data:`MIN_SPEED`.
     """
     vx = _check_speed(vx)
-    d = stability_derivatives(v, vx)
-    M, mh = v.mass, v.sprung_mass * v.roll_arm
     shape = vx.shape
-    F = np.zeros(shape + (4, 4))
-    E = np.zeros(shape + (4, 1))
-    # row 1: lateral force;  M v' - mh p' = Y_v v + (Y_r - M vx) r + Y_phi phi + Y_delta delta
-    F[..., 0, 0] = d["Y_v"]
-    F[..., 0, 1] = d["Y_r"] - M * vx
-    F[..., 0, 3] = d["Y_phi"]
-    E[..., 0, 0] = d["Y_delta"]
-    # row 2: yaw moment
-    F[..., 1, 0] = d["N_v"]
-    F[..., 1, 1] = d["N_r"]
-    F[..., 1, 3] = d["N_phi"]
-    E[..., 1, 0] = d["N_delta"]
-    # row 3: roll moment about the roll axis; -mh v' - Ixz r' + Ixx p' = mh vx r + L_phi phi + L_p p
-    F[..., 2, 1] = mh * vx
-    F[..., 2, 2] = d["L_p"]
-    F[..., 2, 3] = d["L_phi"]
-    # row 4: phi' = p
-    F[..., 3, 2] = 1.0
+    M, mh = v.mass, v.sprung_mass * v.roll_arm
+    cf, cr, lf, lr = v.cornering_stiffness_front, v.cornering_stiffness_rear, v.lf, v.lr
+    cs = v.camber_thrust_front * v.camber_per_roll_front / cf  # camber thrust as an equivalent front slip
+    F0 = np.zeros(shape + (4, 4))
+    F0[..., 0, 1] = -M * vx
+    F0[..., 2, 1] = mh * vx
+    F0[..., 2, 2] = -v.roll_damping
+    F0[..., 2, 3] = v.sprung_mass * v.roll_arm * G - v.roll_stiffness
+    F0[..., 3, 2] = 1.0
+    Gf = np.array([[cf, cr], [lf * cf, -lr * cr], [0.0, 0.0], [0.0, 0.0]])  # force rows times stiffness
+    S = np.zeros(shape + (2, 4))
+    S[..., 0, 0], S[..., 0, 1], S[..., 0, 3] = -1.0 / vx, -lf / vx, cs
+    S[..., 1, 0], S[..., 1, 1], S[..., 1, 3] = -1.0 / vx, lr / vx, v.roll_steer_rear
+    s_delta = np.array([[1.0], [0.0]])
     Pinv = np.linalg.inv(mass_matrix(v))
-    A = Pinv @ F
-    B = Pinv @ E
-    C = np.zeros(shape + (3, 4))
-    D = np.zeros(shape + (3, 1))
+    sigma = 0.0 if relaxation_length is None else float(relaxation_length)
+    if sigma <= 1e-6:
+        return Pinv @ (F0 + Gf @ S), np.broadcast_to(Pinv @ Gf @ s_delta, shape + (4, 1)).copy(), STATES
+    k = (vx / sigma)[..., None, None]
+    A = np.zeros(shape + (6, 6))
+    B = np.zeros(shape + (6, 1))
+    A[..., :4, :4] = Pinv @ F0
+    A[..., :4, 4:] = Pinv @ Gf
+    A[..., 4:, :4] = k * S
+    A[..., 4:, 4:] = -k * np.eye(2)
+    B[..., 4:, :] = k * s_delta
+    return A, B, STATES + ("slip_front_lag", "slip_rear_lag")
+
+
+def output_rows(A, B, vx):
+    """Output rows of ``y = [a_y, yaw_rate, roll_rate] = C x + D delta`` for a body model ``(A, B)``.
+
+    ``a_y = v_y' + v_x r`` (row 0 of ``A`` plus ``v_x`` on the yaw rate); the
+    rates are states 1 and 2.  Extra states (lagged slips) get zero columns
+    except through ``v_y'``.
+
+    Parameters
+    ----------
+    A : (..., n, n) array
+    B : (..., n, 1) array
+    vx : float or array
+        Speed(s) [m/s], the batch shape of ``A``.
+
+    Returns
+    -------
+    C : (..., 3, n) array
+    D : (..., 3, 1) array
+    """
+    vx = np.asarray(vx, dtype=float)
+    n = A.shape[-1]
+    C = np.zeros(vx.shape + (3, n))
+    D = np.zeros(vx.shape + (3, 1))
     C[..., 0, :] = A[..., 0, :]
     C[..., 0, 1] += vx
-    D[..., 0, 0] = B[..., 0, 0]
+    D[..., 0, :] = B[..., 0, :]
     C[..., 1, 1] = 1.0
     C[..., 2, 2] = 1.0
+    return C, D
+
+
+def linear_matrices(v: VehicleParams, vx):
+    """``A, B, C, D`` of the 3-DOF model for speed(s) ``vx`` (:func:`body_matrices`, :func:`output_rows`).
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle.
+    vx : float or array
+        Speed(s) [m/s]; a leading batch axis if an array.
+
+    Returns
+    -------
+    A, B, C, D : arrays of shapes ``(..., 4, 4)``, ``(..., 4, 1)``, ``(..., 3, 4)``, ``(..., 3, 1)``
+    """
+    A, B, _ = body_matrices(v, vx)
+    C, D = output_rows(A, B, vx)
     return A, B, C, D
 
 

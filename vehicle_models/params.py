@@ -27,6 +27,9 @@ import numpy as np
 
 from diagbench.errors import ConfigError, closest
 from diagbench.schema import Field, check_keys, load_yaml, read_mapping
+from diagbench.signals import G, SENSORS
+
+from .effects import validate_effects
 
 __all__ = [
     "G",
@@ -42,9 +45,8 @@ __all__ = [
     "SENSOR_NAMES",
 ]
 
-G = 9.80665
 VEHICLE_DIR = Path(__file__).parent / "vehicles"
-SENSOR_NAMES = ("ay", "yaw_rate", "roll_rate")
+SENSOR_NAMES = SENSORS
 
 VEHICLE_FIELDS: dict[str, Field] = {
     "mass": Field("mass", positive=True, doc="total vehicle mass M [kg]"),
@@ -266,8 +268,6 @@ def _read_effects(data, where: str) -> dict:
         return {}
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where}: expected a mapping of effect names to their parameters")
-    from .effects import validate_effects  # effects imports params: a local import breaks the cycle
-
     return validate_effects(data, where)
 
 

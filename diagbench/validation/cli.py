@@ -79,7 +79,7 @@ def _quality(m) -> dict:
 def compare_run(v, m, t, y, tolerance, baseline=None):
     """compare.json for ``v`` (and optionally ``baseline``) on one measurement."""
     from .metrics import compare_summary
-    from .model import simulate_model
+    from vehicle_models.response import simulate_model
 
     inputs = {"steer": m.signals["steer"], "speed": m.signals["speed"]}
     meas = {k: y[:, i] for i, k in enumerate(("ay", "yaw_rate", "roll_rate"))}

@@ -37,7 +37,7 @@ from vehicle_models.effects import EFFECTS, effects_of
 
 from .fit import fit_parameters, nrmse_per_signal
 from .metrics import estimate_lag
-from .model import OUT, simulate_models
+from vehicle_models.response import OUT, simulate_models
 
 __all__ = ["noise_floor", "explain", "explain_steps", "DEFAULT_CANDIDATES"]
 

@@ -26,7 +26,7 @@ from scipy.optimize import least_squares
 from diagbench.errors import ConfigError, closest
 from vehicle_models.effects import EFFECTS, effects_of
 
-from .model import OUT, simulate_models
+from vehicle_models.response import OUT, simulate_models
 
 __all__ = ["FITTABLE", "FitResult", "Parameterisation", "fit_parameters"]
 
