@@ -10,7 +10,7 @@ effect removes.  The same datasets as tests/test_validation_loop.py.
 import argparse
 import time
 
-from diagbench.validation.explain import explain
+from diagbench.validation.explain import explain_signals
 from diagbench.validation.synth import CATALOGUE_CASES, make_measurement
 from vehicle_models.params import load_vehicle
 
@@ -26,9 +26,9 @@ def main():
     for name, (params, opts) in CATALOGUE_CASES.items():
         t0 = time.time()
         d = make_measurement(v, {name: params}, duration=a.duration, seed=a.seed, **opts)
-        r = explain(v, d.t, d.steer, d.speed, d.y)
-        top = r["ranking"][0]
-        base, floor = r["baseline"]["overall_nrmse"], d.noise_floor(0.7)["overall"]
+        r = explain_signals(v, d.t, d.steer, d.speed, d.y)
+        top = r.ranking[0]
+        base, floor = r.baseline["overall_nrmse"], d.noise_floor(0.7)["overall"]
         rec = ", ".join(f"{k}={x:.4g}" for k, x in top["params"].items()) or "-"
         hid = ", ".join(f"{k}={x:g}" for k, x in params.items()) or "-"
         removed = (base - top["overall_nrmse"]) / (base - floor)

@@ -99,27 +99,17 @@ def candidates(per_family: int, seed: int) -> list[tuple[str, tuple]]:
 
 
 def prepare_cases(measured: bool = False) -> list[dict]:
-    """Simulate each scenario's plant once; what the observer bank needs, at the ECU rate."""
-    from diagbench.scenario import load_scenario
-    from diagbench.sensors import SensorBank, run_generators
-    from diagbench.simulate import simulate_plant
-    from observers.bank import SENSORS
+    """Simulate each scenario once (public API); what the observer bank needs, at the ECU rate."""
+    import diagbench as db
 
     cases = []
     for label, path in SCENARIOS:
-        sc = load_scenario(path)
-        ratio = int(round(sc.plant_rate / sc.diagnosis.ecu_rate))
-        t, rec, _, _ = simulate_plant(sc, 1, ratio)
-        truth = np.stack([rec[s] for s in SENSORS], axis=-1)
-        if measured:
-            meas = SensorBank(sc.vehicle.sensors).measure({s: rec[s] for s in SENSORS},
-                                                          run_generators(sc.seed, 1), faults=[], t=t)
-            y = np.stack([meas[s] for s in SENSORS], axis=-1)
-        else:
-            y = truth
+        sc = db.load_scenario(path).replace(faults=[])
+        res = db.simulate(sc, 1)
+        y = res.measured_array() if measured else np.stack([res.true[s] for s in db.SENSORS], axis=-1)
         cases.append({"label": label, "name": sc.name, "vehicle": sc.vehicle, "dt": 1.0 / sc.diagnosis.ecu_rate,
-                      "speed_range": (float(rec["speed"].min()), float(rec["speed"].max())),
-                      "y": y, "ref": y, "steer": rec["steer"], "speed": rec["speed"]})
+                      "speed_range": (float(res.speed.min()), float(res.speed.max())),
+                      "y": y, "ref": y, "steer": res.steer, "speed": res.speed})
     return cases
 
 

@@ -11,9 +11,13 @@ import sys
 
 from pathlib import Path
 
-from .errors import ConfigError, DiagbenchError
+from .errors import ArgumentError, ConfigError, DiagbenchError
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "OPTIONS"]
+
+#: library argument -> the CLI option that feeds it (for :class:`~diagbench.errors.ArgumentError`)
+OPTIONS = {"names": "--params", "tolerance": "--tolerance", "steps": "--steps", "candidates": "--candidates",
+           "start": "--start", "end": "--end", "out": "--out"}
 
 
 def _cmd_run(args) -> int:
@@ -50,6 +54,16 @@ def _cmd_vehicles(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``diagbench`` argument parser.
+
+    Sub-commands ``run``, ``check`` and ``vehicles``, plus ``compare``, ``fit``
+    and ``explain`` from :mod:`diagbench.validation.cli` when that package
+    imports.  Each sub-command sets ``func``, the handler :func:`main` calls.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     p = argparse.ArgumentParser(prog="diagbench", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scenario and write summary.json, report.md, figures and signals.csv")
@@ -71,6 +85,29 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; ``None`` (default) reads
+        ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        Exit code: 0 for a completed command (whether or not faults were
+        found), 2 for a user error (:class:`~diagbench.errors.DiagbenchError`
+        or :class:`OSError`), printed as one line ``diagbench: error: ...`` on
+        stderr; an :class:`~diagbench.errors.ArgumentError` names the CLI
+        option (:data:`OPTIONS`) instead of the library argument.
+
+    Raises
+    ------
+    SystemExit
+        From :mod:`argparse`: ``--help`` (code 0) or a bad command line
+        (code 2).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -79,7 +116,8 @@ def main(argv=None) -> int:
             raise ConfigError(f"{out}: --out must be a folder, but a file of that name exists")
         return int(args.func(args) or 0)
     except DiagbenchError as err:
-        msg = " ".join(str(err).split())
+        text = err.as_option(OPTIONS) if isinstance(err, ArgumentError) else str(err)
+        msg = " ".join(text.split())
         print(f"diagbench: error: {msg}", file=sys.stderr)
         return 2
     except OSError as err:

@@ -26,10 +26,12 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from vehicle_models.lti import DeadTime
+
 from .errors import ConfigError
 from .schema import Field, read_mapping
 
-__all__ = ["ReferencePath", "DriverParams", "DRIVER_FIELDS", "DelayLine", "PathFollower", "DS"]
+__all__ = ["ReferencePath", "DriverParams", "DRIVER_FIELDS", "PathFollower", "DS"]
 
 #: Arc-length spacing of the sampled reference paths [m].
 DS = 0.1
@@ -43,12 +45,22 @@ class ReferencePath:
     Attributes
     ----------
     s, X, Y, heading, curvature : ndarray (M,)
+        Arc length [m] (increasing), position [m], heading [rad] and curvature
+        [1/m] (left turn positive) at each sample.
     cones : ndarray (K, 2)
         Cone positions (for plots and :meth:`cone_hits`); empty if none.
     gates : list of dict
         Coned sections ``{"name", "x_start", "x_end", "y_right", "y_left"}``.
     vehicle_width : float or None
-        Body width the cones were laid out for.
+        Body width the cones were laid out for [m].
+    ds_max : float
+        Largest sample spacing [m].
+
+    Notes
+    -----
+    The constructor takes ``s, X, Y, heading, curvature`` (array_like (M,)) and
+    optional ``cones``, ``gates`` and ``vehicle_width`` and stores them as the
+    attributes above; :meth:`from_curvature` and :meth:`from_lateral` build one.
     """
 
     def __init__(self, s, X, Y, heading, curvature, cones=None, gates=(), vehicle_width=None):
@@ -61,7 +73,21 @@ class ReferencePath:
 
     @classmethod
     def from_curvature(cls, length: float, kappa, **kw) -> "ReferencePath":
-        """Integrate ``kappa(s)`` (vectorised callable) from the origin, heading 0."""
+        """Integrate a curvature profile from the origin, heading 0.
+
+        Parameters
+        ----------
+        length : float
+            Path length [m]; sampled every :data:`DS`.
+        kappa : callable
+            Vectorised ``kappa(s)`` [1/m] of an arc-length array [m].
+        **kw
+            ``cones``, ``gates``, ``vehicle_width`` (see the class).
+
+        Returns
+        -------
+        ReferencePath
+        """
         s = np.linspace(0.0, length, int(math.ceil(length / DS)) + 1)
         k = kappa(s)
         h = np.concatenate([[0.0], np.cumsum(0.5 * (k[1:] + k[:-1]) * np.diff(s))])
@@ -73,17 +99,47 @@ class ReferencePath:
 
     @classmethod
     def from_lateral(cls, x, y, dy, ddy, **kw) -> "ReferencePath":
-        """A path ``y(x)`` given with its first and second derivatives on a fine x grid."""
+        """A path ``y(x)`` given with its first and second derivatives on a fine x grid.
+
+        Parameters
+        ----------
+        x : ndarray (M,)
+            Increasing X positions [m] (fine enough for trapezoidal arc length).
+        y, dy, ddy : ndarray (M,)
+            Lateral position [m], slope ``dy/dx`` [-] and ``d2y/dx2`` [1/m].
+        **kw
+            ``cones``, ``gates``, ``vehicle_width`` (see the class).
+
+        Returns
+        -------
+        ReferencePath
+        """
         g = np.sqrt(1.0 + dy**2)
         s = np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(x))])
         return cls(s, x, y, np.arctan(dy), ddy / g**3, **kw)
 
     @property
     def length(self) -> float:
+        """Arc length of the last sample [m]."""
         return float(self.s[-1])
 
     def at(self, s) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(X, Y, heading, curvature)`` at arc length(s) ``s`` (straight extension past the end)."""
+        """Pose and curvature at arc length(s) ``s``, straight extension past the end.
+
+        Parameters
+        ----------
+        s : array_like
+            Arc length [m].
+
+        Returns
+        -------
+        X, Y : ndarray
+            Position [m], shape of ``s``.
+        heading : ndarray
+            Heading [rad].
+        curvature : ndarray
+            Curvature [1/m] (0 past the end).
+        """
         s = np.asarray(s, dtype=float)
         over = np.maximum(s - self.s[-1], 0.0)
         h = np.interp(s, self.s, self.heading)
@@ -102,10 +158,26 @@ class ReferencePath:
         return s, lat
 
     def project(self, X, Y, hint=None):
-        """Nearest point on the path: ``(s, lateral, index)``; lateral > 0 = left of the path.
+        """Nearest point on the path.
 
         With ``hint`` (index array from a previous call) only a window around it is searched
         (fast, and unambiguous on paths that overlap themselves, such as repeated laps).
+
+        Parameters
+        ----------
+        X, Y : array_like
+            Positions [m], same shape.
+        hint : ndarray of int, optional
+            Sample indices from a previous call, shape of ``X``.
+
+        Returns
+        -------
+        s : ndarray
+            Arc length of the projection [m].
+        lateral : ndarray
+            Signed offset [m], > 0 = left of the path.
+        index : ndarray of int
+            Nearest sample (pass it as the next ``hint``).
         """
         X, Y = np.asarray(X, dtype=float), np.asarray(Y, dtype=float)
         if hint is None:
@@ -127,7 +199,18 @@ class ReferencePath:
         return s, lat, i
 
     def lateral_deviation(self, X, Y) -> np.ndarray:
-        """Signed distance of trajectory points from the path (left positive), shape of ``X``."""
+        """Signed distance of trajectory points from the path.
+
+        Parameters
+        ----------
+        X, Y : array_like
+            Positions [m], same shape.
+
+        Returns
+        -------
+        ndarray
+            Offset [m], left positive, shape of ``X``.
+        """
         return self.project(X, Y)[1]
 
     def cone_hits(self, X, Y, yaw, half_width=None, half_length=0.0) -> np.ndarray:
@@ -136,6 +219,20 @@ class ReferencePath:
         The footprint is a rectangle centred on (X, Y), aligned with ``yaw``, of half width
         ``half_width`` (default: half the layout's vehicle width) and half length ``half_length``
         (default 0: the cross-section through the reference point, swept between samples).
+
+        Parameters
+        ----------
+        X, Y, yaw : array_like (..., T)
+            Trajectories: position [m] and yaw angle [rad].
+        half_width : float, optional
+            Half width of the footprint [m].
+        half_length : float
+            Half length of the footprint [m].
+
+        Returns
+        -------
+        ndarray of int, shape (...)
+            Cones touched per trajectory.
         """
         X, Y, yaw = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (X, Y, yaw))
         hw = 0.5 * self.vehicle_width if half_width is None else float(half_width)
@@ -169,7 +266,21 @@ DRIVER_FIELDS: dict[str, Field] = {
 
 @dataclass(frozen=True)
 class DriverParams:
-    """Driver model parameters (SI); see :data:`DRIVER_FIELDS`."""
+    """Driver model parameters (SI); see :data:`DRIVER_FIELDS`.
+
+    Parameters
+    ----------
+    delay : float
+        Driver response delay [s].
+    preview_time : float
+        Preview distance divided by speed [s].
+    min_preview : float
+        Shortest preview distance [m].
+    anticipation : bool
+        Add the path curvature one delay ahead (False: plain pure pursuit).
+    rate : float
+        Driver update rate [Hz]; the command is held between updates.
+    """
 
     delay: float = 0.15
     preview_time: float = 1.0
@@ -179,37 +290,35 @@ class DriverParams:
 
     @classmethod
     def from_config(cls, data: Mapping | None, where: str = "driver") -> "DriverParams":
-        """Strictly read a ``driver:`` mapping (units allowed)."""
+        """Strictly read a ``driver:`` mapping (units allowed).
+
+        Parameters
+        ----------
+        data : mapping or None
+            Keys of :data:`DRIVER_FIELDS`; ``None`` = defaults.
+        where : str
+            Location for error messages.
+
+        Returns
+        -------
+        DriverParams
+
+        Raises
+        ------
+        ConfigError
+            Unknown key, bad unit or value out of bounds.
+        """
         return cls(**read_mapping(data, DRIVER_FIELDS, where))
 
     def to_dict(self) -> dict:
+        """The parameters as a plain mapping.
+
+        Returns
+        -------
+        dict
+            Field -> value, SI floats (``anticipation`` a bool).
+        """
         return {k: (v if isinstance(v, bool) else float(v)) for k, v in asdict(self).items()}
-
-
-class DelayLine:
-    """Pure delay of ``n_samples`` steps for a batch of ``n_batch`` signals.
-
-    ``push(u_k)`` returns ``u_{k - n_samples}`` (``initial`` for the first ``n_samples`` calls).
-    """
-
-    def __init__(self, n_samples: int, n_batch: int, initial: float = 0.0):
-        self.n_samples, self.n_batch, self.initial = int(n_samples), int(n_batch), float(initial)
-        if self.n_samples < 0:
-            raise ValueError("n_samples must be >= 0")
-        self.reset()
-
-    def reset(self) -> None:
-        self._buf = np.full((self.n_samples, self.n_batch), self.initial)
-        self._k = 0
-
-    def push(self, u) -> np.ndarray:
-        u = np.broadcast_to(np.asarray(u, dtype=float), (self.n_batch,))
-        if self.n_samples == 0:
-            return u.copy()
-        out = self._buf[self._k].copy()
-        self._buf[self._k] = u
-        self._k = (self._k + 1) % self.n_samples
-        return out
 
 
 def _arc_curvature(ex, ey, yaw):
@@ -225,6 +334,7 @@ class PathFollower:
     Parameters
     ----------
     path : ReferencePath
+        The path to follow.
     params : DriverParams or None
         ``None`` = defaults.
     wheelbase : float
@@ -253,12 +363,12 @@ class PathFollower:
         self.wheelbase, self.understeer_gradient = float(wheelbase), float(understeer_gradient)
         self.dt, self.n_batch = float(dt), int(n_batch)
         self.n_delay = int(round(self.params.delay / self.dt))
-        self._delay = DelayLine(self.n_delay, self.n_batch)
+        self._delay = DeadTime(self.n_delay * self.dt, self.dt, self.n_batch, fill=0.0)
         self.reset()
 
     def reset(self) -> None:
         """Forget the path position and empty the delay line (zero steer)."""
-        self._delay.reset()
+        self._delay.reset(0.0)
         self._hint = None
         self.s, self.lateral_error, self.preview_curvature = (np.zeros(self.n_batch) for _ in range(3))
 
@@ -266,10 +376,26 @@ class PathFollower:
         return np.broadcast_to(np.asarray(a, dtype=float), (self.n_batch,))
 
     def command(self, t, X, Y, yaw, speed) -> np.ndarray:
-        """Road-wheel steer command (n,) [rad] for the current poses (each (n,) or scalar).
+        """Road-wheel steer command for the current poses.
 
         ``t`` is not used (the update rate is one call per plant step); it is accepted so that
         time-aware drivers can share the signature.
+
+        Parameters
+        ----------
+        t : float
+            Plant time [s] (unused).
+        X, Y : float or array_like (n,)
+            Position of the vehicle reference point [m].
+        yaw : float or array_like (n,)
+            Yaw angle [rad].
+        speed : float or array_like (n,)
+            Speed [m/s].
+
+        Returns
+        -------
+        ndarray (n,)
+            Road-wheel angle [rad], delayed by ``n_delay`` steps.
         """
         X, Y, yaw, v = self._b(X), self._b(Y), self._b(yaw), self._b(speed)
         s, lat, self._hint = self.path.project(X, Y, self._hint)
@@ -280,4 +406,4 @@ class PathFollower:
             Xs, Ys, hs, _ = self.path.at(s)
             kappa = kappa - _arc_curvature(Xp - Xs, Yp - Ys, hs) + self.path.at(s + np.abs(v) * p.delay)[3]
         self.s, self.lateral_error, self.preview_curvature = s, lat, kappa
-        return self._delay.push((self.wheelbase + self.understeer_gradient * v**2) * kappa)
+        return self._delay.step((self.wheelbase + self.understeer_gradient * v**2) * kappa)

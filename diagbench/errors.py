@@ -14,6 +14,7 @@ __all__ = [
     "UnitError",
     "ObservabilityError",
     "DataError",
+    "ArgumentError",
     "closest",
 ]
 
@@ -38,7 +39,54 @@ class DataError(DiagbenchError):
     """A measurement file cannot be read as the canonical signals."""
 
 
+class ArgumentError(ConfigError):
+    """A bad argument of a library call.
+
+    The message speaks of the argument (``names: give at least one parameter
+    name``); the CLI, which knows which option fed the argument, reports it as
+    that option (``--params: ...``).
+
+    Parameters
+    ----------
+    argument : str
+        Name of the function argument.
+    message : str
+        What is wrong and what was expected.
+    """
+
+    def __init__(self, argument: str, message: str):
+        super().__init__(f"{argument}: {message}")
+        self.argument = argument
+        self.detail = message
+
+    def as_option(self, options) -> str:
+        """The message with the argument replaced by its CLI option.
+
+        Parameters
+        ----------
+        options : mapping
+            Argument name -> option (``{"names": "--params"}``); others are kept.
+
+        Returns
+        -------
+        str
+        """
+        return f"{options.get(self.argument, self.argument)}: {self.detail}"
+
+
 def closest(name: str, candidates) -> str:
-    """Return ``" (did you mean 'x'?)"`` for the closest candidate, or ``""``."""
+    """Return ``" (did you mean 'x'?)"`` for the closest candidate, or ``""``.
+
+    Parameters
+    ----------
+    name : str
+        What the user wrote.
+    candidates : iterable
+        The valid names.
+
+    Returns
+    -------
+    str
+    """
     match = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=1, cutoff=0.5)
     return f" (did you mean '{match[0]}'?)" if match else ""

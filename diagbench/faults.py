@@ -70,7 +70,14 @@ class Fault:
     end : float or None
         End of the fault [s] (exclusive), ``None`` = until the end.
     magnitude : float or None
-        SI magnitude; its meaning depends on the kind.
+        SI magnitude; its meaning depends on the kind (module docstring).
+        ``None`` only for kinds with a default (``stuck``, ``dropout``).
+
+    Raises
+    ------
+    ConfigError
+        Unknown sensor, negative ``start``, ``end <= start`` or a missing
+        required magnitude.
     """
 
     sensor: str
@@ -99,7 +106,20 @@ class Fault:
     # ----------------------------------------------------------------- schema
     @classmethod
     def magnitude_dimension(cls, sensor: str) -> str:
-        """Unit dimension of the magnitude for ``sensor``."""
+        """Unit dimension of the magnitude for ``sensor``.
+
+        Parameters
+        ----------
+        sensor : str
+            One of :data:`SENSOR_NAMES`.
+
+        Returns
+        -------
+        str
+            A key of :data:`~diagbench.units.DIMENSIONS`, e.g.
+            ``"angular_rate"`` for a bias on ``yaw_rate``, ``"jerk"`` for a
+            drift on ``ay``.
+        """
         dim = SENSOR_DIMENSIONS[sensor]
         if cls.magnitude_unit == "rate":
             return _PER_SECOND[dim]
@@ -109,7 +129,18 @@ class Fault:
 
     @classmethod
     def fields(cls, sensor: str) -> dict[str, Field]:
-        """Parameter schema of this kind for ``sensor`` (besides ``sensor`` and ``kind``)."""
+        """Parameter schema of this kind for ``sensor`` (besides ``sensor`` and ``kind``).
+
+        Parameters
+        ----------
+        sensor : str
+            One of :data:`SENSOR_NAMES`; sets the magnitude's dimension.
+
+        Returns
+        -------
+        dict name -> Field
+            ``start``, ``end`` and ``magnitude``.
+        """
         return {
             "start": Field("time", minimum=0.0, doc="injection time [s]"),
             "end": Field("time", default=None, doc="end time [s] (exclusive); omit = until the end"),
@@ -119,7 +150,25 @@ class Fault:
 
     @classmethod
     def from_config(cls, cfg: Mapping, where: str) -> "Fault":
-        """Build from a mapping with ``sensor``, ``start``, ``end``, ``magnitude`` (``kind`` ignored)."""
+        """Build from a mapping with ``sensor``, ``start``, ``end``, ``magnitude`` (``kind`` ignored).
+
+        Parameters
+        ----------
+        cfg : mapping
+            Values may carry units, e.g. ``start: 3 s``, ``magnitude: 12 deg/s``.
+        where : str
+            Location for error messages, e.g. ``"scenario.yaml.faults[0]"``.
+
+        Returns
+        -------
+        Fault
+            An instance of this class, SI values.
+
+        Raises
+        ------
+        ConfigError
+            Unknown key, bad unit or value, or ``end <= start``.
+        """
         sensor = cfg["sensor"]
         vals = read_mapping({k: v for k, v in cfg.items() if k not in ("sensor", "kind")}, cls.fields(sensor), where)
         if vals["end"] is not None and not vals["end"] > vals["start"]:
@@ -129,7 +178,14 @@ class Fault:
         return cls(sensor=sensor, **vals)
 
     def to_dict(self) -> dict:
-        """``{sensor, kind, start, end, magnitude}`` in SI (``end`` None if open)."""
+        """The fault as a plain mapping.
+
+        Returns
+        -------
+        dict
+            ``{sensor, kind, start, end, magnitude}`` in SI (``end`` None if
+            open, ``magnitude`` None if not set).
+        """
         return {
             "sensor": self.sensor,
             "kind": self.kind,
@@ -140,7 +196,18 @@ class Fault:
 
     # ---------------------------------------------------------------- effect
     def active(self, t) -> np.ndarray:
-        """Boolean mask ``start <= t < end`` (within :data:`TIME_TOL`)."""
+        """Where the fault is active.
+
+        Parameters
+        ----------
+        t : array_like
+            Times [s].
+
+        Returns
+        -------
+        ndarray of bool
+            ``start <= t < end`` (within :data:`TIME_TOL`), shape of ``t``.
+        """
         t = np.asarray(t, dtype=float)
         mask = t >= self.start - TIME_TOL
         if self.end is not None:
@@ -148,7 +215,27 @@ class Fault:
         return mask
 
     def apply(self, t, y, rng_per_run: Sequence[np.random.Generator] | None = None) -> np.ndarray:
-        """Return a faulty copy of ``y`` (``(n, T)``) sampled at ``t`` (``(T,)``)."""
+        """A faulty copy of ``y``.
+
+        Parameters
+        ----------
+        t : array_like (T,)
+            Sample times [s].
+        y : array_like (n, T)
+            Signal of ``n`` runs, in SI.
+        rng_per_run : sequence of n numpy.random.Generator, optional
+            Needed by ``noise`` faults only; advanced by the call.
+
+        Returns
+        -------
+        ndarray (n, T)
+            A new array; ``y`` is not modified.
+
+        Raises
+        ------
+        ValueError
+            Shapes do not match, or a ``noise`` fault has no generator per run.
+        """
         t = np.asarray(t, dtype=float)
         y = np.asarray(y, dtype=float)
         if t.ndim != 1 or y.ndim != 2 or y.shape[1] != t.shape[0]:
@@ -255,7 +342,27 @@ class DropoutFault(Fault):
 
 
 def fault_from_config(cfg: Any, where: str) -> Fault:
-    """One fault from a mapping with keys :data:`FAULT_KEYS` (strict)."""
+    """One fault from a mapping with keys :data:`FAULT_KEYS` (strict).
+
+    Parameters
+    ----------
+    cfg : mapping
+        ``sensor``, ``kind`` (a key of :data:`FAULT_KINDS`), ``start``,
+        optional ``end`` and ``magnitude``; values may carry units.
+    where : str
+        Location for error messages, e.g. ``"scenario.yaml.faults[0]"``.
+
+    Returns
+    -------
+    Fault
+        An instance of the kind's class, SI values.
+
+    Raises
+    ------
+    ConfigError
+        Not a mapping, unknown or missing key, unknown sensor or kind, bad
+        value or unit.
+    """
     if not isinstance(cfg, Mapping):
         raise ConfigError(f"{where}: expected a mapping with keys {', '.join(FAULT_KEYS)}, "
                           f"got {type(cfg).__name__}")
@@ -277,6 +384,27 @@ def parse_faults(list_cfg: Any, where: str = "faults") -> list[Fault]:
     """Parse a YAML list of faults; ``None`` gives an empty list.
 
     Errors name the entry, e.g. ``scenario.yaml.faults[1].magnitude: ...``.
+
+    Parameters
+    ----------
+    list_cfg : list of mapping or None
+        Entries as for :func:`fault_from_config`.
+    where : str
+        Location for error messages.
+
+    Returns
+    -------
+    list of Fault
+
+    Raises
+    ------
+    ConfigError
+        ``list_cfg`` is not a list, or an entry is invalid.
+
+    Examples
+    --------
+    >>> parse_faults([{"sensor": "yaw_rate", "kind": "bias", "start": "3 s", "magnitude": "12 deg/s"}])
+    [BiasFault(sensor='yaw_rate', start=3.0, end=None, magnitude=0.20943951023931956)]
     """
     if list_cfg is None:
         return []
@@ -287,10 +415,30 @@ def parse_faults(list_cfg: Any, where: str = "faults") -> list[Fault]:
 
 def apply_faults(faults: Sequence[Fault], t, measured: Mapping[str, np.ndarray],
                  rng_per_run: Sequence[np.random.Generator] | None = None) -> dict[str, np.ndarray]:
-    """Apply ``faults`` in list order; returns a new dict.
+    """Apply ``faults`` in list order.
 
     Faulty signals are new arrays; signals without a fault are passed through
     (the same objects).  Inputs are never modified.
+
+    Parameters
+    ----------
+    faults : sequence of Fault
+    t : array_like (T,)
+        Sample times [s].
+    measured : mapping name -> array_like (n, T)
+        Signals in SI; every fault's sensor must be among them.
+    rng_per_run : sequence of n numpy.random.Generator, optional
+        Needed by ``noise`` faults only; advanced by the call.
+
+    Returns
+    -------
+    dict name -> ndarray (n, T)
+        A new dict with every signal of ``measured``.
+
+    Raises
+    ------
+    ConfigError
+        A fault is on a sensor that is not in ``measured``.
     """
     out = dict(measured)
     for f in faults:
@@ -302,7 +450,20 @@ def apply_faults(faults: Sequence[Fault], t, measured: Mapping[str, np.ndarray],
 
 
 def fault_active_mask(faults: Sequence[Fault], t, sensor: str | None = None) -> np.ndarray:
-    """``(T,)`` bool: any fault (on ``sensor``, if given) active at ``t``."""
+    """Where any fault (on ``sensor``, if given) is active.
+
+    Parameters
+    ----------
+    faults : sequence of Fault
+    t : array_like (T,)
+        Times [s].
+    sensor : str, optional
+        Only the faults on this sensor; ``None`` = all.
+
+    Returns
+    -------
+    ndarray (T,) of bool
+    """
     t = np.asarray(t, dtype=float)
     mask = np.zeros(t.shape, dtype=bool)
     for f in faults:

@@ -21,7 +21,7 @@ import numpy as np
 from vehicle_models.linear import MIN_SPEED
 from .driver import DS, ReferencePath
 from .errors import ConfigError, DataError, DiagbenchError, closest
-from .schema import REQUIRED, Field, read_mapping
+from .schema import REQUIRED, Field, choice, read_mapping
 from .units import convert_to_si
 
 __all__ = ["ReferencePath", "Maneuver", "MANEUVERS", "make_maneuver", "steady_state_ay", "DS"]
@@ -30,12 +30,57 @@ _SPEED = Field("speed", default=REQUIRED, doc="entry / constant speed [m/s], at 
 
 
 def steady_state_ay(speed, radius):
-    """Steady-state lateral acceleration ``v^2 / R`` [m/s^2] on a circle of radius R."""
+    """Steady-state lateral acceleration ``v^2 / R`` on a circle.
+
+    Parameters
+    ----------
+    speed : float or array_like
+        Speed ``v`` [m/s].
+    radius : float or array_like
+        Circle radius ``R`` [m], broadcasting with ``speed``.
+
+    Returns
+    -------
+    ndarray
+        ``v^2 / R`` [m/s^2] (0-d for scalar inputs).
+
+    Examples
+    --------
+    >>> float(steady_state_ay(20.0, 100.0))
+    4.0
+    """
     return np.asarray(speed, dtype=float) ** 2 / np.asarray(radius, dtype=float)
 
 
 class Maneuver:
-    """Base class: subclasses set ``kind``, ``FIELDS``, ``closed_loop`` and the profiles."""
+    """Base class: subclasses set ``kind``, ``FIELDS``, ``closed_loop`` and the profiles.
+
+    Build one with :func:`make_maneuver` or :meth:`from_config`, which validate
+    the parameters; the constructor takes them as they are.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameters in SI, as returned by :func:`~diagbench.schema.read_mapping`
+        for ``FIELDS`` (copied; ``_setup`` may fill in defaults).
+    vehicle : VehicleParams, optional
+        The vehicle; needed by ``double_lane_change`` (its body width sets the cones).
+    base_dir : path-like, optional
+        Folder that relative file names (``replay``'s ``file``) are resolved against.
+    where : str
+        Location for error messages; default ``"maneuver (<kind>)"``.
+
+    Attributes
+    ----------
+    kind : str
+        Key of the class in :data:`MANEUVERS` (class attribute).
+    closed_loop : bool
+        True if the maneuver gives a ``path`` to follow instead of ``steer(t)``.
+    FIELDS : dict name -> Field
+        Parameter schema (class attribute).
+    path : ReferencePath or None
+        Reference path of a closed-loop maneuver, else None.
+    """
 
     kind = ""
     closed_loop = False
@@ -52,7 +97,30 @@ class Maneuver:
 
     @classmethod
     def from_config(cls, cfg: Mapping | None, where: str, vehicle=None, base_dir: Path | None = None):
-        """Validate ``cfg`` (without ``kind``) against ``FIELDS`` and build the maneuver."""
+        """Validate ``cfg`` (without ``kind``) against ``FIELDS`` and build the maneuver.
+
+        Parameters
+        ----------
+        cfg : mapping or None
+            Parameters, values may carry units (``speed: 80 km/h``).
+        where : str
+            Location for error messages, e.g. ``"scenario.yaml.maneuver"``.
+        vehicle : VehicleParams, optional
+            As for the class.
+        base_dir : path-like, optional
+            As for the class.
+
+        Returns
+        -------
+        Maneuver
+            An instance of this class.
+
+        Raises
+        ------
+        ConfigError
+            Unknown key, bad unit or value, or a speed below
+            :data:`~vehicle_models.linear.MIN_SPEED`.
+        """
         p = read_mapping(cfg, cls.FIELDS, where)
         v = p.get("speed")
         if v is not None and v < MIN_SPEED:
@@ -63,19 +131,27 @@ class Maneuver:
         return cls(p, vehicle, base_dir, where)
 
     def to_dict(self) -> dict:
-        """SI mapping (with ``kind``) that :func:`make_maneuver` reads back."""
+        """SI mapping (with ``kind``) that :func:`make_maneuver` reads back.
+
+        Returns
+        -------
+        dict
+            ``kind`` and every parameter that is not None.
+        """
         return {"kind": self.kind, **{k: v for k, v in self.params.items() if v is not None}}
 
     @property
     def v0(self) -> float:
+        """Initial speed ``speed(0)`` [m/s]."""
         return float(self.params["speed"])
 
     @property
     def default_duration(self) -> float:
+        """Run length [s] used when the scenario gives none (10 s in the base class)."""
         return 10.0
 
     def speed(self, t) -> np.ndarray:
-        """Prescribed longitudinal speed [m/s] at time(s) ``t``."""
+        """Prescribed longitudinal speed [m/s] at time(s) ``t`` [s] (array of the shape of ``t``)."""
         return np.full(np.shape(t), self.v0)
 
     def acceleration(self, t) -> np.ndarray:
@@ -83,7 +159,14 @@ class Maneuver:
         return np.zeros(np.shape(t))
 
     def steer(self, t) -> np.ndarray:
-        """Open-loop front road-wheel angle [rad] at time(s) ``t``."""
+        """Open-loop front road-wheel angle [rad], positive left, at time(s) ``t`` [s].
+
+        Raises
+        ------
+        TypeError
+            For a closed-loop maneuver (steer with a
+            :class:`~diagbench.driver.PathFollower` on :attr:`path`).
+        """
         raise TypeError(f"{self.kind} is a closed-loop maneuver: steer with a PathFollower on .path")
 
 
@@ -107,8 +190,9 @@ class DoubleLaneChange(Maneuver):
     (resp. 4), started before and ended after it so that at the gate edges the path is off the
     lane centre by ``cut`` times the lane's clearance ``(lane width - w)/2`` (``cut = 0``: the
     transitions span exactly sections 2 and 4; inside the coned sections the path is closer to
-    the centre than at their edges).  With w = 1.84 m and the defaults the path needs 5.6 and
-    6.6 m/s^2 at 85 km/h (7.8 and 9.2 m/s^2 at 100 km/h) in the two lane changes.
+    the centre than at their edges).  With w = 1.84 m and the defaults the path needs peaks of 5.6 and
+    6.6 m/s^2 at a constant 85 km/h (7.8 and 9.2 m/s^2 at 100 km/h) in the two lane changes
+    (``v^2 kappa``; with the default ``decel`` the speed, and so these, are lower).
     """
 
     kind = "double_lane_change"
@@ -261,7 +345,7 @@ class SteadyState(Maneuver):
     FIELDS = {
         "speed": _SPEED,
         "radius": Field("length", default=100.0, minimum=5.0, doc="circle radius [m]"),
-        "direction": Field(None, default="left", convert=lambda v, at: _choice(v, ("left", "right"), at),
+        "direction": Field(None, default="left", convert=lambda v, at: choice(v, ("left", "right"), at),
                            doc="turn direction: left or right"),
         "straight": Field("length", default=None, minimum=0.0, doc="entry straight [m]; default 1 s of travel"),
         "ramp": Field("length", default=None, minimum=0.0, doc="clothoid length [m]; default 2 s of travel"),
@@ -367,12 +451,6 @@ class Replay(Maneuver):
         return float(self._t[-1])
 
 
-def _choice(value, options, at):
-    if value not in options:
-        raise ConfigError(f"{at}: expected one of {list(options)}, got {value!r}{closest(value, options)}")
-    return value
-
-
 def _string(value, at):
     if not isinstance(value, (str, Path)) or not str(value).strip():
         raise ConfigError(f"{at}: expected a file path (string), got {value!r}")
@@ -419,7 +497,40 @@ MANEUVERS: dict[str, type[Maneuver]] = {
 
 
 def make_maneuver(cfg: Mapping, where: str = "maneuver", vehicle=None, base_dir: Path | None = None) -> Maneuver:
-    """Build a maneuver from a scenario's ``maneuver:`` mapping (``kind`` plus parameters)."""
+    """Build a maneuver from a scenario's ``maneuver:`` mapping (``kind`` plus parameters).
+
+    Parameters
+    ----------
+    cfg : mapping
+        ``kind`` (a key of :data:`MANEUVERS`) and that kind's parameters;
+        values may carry units (``speed: 80 km/h``, ``amplitude: 2 deg``).
+    where : str
+        Location for error messages, e.g. ``"scenario.yaml.maneuver"``.
+    vehicle : VehicleParams, optional
+        The vehicle; required by ``double_lane_change``.
+    base_dir : path-like, optional
+        Folder that a relative ``replay`` file is resolved against (the scenario's).
+
+    Returns
+    -------
+    Maneuver
+        An instance of ``MANEUVERS[kind]``, parameters in SI.
+
+    Raises
+    ------
+    ConfigError
+        Not a mapping, missing or unknown ``kind``, unknown key, bad unit or value.
+    DataError
+        A ``replay`` file that is missing or malformed.
+
+    Examples
+    --------
+    >>> m = make_maneuver({"kind": "step_steer", "speed": "72 km/h", "amplitude": "2 deg"})
+    >>> m.v0, m.closed_loop
+    (20.0, False)
+    >>> round(float(m.steer(5.0)), 6)  # 2 deg in rad
+    0.034907
+    """
     if not isinstance(cfg, Mapping):
         raise ConfigError(f"{where}: expected a mapping with 'kind' and parameters, got {type(cfg).__name__}")
     kinds = sorted(MANEUVERS)

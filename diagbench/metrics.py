@@ -31,16 +31,31 @@ def _r(x, nd: int = 6):
 
 def run_metrics(t: np.ndarray, decision: np.ndarray, sums: dict, faults: list, fault_active: np.ndarray,
                 max_lateral_accel: float) -> dict:
-    """Metrics of one run.
+    """Metrics of one run (definitions in the module docstring).
 
     Parameters
     ----------
-    t : (T,) ECU times [s]
-    decision : (T,) decision codes (indices into DECISIONS)
-    sums : sensor -> (T,) residual sums
-    faults : list of fault objects (``sensor``, ``start`` attributes)
-    fault_active : (T,) bool, any fault active
-    max_lateral_accel : peak |a_y| of the plant [m/s^2]
+    t : ndarray (T,)
+        ECU times [s].
+    decision : ndarray (T,) of int
+        Decision codes, indices into :data:`~diagbench.residuals.DECISIONS`.
+    sums : dict
+        Sensor name -> (T,) residual sums (for every sensor of
+        :data:`~diagbench.residuals.SENSORS`).
+    faults : list of Fault
+        Injected faults (only ``sensor`` and ``start`` are used); empty if none.
+    fault_active : ndarray (T,) of bool
+        True where any fault is active.
+    max_lateral_accel : float
+        Peak |a_y| of the plant [m/s^2], copied into the result.
+
+    Returns
+    -------
+    dict
+        ``alarms`` (list of ``{time, sensor, sums}``), ``first_alarm_time``,
+        ``detection_delay`` [s], ``isolated_sensor``, ``isolation_correct``,
+        ``false_alarm`` and ``max_lateral_accel``; times rounded to 1e-6 s,
+        ``None`` where undefined.
     """
     prev = np.concatenate([[_NONE], decision[:-1]])
     raised = np.flatnonzero((decision != prev) & (decision != _NONE))

@@ -35,7 +35,23 @@ PNG_META = {"Software": None}
 
 
 def summary_dict(result, i: int = 0) -> dict:
-    """The ``summary.json`` mapping of run ``i``."""
+    """The ``summary.json`` mapping of run ``i``.
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch (:class:`~diagbench.simulate.BatchResult`).
+    i : int
+        Index of the run.
+
+    Returns
+    -------
+    dict
+        ``scenario``, ``scenario_file``, ``faults``, the run's metrics
+        (:func:`~diagbench.metrics.run_metrics`), ``validity``
+        (:func:`~diagbench.validity.validity_report`),
+        ``residual_peaks_fault_free`` (residual / threshold) and ``settings``.
+    """
     sc = result.scenario
     m = result.metrics[i]
     true_i = {k: v[i] for k, v in result.true.items()}
@@ -69,7 +85,22 @@ def _shade_faults(ax, result):
 
 
 def sensors_plot(result, i: int = 0, axes=None):
-    """Sensor (solid) vs the two observer estimates of it (paper figures 8, 9, 12)."""
+    """Sensor (solid) vs the two observer estimates of it (paper figures 8, 9, 12).
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch (:class:`~diagbench.simulate.BatchResult`).
+    i : int
+        Index of the run.
+    axes : sequence of 3 matplotlib Axes, optional
+        One per sensor; ``None`` = a new pyplot figure.
+
+    Returns
+    -------
+    sequence of matplotlib Axes
+        The axes drawn on.
+    """
     if axes is None:
         _, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
     t = result.t
@@ -90,7 +121,22 @@ def sensors_plot(result, i: int = 0, axes=None):
 
 
 def signatures_plot(result, i: int = 0, axes=None):
-    """Residual sums Y1+Y2, R1+R2, L1+L2 and the decision over time (paper figures 10, 13)."""
+    """Residual sums Y1+Y2, R1+R2, L1+L2 and the decision over time (paper figures 10, 13).
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch (:class:`~diagbench.simulate.BatchResult`).
+    i : int
+        Index of the run.
+    axes : sequence of 4 matplotlib Axes, optional
+        ``None`` = a new pyplot figure.
+
+    Returns
+    -------
+    sequence of matplotlib Axes
+        The axes drawn on.
+    """
     from .residuals import DECISIONS
 
     if axes is None:
@@ -116,7 +162,22 @@ def signatures_plot(result, i: int = 0, axes=None):
 
 
 def plant_vs_linear_plot(result, i: int = 0, axes=None):
-    """Nonlinear plant (solid) vs linear 3-DOF model with the same steer and speed (paper figures 7, 11)."""
+    """Nonlinear plant (solid) vs linear 3-DOF model with the same steer and speed (paper figures 7, 11).
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch (:class:`~diagbench.simulate.BatchResult`).
+    i : int
+        Index of the run.
+    axes : sequence of 3 matplotlib Axes, optional
+        One per sensor signal; ``None`` = a new pyplot figure.
+
+    Returns
+    -------
+    sequence of matplotlib Axes
+        The axes drawn on.
+    """
     if axes is None:
         _, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
     t = result.t
@@ -133,7 +194,22 @@ def plant_vs_linear_plot(result, i: int = 0, axes=None):
 
 
 def residual_margin_plot(result, i: int = 0, ax=None):
-    """Every residual divided by its threshold (1 = threshold)."""
+    """Every residual divided by its threshold (1 = threshold), symlog scale.
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch (:class:`~diagbench.simulate.BatchResult`).
+    i : int
+        Index of the run.
+    ax : matplotlib Axes, optional
+        ``None`` = a new pyplot figure.
+
+    Returns
+    -------
+    matplotlib Axes
+        The axes drawn on.
+    """
     if ax is None:
         _, ax = plt.subplots(figsize=(8, 3.5))
     for k, v in result.residuals.margin().items():
@@ -149,7 +225,22 @@ def residual_margin_plot(result, i: int = 0, ax=None):
 
 
 def trajectory_plot(result, i: int = 0, ax=None):
-    """Driven path (and cones of a lane change)."""
+    """Driven path of the CG [m], the reference path and the cones of a lane change, if any.
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch (:class:`~diagbench.simulate.BatchResult`).
+    i : int
+        Index of the run.
+    ax : matplotlib Axes, optional
+        ``None`` = a new pyplot figure.
+
+    Returns
+    -------
+    matplotlib Axes
+        The axes drawn on.
+    """
     if ax is None:
         _, ax = plt.subplots(figsize=(8, 3))
     path = getattr(result.scenario.maneuver, "path", None)
@@ -188,7 +279,23 @@ def _csv_text(signals: dict) -> str:
 
 
 class atomic_output_dir:
-    """Context manager: write into a staging folder, move files into ``out`` on success only."""
+    """Context manager: write into a staging folder, move files into ``out`` on success only.
+
+    ``with atomic_output_dir(out) as tmp:`` gives the staging folder, a new
+    hidden folder next to ``out``.  On success its files replace those of the
+    same name in ``out`` (created if needed); on an exception nothing in
+    ``out`` changes.  The staging folder is always removed.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder.
+
+    Raises
+    ------
+    ConfigError
+        On entry, when ``out`` exists and is not a folder.
+    """
 
     def __init__(self, out: str | Path):
         self.out = Path(out)
@@ -279,7 +386,29 @@ def _fmt(x, unit):
 
 
 def write_run_outputs(result, out: str | Path, i: int = 0) -> dict:
-    """Write ``summary.json``, ``report.md``, figures and ``signals.csv`` of run ``i`` into ``out``."""
+    """Write ``summary.json``, ``report.md``, figures and ``signals.csv`` of run ``i`` into ``out``.
+
+    All files are written at once (:class:`atomic_output_dir`).
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch (:class:`~diagbench.simulate.BatchResult`).
+    out : str or Path
+        Output folder (created if needed).
+    i : int
+        Index of the run.
+
+    Returns
+    -------
+    dict
+        The summary written (:func:`summary_dict`).
+
+    Raises
+    ------
+    ConfigError
+        ``out`` exists and is not a folder.
+    """
     summary = summary_dict(result, i)
     figs = {
         "Sensors and observer estimates": "fig_sensors_observers.png",

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from diagbench.errors import ConfigError, closest
+from diagbench.signals import SENSORS
 
 __all__ = [
     "SENSORS",
@@ -34,7 +35,6 @@ __all__ = [
     "signature_matches",
 ]
 
-SENSORS = ("ay", "yaw_rate", "roll_rate")
 #: residual name -> (measured sensor, observer whose estimate it is compared with)
 RESIDUALS = {
     "L1": ("ay", "yaw_rate"),
@@ -68,7 +68,28 @@ def _row_matches(row: dict, sums: dict) -> np.ndarray:
 def signature_matches(sums: dict, table=SIGNATURE_TABLE) -> np.ndarray:
     """Decision codes (indices into :data:`DECISIONS`) for residual sums.
 
-    ``sums`` maps sensor -> integer array (any shape).
+    Parameters
+    ----------
+    sums : dict sensor -> array_like of int
+        Residual sum (0, 1 or 2) of each sensor of the table, arrays of one
+        shape (any), e.g. :attr:`ResidualResult.sums`.
+    table : sequence of dict
+        Signature rows ``{"faulty_sensor": s, "sums": {sensor: 2 or "X"}}``
+        (``"X"`` = 0 or 1); default :data:`SIGNATURE_TABLE`.
+
+    Returns
+    -------
+    ndarray of int
+        Same shape as the sums: 0 (``none``) where no residual fired, the
+        index of the faulty sensor of the single matching row, else the index
+        of ``unknown``.
+
+    Examples
+    --------
+    >>> codes = signature_matches({"ay": np.array([0, 1, 0]), "yaw_rate": np.array([0, 2, 2]),
+    ...                            "roll_rate": np.array([0, 1, 2])})
+    >>> [DECISIONS[c] for c in codes]
+    ['none', 'yaw_rate', 'unknown']
     """
     any_fired = sum(np.asarray(v) for v in sums.values()) > 0
     n_match = np.zeros(np.shape(any_fired), dtype=int)
@@ -82,7 +103,22 @@ def signature_matches(sums: dict, table=SIGNATURE_TABLE) -> np.ndarray:
 
 @dataclass
 class ResidualResult:
-    """Residual values, bits, sums and decisions for a batch, shape (n, T, ...)."""
+    """Residual values, bits, sums and decisions for a batch of ``n`` runs of ``T`` ECU steps.
+
+    Parameters
+    ----------
+    values : dict name -> ndarray (n, T)
+        Absolute residual of each name of :data:`RESIDUALS`, in the measured
+        sensor's SI unit (m/s^2 or rad/s).
+    bits : dict name -> ndarray (n, T) of int
+        Residual bit 0/1 (after persistence).
+    sums : dict sensor -> ndarray (n, T) of int
+        Sum 0..2 of each sensor's residual pair (:data:`SUMS`).
+    decision : ndarray (n, T) of int
+        Decision codes, indices into :data:`DECISIONS`.
+    thresholds : dict sensor -> float
+        Thresholds used, in SI; needed by :meth:`margin`.
+    """
 
     values: dict  # name -> (n, T) absolute residual
     bits: dict  # name -> (n, T) int 0/1
@@ -91,7 +127,13 @@ class ResidualResult:
     thresholds: dict = field(default_factory=dict)
 
     def margin(self) -> dict:
-        """Residual / threshold, per residual (1.0 = on the threshold)."""
+        """Residual / threshold, per residual (1.0 = on the threshold).
+
+        Returns
+        -------
+        dict name -> ndarray (n, T)
+            Dimensionless; needs :attr:`thresholds` for every sensor.
+        """
         return {k: v / self.thresholds[RESIDUALS[k][0]] for k, v in self.values.items()}
 
 
@@ -119,6 +161,13 @@ class ThresholdEvaluator:
         self.persistence = int(persistence)
 
     def to_dict(self) -> dict:
+        """The evaluator as a plain mapping.
+
+        Returns
+        -------
+        dict
+            ``{kind, thresholds, persistence}``, thresholds in SI.
+        """
         return {"kind": self.name, "thresholds": dict(self.thresholds), "persistence": self.persistence}
 
     def evaluate(self, measured: np.ndarray, estimates: np.ndarray) -> ResidualResult:
@@ -130,6 +179,11 @@ class ThresholdEvaluator:
             Sensor values in :data:`SENSORS` order.
         estimates : (n, T, 3, 3) array
             ``estimates[..., i, j]``: observer driven by sensor i, estimate of output j.
+
+        Returns
+        -------
+        ResidualResult
+            Values, bits, sums and decisions, each (n, T).
         """
         idx = {s: i for i, s in enumerate(SENSORS)}
         values, bits = {}, {}
@@ -154,7 +208,25 @@ EVALUATORS = {ThresholdEvaluator.name: ThresholdEvaluator}
 
 
 def make_evaluator(kind: str, **kwargs):
-    """Registry lookup of a residual evaluator by name."""
+    """Registry lookup of a residual evaluator by name.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`EVALUATORS`.
+    **kwargs
+        Arguments of the evaluator's constructor.
+
+    Returns
+    -------
+    ThresholdEvaluator
+        Or another evaluator of :data:`EVALUATORS`.
+
+    Raises
+    ------
+    ConfigError
+        Unknown ``kind``.
+    """
     if kind not in EVALUATORS:
         raise ConfigError(f"diagnosis.evaluator: unknown kind '{kind}'{closest(kind, EVALUATORS)}; "
                           f"known: {sorted(EVALUATORS)}")

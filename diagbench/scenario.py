@@ -9,13 +9,16 @@ vehicle.  Values may carry units (``"85 km/h"``, ``"12 deg/s"``).
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .schema import Field, check_keys, load_yaml, read_mapping
+from .schema import Field, check_keys, choice, load_yaml, read_mapping
+from .signals import SENSORS
 from .units import parse_quantity
+from observers.design import parse_poles
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_dict", "SCENARIO_KEYS", "DEFAULT_THRESHOLDS"]
 
@@ -27,7 +30,7 @@ SCENARIO_KEYS = (
 PLANT_FIELDS = {
     "rate": Field("frequency", default=1000.0, minimum=500.0, maximum=20000.0, doc="plant integration rate [Hz]"),
     "model": Field(None, default="nonlinear",
-                   convert=lambda v, at: _choice(v, ("nonlinear", "linear"), at),
+                   convert=lambda v, at: choice(v, ("nonlinear", "linear"), at),
                    doc="'nonlinear' (bicycle + roll with Magic Formula tyres) or 'linear' (the 3-DOF model)"),
 }
 
@@ -40,14 +43,6 @@ _THRESH_FIELDS = {
     "yaw_rate": Field("angular_rate", default=DEFAULT_THRESHOLDS["yaw_rate"], positive=True),
     "roll_rate": Field("angular_rate", default=DEFAULT_THRESHOLDS["roll_rate"], positive=True),
 }
-
-
-def _choice(value, options, at):
-    if value not in options:
-        from .errors import closest
-
-        raise ConfigError(f"{at}: expected one of {list(options)}, got {value!r}{closest(value, options)}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -73,19 +68,6 @@ def _pole_out(p):
     return p.real if p.imag == 0 else f"{p.real:g}{p.imag:+g}j"
 
 
-def _parse_pole(p, at):
-    if isinstance(p, bool):
-        raise ConfigError(f"{at}: expected a number or a complex string like '-10+5j', got {p!r}")
-    if isinstance(p, (int, float)):
-        return complex(float(p), 0.0)
-    if isinstance(p, str):
-        try:
-            return complex(p.replace(" ", "").replace("i", "j"))
-        except ValueError:
-            pass
-    raise ConfigError(f"{at}: expected a number or a complex string like '-10+5j' (rad/s), got {p!r}")
-
-
 def _read_diagnosis(data, where: str) -> Diagnosis:
     data = data or {}
     check_keys(data, _DIAG_KEYS, where)
@@ -95,26 +77,46 @@ def _read_diagnosis(data, where: str) -> Diagnosis:
     poles = None
     if data.get("poles") is not None:
         raw = data["poles"]
-        check_keys(raw, ("ay", "yaw_rate", "roll_rate"), f"{where}.poles")
-        poles = {}
-        for s, ps in raw.items():
-            at = f"{where}.poles.{s}"
-            if not isinstance(ps, list) or len(ps) < 4:
-                raise ConfigError(f"{at}: expected a list of 4 poles (the body states; one more per extra state of "
-                                  f"the vehicle's effects is optional), got {ps!r}")
-            poles[s] = [_parse_pole(p, f"{at}[{i}]") for i, p in enumerate(ps)]
+        check_keys(raw, SENSORS, f"{where}.poles")
+        poles = {s: parse_poles(ps, f"{where}.poles.{s}") for s, ps in raw.items()}
     pers = data.get("persistence", 1)
     if isinstance(pers, bool) or not isinstance(pers, int) or pers < 1:
         raise ConfigError(f"{where}.persistence: expected an integer >= 1 (ECU steps), got {pers!r}")
     from .residuals import EVALUATORS
 
-    ev = _choice(data.get("evaluator", "threshold"), tuple(EVALUATORS), f"{where}.evaluator")
+    ev = choice(data.get("evaluator", "threshold"), tuple(EVALUATORS), f"{where}.evaluator")
     return Diagnosis(ecu_rate=rate["ecu_rate"], thresholds=thr, poles=poles, persistence=pers, evaluator=ev)
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario (SI values, resolved vehicle)."""
+    """A validated scenario (SI values, resolved vehicle).
+
+    Parameters
+    ----------
+    name : str
+    vehicle : VehicleParams
+    maneuver : Maneuver
+    duration : float
+        Run length [s].
+    seed : int
+        Seed of the batch's random generators.
+    driver : DriverParams
+    plant_rate : float
+        Plant integration rate [Hz].
+    plant_model : {'nonlinear', 'linear'}
+    faults : tuple of Fault
+    diagnosis : Diagnosis
+    description : str
+    source : str
+        Where it was read from (for messages).
+    vehicle_ref : str
+        The ``vehicle:`` entry as written.
+    raw : dict
+        The mapping it was validated from (used by :meth:`replace`).
+    base_dir : Path or None
+        Folder relative paths are resolved against.
+    """
 
     name: str
     vehicle: Any  # VehicleParams
@@ -129,6 +131,80 @@ class Scenario:
     description: str = ""
     source: str = ""
     vehicle_ref: str = ""
+    raw: dict = field(default_factory=dict, repr=False, compare=False)
+    base_dir: Path | None = field(default=None, repr=False, compare=False)
+
+    def replace(self, *, thresholds=None, speed=None, faults=None, seed=None, duration=None, poles=None,
+                persistence=None, evaluator=None, vehicle=None, maneuver=None, name=None) -> "Scenario":
+        """A variant of this scenario, validated exactly as a file would be.
+
+        Every argument left at ``None`` keeps the scenario's value.  Values may
+        carry units as in YAML (``speed="100 km/h"``, ``thresholds={"yaw_rate":
+        "3 deg/s"}``).
+
+        Parameters
+        ----------
+        thresholds : mapping, optional
+            Sensor -> threshold; merged into ``diagnosis.thresholds``.
+        speed : float or str, optional
+            The maneuver's ``speed`` (SI number or quantity).
+        faults : list, optional
+            Fault mappings as in the ``faults:`` list, or Fault objects; ``[]`` for none.
+        seed : int, optional
+        duration : float or str, optional
+        poles : mapping, optional
+            Sensor -> observer poles, merged into ``diagnosis.poles``.
+        persistence : int, optional
+        evaluator : str, optional
+        vehicle : VehicleParams or str, optional
+            A vehicle object, a path or a shipped vehicle name.
+        maneuver : mapping, optional
+            Keys merged into the ``maneuver:`` mapping (``{"kind": ...}`` replaces the kind).
+        name : str, optional
+
+        Returns
+        -------
+        Scenario
+
+        Raises
+        ------
+        ConfigError
+            As for a scenario file (unknown keys, bad units, values out of range).
+
+        Examples
+        --------
+        >>> sc = load_scenario("fault_scenarios/dlc_85kmh_no_fault.yaml")   # doctest: +SKIP
+        >>> fast = sc.replace(speed="100 km/h", thresholds={"yaw_rate": "5 deg/s"})  # doctest: +SKIP
+        """
+        data = copy.deepcopy(self.raw)
+        diag = data.setdefault("diagnosis", {}) or {}
+        data["diagnosis"] = diag
+        if thresholds is not None:
+            diag["thresholds"] = {**(diag.get("thresholds") or {}), **dict(thresholds)}
+        if poles is not None:
+            diag["poles"] = {**(diag.get("poles") or {}), **dict(poles)}
+        for key, val in (("persistence", persistence), ("evaluator", evaluator)):
+            if val is not None:
+                diag[key] = val
+        if maneuver is not None:
+            data["maneuver"] = {**data["maneuver"], **dict(maneuver)}
+        if speed is not None:
+            data["maneuver"] = {**data["maneuver"], "speed": speed}
+        if faults is not None:
+            data["faults"] = [f.to_dict() if hasattr(f, "to_dict") else f for f in faults]
+        for key, val in (("seed", seed), ("duration", duration), ("name", name)):
+            if val is not None:
+                data[key] = val
+        veh = None
+        if vehicle is not None and not isinstance(vehicle, (str, Path)):
+            veh = vehicle
+            data["vehicle"] = vehicle.name
+        elif vehicle is not None:
+            data["vehicle"] = str(vehicle)
+        elif self.vehicle_ref == data.get("vehicle"):
+            veh = self.vehicle  # keep scenario-level sensor overrides and any object given before
+            data.pop("sensors", None)
+        return scenario_from_dict(data, self.source or "scenario", self.base_dir, vehicle=veh)
 
     def to_dict(self) -> dict:
         """The resolved scenario in SI, for ``summary.json``."""
@@ -146,8 +222,29 @@ class Scenario:
         }
 
 
-def scenario_from_dict(data: dict, where: str = "scenario", base_dir: Path | None = None) -> Scenario:
-    """Validate a scenario mapping."""
+def scenario_from_dict(data: dict, where: str = "scenario", base_dir: Path | None = None, vehicle=None) -> Scenario:
+    """Validate a scenario mapping.
+
+    Parameters
+    ----------
+    data : dict
+        The scenario mapping (as read from YAML).
+    where : str
+        Where it came from, for messages.
+    base_dir : Path, optional
+        Folder relative paths are resolved against.
+    vehicle : VehicleParams, optional
+        Use this vehicle instead of loading ``data["vehicle"]`` (sensor overrides still apply).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        For unknown or missing keys and bad values, naming the key.
+    """
     from vehicle_models.params import load_vehicle
 
     from .driver import DriverParams
@@ -163,7 +260,7 @@ def scenario_from_dict(data: dict, where: str = "scenario", base_dir: Path | Non
         raise ConfigError(f"{where}.name: expected a string")
     if not isinstance(data["vehicle"], str):
         raise ConfigError(f"{where}.vehicle: expected a path or a shipped vehicle name (a string)")
-    vehicle = load_vehicle(data["vehicle"], base=base_dir)
+    vehicle = load_vehicle(data["vehicle"], base=base_dir) if vehicle is None else vehicle
     if data.get("sensors") is not None:
         import dataclasses
 
@@ -204,11 +301,26 @@ def scenario_from_dict(data: dict, where: str = "scenario", base_dir: Path | Non
         name=data["name"], vehicle=vehicle, maneuver=maneuver, duration=duration, seed=seed, driver=driver,
         plant_rate=plant["rate"], plant_model=plant["model"], faults=faults, diagnosis=diagnosis,
         description=str(data.get("description") or ""), source=where, vehicle_ref=data["vehicle"],
+        raw=copy.deepcopy(dict(data)), base_dir=base_dir,
     )
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario YAML file."""
+    """Load and validate a scenario YAML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        For a missing file, bad YAML, unknown keys or bad values (one line, naming file and key).
+    """
     path = Path(path)
     data = load_yaml(path, "scenario file")
     return scenario_from_dict(data, str(path), base_dir=path.parent)

@@ -15,7 +15,7 @@ import yaml
 from .errors import ConfigError, closest
 from .units import parse_quantity
 
-__all__ = ["Field", "read_mapping", "load_yaml", "check_keys", "REQUIRED"]
+__all__ = ["Field", "read_mapping", "load_yaml", "check_keys", "choice", "REQUIRED"]
 
 REQUIRED = object()
 
@@ -51,7 +51,26 @@ class Field:
 
 
 def load_yaml(path: str | Path, what: str = "file") -> dict:
-    """Read a YAML mapping, with one-line errors for missing or malformed files."""
+    """Read a YAML mapping, with one-line errors for missing or malformed files.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file (UTF-8).
+    what : str
+        What the file is, for the "not found" message (``"scenario"``, ...).
+
+    Returns
+    -------
+    dict
+        The top-level mapping; ``{}`` for an empty file.
+
+    Raises
+    ------
+    ConfigError
+        The file does not exist, is not UTF-8 text or not valid YAML, or its
+        top level is not a mapping.
+    """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: {what} not found")
@@ -70,8 +89,51 @@ def load_yaml(path: str | Path, what: str = "file") -> dict:
     return data
 
 
+def choice(value, options, at: str):
+    """``value`` if it is one of ``options``, else a one-line error with the closest option.
+
+    Parameters
+    ----------
+    value : object
+        The value given by the user.
+    options : sequence of str
+        The allowed values.
+    at : str
+        Where the value was given (``file.key``), for the message.
+
+    Returns
+    -------
+    object
+        ``value``.
+
+    Raises
+    ------
+    ConfigError
+        If ``value`` is not one of ``options``.
+    """
+    if value not in options:
+        raise ConfigError(f"{at}: expected one of {list(options)}, got {value!r}{closest(value, options)}")
+    return value
+
+
 def check_keys(data: Mapping, valid, where: str) -> None:
-    """Raise on the first key of ``data`` that is not in ``valid``."""
+    """Raise on the first key of ``data`` that is not in ``valid``.
+
+    Parameters
+    ----------
+    data : mapping
+        The mapping given by the user.
+    valid : collection of str
+        The allowed keys (a schema mapping works).
+    where : str
+        Location for error messages, e.g. ``"scenario.yaml.maneuver"``.
+
+    Raises
+    ------
+    ConfigError
+        ``data`` is not a mapping, or has a key not in ``valid`` (the message
+        suggests the closest valid key).
+    """
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
     for key in data:
@@ -80,7 +142,37 @@ def check_keys(data: Mapping, valid, where: str) -> None:
 
 
 def read_mapping(data: Mapping | None, fields: Mapping[str, Field], where: str) -> dict:
-    """Validate ``data`` against ``fields`` and return SI values for every field."""
+    """Validate ``data`` against ``fields`` and return SI values for every field.
+
+    A key that is absent or ``None`` takes the field's default (not checked
+    against the bounds).  Numeric values may carry units (``"80 km/h"``) and
+    are converted to SI before the bounds are checked.
+
+    Parameters
+    ----------
+    data : mapping or None
+        The mapping given by the user; ``None`` = empty.
+    fields : mapping name -> Field
+        The schema.
+    where : str
+        Location for error messages; keys are appended as ``where.key`` (or
+        ``where key`` if ``where`` ends with ``":"``).
+
+    Returns
+    -------
+    dict
+        Every key of ``fields`` -> its SI value (or converted value, or default).
+
+    Raises
+    ------
+    ConfigError
+        Unknown key, missing required key, bad unit, or a value out of bounds.
+
+    Examples
+    --------
+    >>> read_mapping({"speed": "72 km/h"}, {"speed": Field("speed"), "n": Field(default=3)}, "cfg")
+    {'speed': 20.0, 'n': 3}
+    """
     data = {} if data is None else data
     check_keys(data, fields, where)
     out = {}

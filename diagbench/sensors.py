@@ -57,9 +57,28 @@ def run_generators(seed: int | None, n: int, first: int = 0) -> list[np.random.G
     seed : int
         Scenario seed (``>= 0``).
     n : int
-        Number of runs.
+        Number of runs (``>= 0``).
     first : int
-        Index of the first run.
+        Index of the first run (``>= 0``).
+
+    Returns
+    -------
+    list of numpy.random.Generator
+        ``n`` generators, for runs ``first .. first+n-1``.
+
+    Raises
+    ------
+    ConfigError
+        ``seed`` is None, a bool, not an integer or negative.
+    ValueError
+        ``n`` or ``first`` is negative.
+
+    Examples
+    --------
+    >>> a = run_generators(7, 3)
+    >>> b = run_generators(7, 1, first=2)
+    >>> bool(a[2].standard_normal() == b[0].standard_normal())
+    True
     """
     if seed is None or isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed: expected a non-negative integer, got {seed!r}")
@@ -77,6 +96,30 @@ def ecu_times(n_steps: int, ecu_dt: float = DEFAULT_ECU_DT, first: int = 0) -> n
 
     For an integer rate (``1/ecu_dt`` whole, e.g. 100 Hz) ticks are computed as
     ``k / rate``, so ``t[300]`` is exactly ``3.0``.
+
+    Parameters
+    ----------
+    n_steps : int
+        Number of ticks.
+    ecu_dt : float
+        ECU period [s], ``> 0``.
+    first : int
+        Index of the first tick.
+
+    Returns
+    -------
+    ndarray (n_steps,)
+        Tick times [s].
+
+    Raises
+    ------
+    ValueError
+        ``ecu_dt`` is not positive.
+
+    Examples
+    --------
+    >>> ecu_times(3, 0.01, first=300).tolist()
+    [3.0, 3.01, 3.02]
     """
     if not ecu_dt > 0:
         raise ValueError(f"ecu_dt must be > 0, got {ecu_dt!r}")
@@ -105,8 +148,16 @@ def sample(t_plant, signal, ecu_dt: float = DEFAULT_ECU_DT):
 
     Returns
     -------
-    t_ecu : (T,) array
-    sampled : array (..., T) or dict of them
+    t_ecu : ndarray (T,)
+        ECU tick times [s] (:func:`ecu_times`).
+    sampled : ndarray (..., T) or dict name -> ndarray (..., T)
+        The signals at those ticks, of the same kind as ``signal``.
+
+    Raises
+    ------
+    ValueError
+        ``t_plant`` is empty, not 1-D or not strictly increasing, ``ecu_dt``
+        is not positive, or a signal's last axis does not match ``t_plant``.
     """
     t_plant = np.asarray(t_plant, dtype=float)
     if t_plant.ndim != 1 or t_plant.size == 0:
@@ -135,9 +186,27 @@ def sample(t_plant, signal, ecu_dt: float = DEFAULT_ECU_DT):
 def override_specs(specs: Mapping[str, SensorSpec], cfg_mapping: Any, where: str = "sensors") -> dict[str, SensorSpec]:
     """Merge a scenario's ``sensors:`` section over ``specs``.
 
-    ``cfg_mapping`` is ``{sensor: {field: value}}`` with the fields of
-    :data:`vehicle_models.params.SENSOR_FIELDS` (strict keys, units, bounds);
-    fields not given keep their value from ``specs``.  Returns a new dict.
+    Parameters
+    ----------
+    specs : mapping name -> SensorSpec
+        The vehicle's sensors (not modified).
+    cfg_mapping : mapping or None
+        ``{sensor: {field: value}}`` with the fields of
+        :data:`vehicle_models.params.SENSOR_FIELDS` (strict keys, units,
+        bounds); fields not given keep their value from ``specs`` (or the
+        schema default for a sensor not in ``specs``).  ``None`` = no change.
+    where : str
+        Location for error messages, e.g. ``"scenario.yaml.sensors"``.
+
+    Returns
+    -------
+    dict name -> SensorSpec
+        A new dict.
+
+    Raises
+    ------
+    ConfigError
+        Unknown sensor or field, bad unit or value out of bounds.
     """
     out = dict(specs)
     if cfg_mapping is None:
@@ -156,7 +225,19 @@ class SensorBank:
     Parameters
     ----------
     specs : mapping name -> SensorSpec
-        Names among :data:`SENSOR_NAMES` (e.g. ``vehicle.sensors``).
+        Names among :data:`SENSOR_NAMES` (e.g. ``vehicle.sensors``), values in
+        SI: ``noise_std >= 0``, ``resolution >= 0``, ``range > 0``, finite ``bias``.
+
+    Attributes
+    ----------
+    specs : dict name -> SensorSpec
+        The given sensors, in the order of :data:`SENSOR_NAMES`.
+
+    Raises
+    ------
+    ConfigError
+        ``specs`` is not a mapping, names an unknown sensor, or holds a value
+        that is not a valid ``SensorSpec``.
     """
 
     def __init__(self, specs: Mapping[str, SensorSpec]):
@@ -175,7 +256,14 @@ class SensorBank:
         return f"SensorBank({self.specs!r})"
 
     def to_dict(self) -> dict:
-        """SI mapping ``{sensor: {field: value}}`` (an infinite range is left out)."""
+        """SI mapping of the specs.
+
+        Returns
+        -------
+        dict
+            ``{sensor: {field: value}}`` as floats; non-finite values (an
+            infinite range) are left out.
+        """
         return {n: {k: float(v) for k, v in dataclasses.asdict(s).items() if np.isfinite(v)}
                 for n, s in self.specs.items()}
 
@@ -196,7 +284,18 @@ class SensorBank:
 
         Returns
         -------
-        dict name -> (n, T) float array (new arrays; inputs are not modified)
+        dict name -> ndarray (n, T)
+            Measured signals (new arrays; inputs are not modified), one entry
+            per signal of ``true``.
+
+        Raises
+        ------
+        ValueError
+            No signal, shapes that differ or are not 2-D, one generator per run
+            missing, ``t`` missing with faults or of the wrong shape.
+        ConfigError
+            A signal names a sensor that is not in the bank, or a fault is on
+            a sensor that is not in ``true``.
         """
         if not true:
             raise ValueError("measure: no true signals given")

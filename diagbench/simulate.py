@@ -13,6 +13,7 @@ run over the ECU steps.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,7 +42,42 @@ TRUE_SIGNALS = ("ay", "yaw_rate", "roll_rate", "roll", "vy", "beta", "slip_front
 
 @dataclass
 class BatchResult:
-    """Everything one batch produced; arrays are (n_runs, n_ecu_steps, ...)."""
+    """Everything one batch produced; arrays are (n_runs, n_ecu_steps, ...).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario that was run (its ``diagnosis`` is the one evaluated).
+    t : (T,) array
+        ECU times [s].
+    steer, speed : (n, T) arrays
+        Measured road-wheel angle [rad] and speed [m/s] the observers used.
+    true : dict
+        Plant signals at the CG (:data:`TRUE_SIGNALS`), (n, T) each.
+    measured : dict
+        Sensor readings with noise and faults, ``ay, yaw_rate, roll_rate`` (n, T).
+    estimates : (n, T, 3, 3) array
+        ``[run, step, observer, output]`` (both in :data:`~diagbench.signals.SENSORS` order).
+    residuals : ResidualResult
+        Residual values, bits, sums and decisions.
+    fault_active : (n, T) bool array
+        True where an injected fault acts.
+    faults : list of Fault
+        The injected faults.
+    metrics : list of dict
+        One per run (:func:`diagbench.metrics.run_metrics`).
+    position : dict
+        ``X, Y, yaw`` of the plant (n, T).
+    linear : dict or None
+        The observers' linear model replayed on the same inputs (``with_linear=True``).
+
+    Examples
+    --------
+    >>> import diagbench as db                                     # doctest: +SKIP
+    >>> res = db.simulate(db.load_scenario("fault_scenarios/dlc_100kmh_no_fault.yaml"), n_runs=20)  # doctest: +SKIP
+    >>> strict = res.reevaluate(thresholds={"yaw_rate": "6 deg/s"})  # doctest: +SKIP
+    >>> sum(row["false_alarm"] for row in strict.table())           # doctest: +SKIP
+    """
 
     scenario: object
     t: np.ndarray
@@ -59,7 +95,79 @@ class BatchResult:
 
     @property
     def n_runs(self) -> int:
+        """Number of runs in the batch."""
         return self.steer.shape[0]
+
+    def measured_array(self) -> np.ndarray:
+        """The sensor readings as one (n, T, 3) array in :data:`~diagbench.signals.SENSORS` order."""
+        return np.stack([self.measured[s] for s in SENSORS], axis=-1)
+
+    def reevaluate(self, thresholds=None, evaluator=None, persistence=None) -> "BatchResult":
+        """Re-run only the residual evaluation on the stored estimates (no simulation).
+
+        Parameters
+        ----------
+        thresholds : mapping, optional
+            Sensor -> threshold, SI numbers or quantities (``"6 deg/s"``); sensors
+            not named keep the scenario's value.
+        evaluator : str or object, optional
+            A registered evaluator name (:data:`diagbench.residuals.EVALUATORS`)
+            or an object with ``evaluate(measured, estimates) -> ResidualResult``;
+            default the scenario's.
+        persistence : int, optional
+            ECU steps a residual must hold before its bit is set (named evaluators).
+
+        Returns
+        -------
+        BatchResult
+            A new result with the new residuals, metrics and ``scenario.diagnosis``;
+            the simulated signals are shared with this one.
+
+        Raises
+        ------
+        ArgumentError
+            For an unknown sensor, a bad threshold or persistence.
+        """
+        sc = self.scenario.replace(thresholds=thresholds, persistence=persistence,
+                                   evaluator=evaluator if isinstance(evaluator, str) else None)
+        ev = evaluator if evaluator is not None and not isinstance(evaluator, str) else _evaluator(sc)
+        res = ev.evaluate(self.measured_array(), self.estimates)
+        return dataclasses.replace(self, scenario=sc, residuals=res,
+                                   metrics=_metrics(self.t, res, self.faults, self.fault_active, self.true))
+
+    def table(self):
+        """One row per run: its inputs and its metrics.
+
+        Returns
+        -------
+        list of dict, or pandas.DataFrame if pandas is installed
+            Keys: ``run, scenario, maneuver, speed`` [m/s], ``seed`` (of the
+            batch; run ``i`` draws from its ``i``-th spawned generator),
+            ``faults`` (text), ``threshold_ay, threshold_yaw_rate,
+            threshold_roll_rate`` (SI), ``n_alarms, first_alarm_time,
+            detection_delay`` [s], ``isolated_sensor, isolation_correct,
+            false_alarm, max_lateral_accel`` [m/s^2] and ``peak_margin_<residual>``
+            (peak residual / threshold) for L1, L2, Y1, Y2, R1, R2.
+        """
+        sc = self.scenario
+        margins = self.residuals.margin()
+        faults = "; ".join(f.describe() if hasattr(f, "describe") else repr(f) for f in self.faults) or "none"
+        rows = []
+        for i, m in enumerate(self.metrics):
+            row = {"run": i, "scenario": sc.name, "maneuver": sc.maneuver.kind,
+                   "speed": float(self.speed[i, 0]), "seed": sc.seed, "faults": faults}
+            row.update({f"threshold_{s}": float(sc.diagnosis.thresholds[s]) for s in SENSORS})
+            row.update({"n_alarms": len(m["alarms"]), "first_alarm_time": m["first_alarm_time"],
+                        "detection_delay": m["detection_delay"], "isolated_sensor": m["isolated_sensor"],
+                        "isolation_correct": m["isolation_correct"], "false_alarm": m["false_alarm"],
+                        "max_lateral_accel": m["max_lateral_accel"]})
+            row.update({f"peak_margin_{k}": float(np.max(v[i])) for k, v in margins.items()})
+            rows.append(row)
+        try:
+            import pandas as pd
+        except ImportError:
+            return rows
+        return pd.DataFrame(rows)
 
     def run_signals(self, i: int = 0) -> dict:
         """All time series of run ``i`` as a flat mapping name -> (T,) (for CSV)."""
@@ -220,8 +328,37 @@ def sensor_frame_signals(vehicle, rec: dict) -> dict:
     return {s: sig[s] for s in SENSORS}
 
 
+def _evaluator(scenario):
+    d = scenario.diagnosis
+    return make_evaluator(d.evaluator, thresholds=d.thresholds, persistence=d.persistence)
+
+
+def _metrics(t, res: ResidualResult, faults, active, true) -> list:
+    return [run_metrics(t, res.decision[i], {s: res.sums[s][i] for s in SENSORS}, faults, active[i],
+                        float(np.max(np.abs(true["ay"][i])))) for i in range(res.decision.shape[0])]
+
+
 def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResult:
-    """Run ``n_runs`` independent runs of ``scenario`` (seeded per run)."""
+    """Run ``n_runs`` independent runs of ``scenario`` (seeded per run).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`diagbench.load_scenario` (variants: :meth:`Scenario.replace`).
+    n_runs : int
+        Batch size; run ``i`` draws its noise from ``SeedSequence(seed).spawn(n_runs)[i]``.
+    with_linear : bool
+        Also replay the observers' linear model on the same inputs (``result.linear``).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    ConfigError, ObservabilityError
+        If the scenario cannot be simulated (e.g. an observer unobservable at a speed it reaches).
+    """
     ratio = int(round(scenario.plant_rate / scenario.diagnosis.ecu_rate))
     t, rec, steer_plant, speed_plant = simulate_plant(scenario, n_runs, ratio)
     true = {k: rec[k] for k in TRUE_SIGNALS}
@@ -236,14 +373,8 @@ def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResul
                         speed_range=(speed_lo, speed_hi))
     y = np.stack([measured[s] for s in SENSORS], axis=-1)
     est = bank.run(y, rec["steer"], rec["speed"])
-    evaluator = make_evaluator(scenario.diagnosis.evaluator, thresholds=scenario.diagnosis.thresholds,
-                               persistence=scenario.diagnosis.persistence)
-    res = evaluator.evaluate(y, est)
-    metrics = [
-        run_metrics(t, res.decision[i], {s: res.sums[s][i] for s in SENSORS}, faults, active[i],
-                    float(np.max(np.abs(true["ay"][i]))))
-        for i in range(n_runs)
-    ]
+    res = _evaluator(scenario).evaluate(y, est)
+    metrics = _metrics(t, res, faults, active, true)
     linear = replay_linear(scenario, steer_plant, speed_plant, ratio) if with_linear else None
     return BatchResult(scenario=scenario, t=t, steer=rec["steer"], speed=rec["speed"], true=true,
                        measured=measured, estimates=est, residuals=res, fault_active=np.asarray(active),

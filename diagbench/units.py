@@ -73,7 +73,24 @@ _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s
 
 
 def format_dimension(dim) -> str:
-    """Human-readable name of a dimension vector."""
+    """Human-readable name of a dimension vector.
+
+    Parameters
+    ----------
+    dim : sequence of 4 numbers
+        Exponents over (m, kg, s, rad).
+
+    Returns
+    -------
+    str
+        The name in :data:`DIMENSIONS` if there is one, else the exponents
+        spelled out, e.g. ``"m^3 kg^0 s^0 rad^0"``.
+
+    Examples
+    --------
+    >>> format_dimension((1, 0, -1, 0))
+    'speed'
+    """
     for name, vec in DIMENSIONS.items():
         if tuple(vec) == tuple(dim):
             return name
@@ -85,7 +102,39 @@ def _a(word: str) -> str:
 
 
 def parse_unit(unit: str) -> tuple[float, tuple]:
-    """Return ``(factor_to_SI, dimension)`` of a unit string such as ``"deg/s"``."""
+    """Factor to SI and dimension of a unit string such as ``"deg/s"``.
+
+    A unit is a product of base units (``m``, ``mm``, ``km``, ``kg``, ``s``,
+    ``ms``, ``h``, ``Hz``, ``rad``, ``deg``, ``N``, ``g``, ``mph``, ``%``, ...) with optional integer or decimal powers
+    (``m^2``, ``s-2``, ``²``), separated by ``*`` or spaces, with ``/`` dividing
+    by everything after it; ``km/h``, ``Nm`` and ``""``/``"-"`` (dimensionless)
+    are also accepted.
+
+    Parameters
+    ----------
+    unit : str
+        The unit, e.g. ``"deg/s"``, ``"m/s^2"``, ``"N*m/rad"``.
+
+    Returns
+    -------
+    factor : float
+        Multiply a value in ``unit`` by this to get SI.
+    dimension : tuple of 4 numbers
+        Exponents over (m, kg, s, rad).
+
+    Raises
+    ------
+    UnitError
+        A token is not a known unit.
+
+    Examples
+    --------
+    >>> parse_unit("m/s^2")
+    (1.0, (1, 0, -2, 0))
+    >>> factor, dim = parse_unit("deg/s")
+    >>> round(factor, 6), dim
+    (0.017453, (0, 0, -1, 1))
+    """
     text = unit.strip().translate(_SUPER)
     if text in ("", "-"):
         return 1.0, (0, 0, 0, 0)
@@ -113,7 +162,36 @@ def parse_unit(unit: str) -> tuple[float, tuple]:
 
 
 def convert_to_si(value: float, unit: str, dimension: str, where: str = "value") -> float:
-    """Convert ``value`` given in ``unit`` to SI, checking it has ``dimension``."""
+    """Convert ``value`` given in ``unit`` to SI, checking it has ``dimension``.
+
+    Parameters
+    ----------
+    value : float
+        The number, in ``unit``.
+    unit : str
+        Its unit (see :func:`parse_unit`).
+    dimension : str
+        The expected dimension, a key of :data:`DIMENSIONS`.
+    where : str
+        Where the value came from (file and key), used in error messages.
+
+    Returns
+    -------
+    float
+        The value in SI units.
+
+    Raises
+    ------
+    UnitError
+        The unit is unknown or not of ``dimension``.
+    KeyError
+        ``dimension`` is not a key of :data:`DIMENSIONS`.
+
+    Examples
+    --------
+    >>> round(convert_to_si(85, "km/h", "speed"), 4)
+    23.6111
+    """
     factor, dim = parse_unit(unit)
     want = DIMENSIONS[dimension]
     if tuple(dim) != tuple(want):
@@ -125,6 +203,8 @@ def convert_to_si(value: float, unit: str, dimension: str, where: str = "value")
 def parse_quantity(value: Any, dimension: str, where: str = "value") -> float:
     """Parse a number or a ``"<number> <unit>"`` string into SI.
 
+    A bare number is taken as already SI.
+
     Parameters
     ----------
     value : float, int or str
@@ -133,6 +213,31 @@ def parse_quantity(value: Any, dimension: str, where: str = "value") -> float:
         One of :data:`DIMENSIONS`.
     where : str
         Where the value came from (file and key), used in error messages.
+
+    Returns
+    -------
+    float
+        The finite value in SI units.
+
+    Raises
+    ------
+    UnitError
+        ``value`` is a bool, not a number or string, cannot be read as
+        ``"<number> <unit>"``, has an unknown unit or one of another dimension,
+        or is not finite.  The message starts with ``where``.
+
+    Examples
+    --------
+    >>> round(parse_quantity("85 km/h", "speed"), 4)
+    23.6111
+    >>> round(parse_quantity("12 deg/s", "angular_rate"), 6)
+    0.20944
+    >>> parse_quantity(0.5, "acceleration")
+    0.5
+    >>> parse_quantity("12 m/s", "angular_rate", where="scenario.yaml.x")
+    Traceback (most recent call last):
+    ...
+    diagbench.errors.UnitError: scenario.yaml.x: unit 'm/s' is a speed, expected an angular_rate
     """
     if isinstance(value, bool):
         raise UnitError(f"{where}: expected a number ({_a(dimension)}), got {value!r}")

@@ -15,7 +15,23 @@ __all__ = ["tyre_force_deviation", "validity_report"]
 
 
 def tyre_force_deviation(force: np.ndarray, force_linear: np.ndarray, floor: float = 500.0) -> np.ndarray:
-    """``1 - F / F_lin`` where ``|F_lin| > floor`` N, else 0 (no meaningful ratio)."""
+    """Relative shortfall of the tyre force below the linear force, ``1 - F / F_lin``.
+
+    Parameters
+    ----------
+    force : array_like
+        Tyre (axle) lateral force [N].
+    force_linear : array_like
+        Linear force ``C_alpha * alpha`` at the same slip angle [N], same shape.
+    floor : float
+        Below this ``|F_lin|`` [N] the ratio is not meaningful and the result is 0.
+
+    Returns
+    -------
+    ndarray
+        ``1 - F / F_lin`` (positive: the tyre delivers less than linear), 0
+        where ``|F_lin| <= floor``.
+    """
     force, force_linear = np.asarray(force, float), np.asarray(force_linear, float)
     big = np.abs(force_linear) > floor
     out = np.zeros_like(force)
@@ -29,7 +45,34 @@ def _f(x, nd=4):
 
 def validity_report(t, true: dict, metrics: dict, fault_active, tolerance: float = 0.10,
                     peak_margin: float | None = None) -> dict:
-    """Validity figures of one run (arrays (T,)) for ``summary.json`` and the report."""
+    """Validity figures of one run for ``summary.json`` and the report.
+
+    Parameters
+    ----------
+    t : ndarray (T,)
+        ECU times [s], uniformly spaced.
+    true : dict
+        True plant signals of the run, each (T,): ``ay`` [m/s^2],
+        ``slip_front``/``slip_rear`` [rad], ``force_front``/``force_rear`` and
+        ``force_front_linear``/``force_rear_linear`` [N].
+    metrics : dict
+        The run's :func:`~diagbench.metrics.run_metrics` (its ``alarms``).
+    fault_active : ndarray (T,) of bool
+        True where any fault is active; alarms there are not false alarms.
+    tolerance : float
+        Tyre-force deviation (fraction, 0.10 = 10 %) that ends the linear region.
+    peak_margin : float or None
+        Largest fault-free residual / threshold, quoted in the explanation.
+
+    Returns
+    -------
+    dict
+        ``tolerance``, ``max_abs_ay`` [m/s^2], ``max_slip_front_deg``,
+        ``max_slip_rear_deg`` [deg], ``max_tyre_force_deviation``,
+        ``linear_limit_time`` [s] and ``linear_limit_ay`` [m/s^2] (``None`` if
+        never left), ``time_outside_linear_region`` [s], ``false_alarms`` (list
+        of dicts), ``peak_fault_free_residual_margin`` and ``explanation`` (text).
+    """
     ay = np.abs(true["ay"])
     dev_f = tyre_force_deviation(true["force_front"], true["force_front_linear"])
     dev_r = tyre_force_deviation(true["force_rear"], true["force_rear_linear"])

@@ -38,17 +38,17 @@ from diagbench.errors import ObservabilityError, ConfigError, DataError, closest
 from diagbench.schema import Field, read_mapping
 from diagbench.units import parse_quantity
 from vehicle_models.effects import Effect, augmented_matrices, effects_of, validate_effects
-from vehicle_models.linear import OUTPUTS, STATES, linear_model
+from diagbench.signals import SENSORS
+from vehicle_models.linear import STATES, linear_model
 from vehicle_models.params import VehicleParams
 
-from .design import format_poles
+from .design import format_poles, parse_poles
 from .schedule import (DEFAULT_GRID, ScheduledObserver, build_scheduled_observer, interpolate, speed_grid,
                        tabulate_model)
 
 __all__ = ["SENSORS", "DEFAULT_POLES", "DEFAULT_DT", "vehicle_modes", "ObserverBank", "OBSERVER_BANKS",
            "bank_from_config"]
 
-SENSORS = OUTPUTS
 #: Default ECU period [s].
 DEFAULT_DT = 0.01
 #: Default continuous observer poles [1/s], per observer (the paper leaves them open).
@@ -74,7 +74,20 @@ _TABLES = ("Ad", "Bd", "M", "Ci", "Di", "C", "D")
 
 
 def vehicle_modes(vehicle: VehicleParams, speed: float = 23.6) -> np.ndarray:
-    """Eigenvalues [1/s] of the vehicle's linear 3-DOF model at ``speed``."""
+    """Eigenvalues [1/s] of the vehicle's linear 3-DOF model at ``speed``.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    speed : float
+        Longitudinal speed [m/s]; default 23.6 m/s (85 km/h).
+
+    Returns
+    -------
+    ndarray (4,) of complex
+        Eigenvalues of ``A`` (the body modes, no model effects), in the order
+        :func:`numpy.linalg.eigvals` returns them.
+    """
     return np.linalg.eigvals(linear_model(vehicle, speed).A)
 
 
@@ -84,23 +97,44 @@ class ObserverBank:
     Parameters
     ----------
     vehicle : VehicleParams
+        The vehicle the observers model.
     poles : mapping sensor -> continuous poles [1/s], optional
         4 body poles (extra effect states get default poles) or one per
         observer state.  Missing sensors use :data:`DEFAULT_POLES`.
     dt_ecu : float
         ECU period [s].
     speed_range : (float, float), optional
-        Speeds the observers must cover [m/s]; default 3 to 70 m/s.
+        Speeds the observers must cover [m/s]; default 3 to 70 m/s.  When
+        given, the stability between grid speeds is also checked
+        (:meth:`check_interpolated_stability`).
     grid_step : float
         Scheduling grid step [m/s].
     effects : sequence of Effect or mapping name -> params, optional
         Model effects of the observers; default ``effects_of(vehicle.effects)``.
         Non-linear ones (``tire_saturation``) are listed but not modelled.
 
+    Attributes
+    ----------
+    grid : ndarray (g,)
+        Scheduling speeds [m/s].
+    effects : list of Effect
+        The model effects.
+    states : tuple of str
+        Observer state names (4 body states + the effects' extra states).
+    offset : ndarray (3,)
+        Known constant sensor offset [SI], :data:`SENSORS` order.
+    observers : dict sensor -> ScheduledObserver
+    poles : dict sensor -> tuple
+        All placed continuous poles per observer [1/s] (4 body + the extra
+        states'), real ones as float.
+
     Raises
     ------
+    ConfigError
+        Unknown sensor in ``poles``, invalid poles, speed range or effects.
     ObservabilityError
-        If a pair ``(A, C_i)`` is unobservable at some grid speed.
+        If a pair ``(A, C_i)`` is unobservable at some grid speed, or (with
+        ``speed_range``) the interpolated observer is unstable between grid speeds.
     """
 
     kind = "luenberger"
@@ -142,8 +176,19 @@ class ObserverBank:
         meets the exact plant.  Near a speed where a single-output pair is almost
         unobservable (a transmission zero meets a mode: the a_y pair of the
         shipped vehicles near 5-8 m/s) the gains become singular and the
-        interpolated observer can turn unstable.  Raises ObservabilityError
-        naming the observer and the speed if that happens inside the grid.
+        interpolated observer can turn unstable.  Checked at the midpoints of
+        the grid intervals.
+
+        Returns
+        -------
+        dict sensor -> float
+            Largest spectral radius of ``(I - M C_i) Ad`` at the midpoints (also
+            stored as :attr:`spectral_radius`); < 1 is stable.
+
+        Raises
+        ------
+        ObservabilityError
+            Naming the observer and the speed, if a spectral radius is >= 1.
         """
         from .design import discretise
 
@@ -172,14 +217,46 @@ class ObserverBank:
 
     # ------------------------------------------------------------------ run time
     def matrices(self, speed) -> dict[str, np.ndarray]:
-        """Interpolated matrices at ``speed`` (n,): name -> (n, 3 observers, ...)."""
+        """Interpolated matrices at ``speed`` (n,): name -> (n, 3 observers, ...).
+
+        Parameters
+        ----------
+        speed : array_like (n,)
+            Speeds [m/s] inside :attr:`grid`.
+
+        Returns
+        -------
+        dict name -> ndarray (n, 3, ...)
+            ``Ad, Bd, M, Ci, Di, C, D`` of the three observers (:data:`SENSORS` order).
+
+        Raises
+        ------
+        ConfigError
+            A speed outside the grid.
+        """
         return {k: interpolate(self.grid, t, speed, "observer bank") for k, t in self._tables.items()}
 
     def reset(self, n: int, x0=None) -> "ObserverBank":
         """Start ``n`` runs; ``x0`` is the prior state (default zero).
 
-        ``x0``: (k,) or (n, k) with ``k`` = :attr:`n_states`, or ``k = 4`` (the
-        body states; the extra states start at zero).
+        Parameters
+        ----------
+        n : int
+            Number of runs.
+        x0 : array_like (k,) or (n, k), optional
+            Prior state ``x_bar[0]`` of every observer, SI, order :attr:`states`:
+            ``k`` = :attr:`n_states`, or ``k = 4`` (the body states; the extra
+            states start at zero).
+
+        Returns
+        -------
+        ObserverBank
+            ``self``.
+
+        Raises
+        ------
+        DataError
+            ``x0`` of another shape.
         """
         self.n = int(n)
         ns = self.n_states
@@ -213,13 +290,25 @@ class ObserverBank:
 
         Parameters
         ----------
-        y_meas : mapping sensor -> (n,) measured values [SI]
-        steer : (n,) road-wheel angle [rad]
-        speed : (n,) longitudinal speed [m/s]
+        y_meas : mapping sensor -> array_like (n,)
+            Measured values [SI] of every sensor of :data:`SENSORS`.
+        steer : array_like (n,)
+            Front road-wheel angle [rad], positive left.
+        speed : array_like (n,)
+            Longitudinal speed [m/s].  Each of the three also takes a scalar
+            (broadcast to all runs).
 
         Returns
         -------
-        (n, 3, 3) array: ``[run, observer, output]``.
+        ndarray (n, 3, 3)
+            Estimates ``[run, observer, output]`` [SI], of what the sensors read.
+
+        Raises
+        ------
+        DataError
+            Before :meth:`reset`, a missing sensor or a wrong number of values.
+        ConfigError
+            A speed outside the scheduling grid.
         """
         if self._xhat is None:
             raise DataError("observer bank: call reset(n) before step()")
@@ -252,13 +341,24 @@ class ObserverBank:
 
         Parameters
         ----------
-        y : (n, T, 3) measurements in :data:`SENSORS` order
-        steer, speed : (n, T)
-        x0 : (k,) or (n, k), optional prior state (k = n_states, or 4 body states)
+        y : array_like (n, T, 3)
+            Measurements [SI] in :data:`SENSORS` order, one row per ECU step.
+        steer, speed : array_like (n, T)
+            Front road-wheel angle [rad] and longitudinal speed [m/s].
+        x0 : array_like (k,) or (n, k), optional
+            Prior state, as for :meth:`reset`.
 
         Returns
         -------
-        (n, T, 3, 3) array: ``[run, step, observer, output]``.
+        ndarray (n, T, 3, 3)
+            Estimates ``[run, step, observer, output]`` [SI].
+
+        Raises
+        ------
+        DataError
+            Shapes do not match, or a bad ``x0``.
+        ConfigError
+            A speed outside the scheduling grid.
         """
         y = np.asarray(y, dtype=float)
         steer = np.asarray(steer, dtype=float)
@@ -275,7 +375,15 @@ class ObserverBank:
 
     # ------------------------------------------------------------------ config
     def to_dict(self) -> dict:
-        """Plain mapping that :func:`bank_from_config` reads back."""
+        """Plain mapping that :func:`bank_from_config` reads back.
+
+        Returns
+        -------
+        dict
+            ``kind``, ``dt`` [s], ``grid_step`` [m/s], ``poles`` (all placed
+            poles per sensor, complex ones as strings with 6 significant
+            digits), ``effects`` and, if set, ``speed_range`` [m/s].
+        """
         def pole(p):
             p = complex(p)
             return float(p.real) if p.imag == 0 else f"{p.real:g}{p.imag:+g}j"
@@ -288,7 +396,12 @@ class ObserverBank:
         return out
 
     def describe(self) -> str:
-        """One line per observer (its poles), then the model effects and extra states."""
+        """One line per observer (its poles), then the model effects and extra states.
+
+        Returns
+        -------
+        str
+        """
         lines = [f"{s}: poles {format_poles(self.observers[s].poles)} 1/s, dt {self.dt:g} s" for s in SENSORS]
         used = [repr(e) + ("" if e.linear else " (not linear: not in the observers)") for e in self.effects]
         lines.append(f"effects: {', '.join(used) if used else 'none'}")
@@ -299,7 +412,30 @@ class ObserverBank:
     @classmethod
     def from_config(cls, vehicle: VehicleParams, data: Mapping | None, where: str = "observers",
                     speed_range=None) -> "ObserverBank":
-        """Build from a config mapping (keys of :data:`CONFIG_FIELDS`)."""
+        """Build from a config mapping (keys of :data:`CONFIG_FIELDS`).
+
+        Parameters
+        ----------
+        vehicle : VehicleParams
+        data : mapping or None
+            ``kind``, ``poles``, ``dt``, ``speed_range``, ``grid_step``,
+            ``effects``; values may carry units.  ``None`` = all defaults.
+        where : str
+            Location for error messages.
+        speed_range : (float, float), optional
+            Speeds to cover [m/s] if ``data`` gives no ``speed_range``.
+
+        Returns
+        -------
+        ObserverBank
+
+        Raises
+        ------
+        ConfigError
+            Unknown key or bad value.
+        ObservabilityError
+            As for the constructor.
+        """
         cfg = read_mapping(data, CONFIG_FIELDS, where)
         return cls(vehicle, cfg["poles"], cfg["dt"], cfg["speed_range"] or speed_range, cfg["grid_step"],
                    cfg["effects"])
@@ -331,9 +467,7 @@ def _read_poles(raw, where: str) -> dict:
     for key, val in raw.items():
         if key not in SENSORS:
             raise ConfigError(f"{where}: unknown sensor '{key}'{closest(key, SENSORS)}")
-        if not isinstance(val, (list, tuple)):
-            raise ConfigError(f"{where}.{key}: expected a list of 4 poles in 1/s (e.g. [-15, -18, '-20+4j', '-20-4j'])")
-        out[key] = [complex(str(p).replace(" ", "")) if isinstance(p, str) else float(p) for p in val]
+        out[key] = parse_poles(val, f"{where}.{key}")
     return out
 
 
@@ -364,7 +498,32 @@ OBSERVER_BANKS = {"luenberger": ObserverBank}
 
 
 def bank_from_config(vehicle: VehicleParams, data: Mapping | None, where: str = "observers", speed_range=None):
-    """The observer bank named by ``data['kind']`` (default ``luenberger``)."""
+    """The observer bank named by ``data['kind']`` (default ``luenberger``).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The vehicle the observers model.
+    data : mapping or None
+        The scenario's ``observers:`` mapping (keys of :data:`CONFIG_FIELDS`);
+        ``None`` = all defaults.
+    where : str
+        Location for error messages, e.g. ``"scenario.yaml.observers"``.
+    speed_range : (float, float), optional
+        Speeds to cover [m/s] if ``data`` gives no ``speed_range``.
+
+    Returns
+    -------
+    ObserverBank
+        An instance of ``OBSERVER_BANKS[kind]``.
+
+    Raises
+    ------
+    ConfigError
+        Unknown kind, unknown key or bad value.
+    ObservabilityError
+        As for :class:`ObserverBank`.
+    """
     kind = (data or {}).get("kind", "luenberger")
     cls = OBSERVER_BANKS.get(kind)
     if cls is None:

@@ -53,6 +53,8 @@ __all__ = [
     "EXTRA_POLE_STEP",
     "default_extra_poles",
     "observer_poles",
+    "parse_pole",
+    "parse_poles",
 ]
 
 #: Relative tolerance of the PBH test: a mode is unobservable when the smallest
@@ -68,7 +70,22 @@ N_BODY = len(STATES)
 
 
 class ObservabilityReport(NamedTuple):
-    """Result of :func:`observability_report` (unpacks as a 5-tuple)."""
+    """Result of :func:`observability_report` (unpacks as a 5-tuple).
+
+    Attributes
+    ----------
+    ok : bool
+        True if no mode is unobservable.
+    rank : int
+        ``n`` minus the number of unobservable eigenvalues (see
+        :func:`observability_report`).
+    unobservable : ndarray (k,) of complex
+        Eigenvalues ``s`` [1/s] of ``A`` whose modes are unobservable.
+    directions : ndarray (k, n) of complex
+        Unit mode directions (PBH null vectors), one row per unobservable mode.
+    message : str
+        One line for the user, naming the dominant states of those modes.
+    """
 
     ok: bool
     rank: int
@@ -83,8 +100,90 @@ def _state_names(n: int, states: Sequence[str] | None) -> tuple[str, ...]:
     return STATES if n == len(STATES) else tuple(f"x{i}" for i in range(n))
 
 
+def parse_pole(p, at: str = "pole") -> complex:
+    """One pole from a config value: a number or a complex string (``'-10+5j'``, ``'-10 + 5i'``).
+
+    Parameters
+    ----------
+    p : int, float or str
+        The value as written in YAML [1/s].
+    at : str
+        Where it was given, for the message.
+
+    Returns
+    -------
+    complex
+
+    Raises
+    ------
+    ConfigError
+        For anything else (a bool, a list, text that is not a complex number).
+
+    Examples
+    --------
+    >>> parse_pole("-5 + 9i")
+    (-5+9j)
+    """
+    if isinstance(p, bool):
+        raise ConfigError(f"{at}: expected a number or a complex string like '-10+5j', got {p!r}")
+    if isinstance(p, (int, float)):
+        return complex(float(p), 0.0)
+    if isinstance(p, str):
+        try:
+            return complex(p.replace(" ", "").replace("i", "j"))
+        except ValueError:
+            pass
+    raise ConfigError(f"{at}: expected a number or a complex string like '-10+5j' (1/s), got {p!r}")
+
+
+def parse_poles(raw, at: str = "poles") -> list:
+    """A list of poles from a config value (see :func:`parse_pole`); counts are checked by :func:`observer_poles`.
+
+    Parameters
+    ----------
+    raw : list
+        The poles as written in YAML.
+    at : str
+        Where they were given, for the message.
+
+    Returns
+    -------
+    list of complex
+
+    Raises
+    ------
+    ConfigError
+        If ``raw`` is not a list of at least 4 poles or a pole does not parse.
+    """
+    if not isinstance(raw, (list, tuple)) or len(raw) < N_BODY:
+        raise ConfigError(f"{at}: expected a list of {N_BODY} poles in 1/s (the body states; one more per extra "
+                          f"state of the vehicle's effects is optional), e.g. [-15, -18, '-20+4j', '-20-4j'], "
+                          f"got {raw!r}")
+    return [parse_pole(p, f"{at}[{i}]") for i, p in enumerate(raw)]
+
+
 def format_poles(poles, digits: int = 2) -> str:
-    """``-3.2±4.1j, -20`` for a set of poles (conjugate pairs written once)."""
+    """``-3.2±4.1j, -20`` for a set of poles (conjugate pairs written once).
+
+    Parameters
+    ----------
+    poles : array_like of complex
+        Poles [1/s], any shape (flattened).
+    digits : int
+        Significant digits of each real and imaginary part (``:g`` format;
+        larger numbers switch to exponent notation, ``-1.4e+02``).
+
+    Returns
+    -------
+    str
+        Comma-separated, in the given order; a complex pole without its
+        conjugate is written as ``a+bj`` / ``a-bj``.
+
+    Examples
+    --------
+    >>> format_poles([-5 + 9j, -5 - 9j, -8, -14])
+    '-5±9j, -8, -14'
+    """
     poles = np.asarray(poles, dtype=complex).ravel()
     out, used = [], np.zeros(poles.size, bool)
     for i, s in enumerate(poles):
@@ -117,17 +216,26 @@ def observability_report(A, C, name: str = "", states: Sequence[str] | None = No
     A mode ``s`` (eigenvalue of ``A``) is unobservable when
     ``rank [s I - A; C] < n``; numerically, when the smallest singular value
     of that matrix (``C`` scaled to the norm of ``A``) is below
-    ``tol * ||A||``.  The rank returned is ``n`` minus the number of
-    unobservable modes (the dimension of the unobservable subspace).
+    ``tol * ||A||``.  Each eigenvalue is tested as :func:`numpy.linalg.eigvals`
+    returns it, so a repeated one is counted once per repetition.  The rank
+    returned is ``n`` minus the number of unobservable eigenvalues: the rank
+    of the observability matrix when those eigenvalues are simple, but too
+    low when an unobservable eigenvalue is repeated (``A = 0`` (2, 2),
+    ``C = [1, 0]`` gives 0, not 1).
 
     Parameters
     ----------
     A : (n, n) array
+        State matrix [1/s] (or a discrete ``Ad``).
     C : (p, n) array
+        Output matrix.
     name : str
         Name of the output(s), used in the message.
     states : sequence of str, optional
-        State names (default :data:`vehicle_models.linear.STATES`).
+        State names (default :data:`vehicle_models.linear.STATES` for
+        ``n = 4``, else ``x0, x1, ...``).
+    tol : float
+        Relative tolerance of the test, default :data:`PBH_TOL`.
 
     Returns
     -------
@@ -170,6 +278,26 @@ def check_observable(A, C, name: str = "", speed: float | None = None,
                      states: Sequence[str] | None = None, tol: float = PBH_TOL) -> ObservabilityReport:
     """Return the report of :func:`observability_report`, or raise if not observable.
 
+    Parameters
+    ----------
+    A : (n, n) array
+        State matrix [1/s].
+    C : (p, n) array
+        Output matrix (one row for a single-sensor observer).
+    name : str
+        Sensor name, used in the message (``C_<name>``).
+    speed : float, optional
+        Speed [m/s] the model belongs to, quoted in the message.
+    states : sequence of str, optional
+        State names, as for :func:`observability_report`.
+    tol : float
+        Relative tolerance of the PBH test, default :data:`PBH_TOL`.
+
+    Returns
+    -------
+    ObservabilityReport
+        With ``ok`` True.
+
     Raises
     ------
     ObservabilityError
@@ -192,9 +320,28 @@ def check_observable(A, C, name: str = "", speed: float | None = None,
 def check_poles(poles, n: int, where: str = "poles", dt: float | None = None) -> np.ndarray:
     """Validate continuous observer poles; return them as a complex array.
 
-    Raises :class:`ConfigError` unless there are ``n`` finite poles, all with
-    negative real part, distinct, complex ones in conjugate pairs, and (if
-    ``dt`` is given) ``|Im p| dt < pi``.
+    Parameters
+    ----------
+    poles : array_like of complex
+        Continuous poles [1/s], any nesting (flattened).
+    n : int
+        Required number of poles (the observer's states).
+    where : str
+        Location for error messages.
+    dt : float, optional
+        Sample time [s]; if given, also require ``|Im p| dt < pi``.
+
+    Returns
+    -------
+    ndarray (n,) of complex
+        The poles; imaginary parts below ``1e-12 max(1, max |p|)`` set to 0.
+
+    Raises
+    ------
+    ConfigError
+        Unless there are ``n`` finite poles, all with negative real part,
+        distinct, complex ones in conjugate pairs, and (if ``dt`` is given)
+        ``|Im p| dt < pi``.
     """
     try:
         p = np.asarray([complex(x) for x in np.ravel(np.asarray(poles, dtype=object))], dtype=complex)
@@ -227,7 +374,27 @@ def check_poles(poles, n: int, where: str = "poles", dt: float | None = None) ->
 
 
 def default_extra_poles(k: int, taken=()) -> np.ndarray:
-    """``k`` default poles of the extra states: ``-30, -33, -36, ...`` 1/s, away from ``taken``."""
+    """``k`` default poles of the extra states: ``-30, -33, -36, ...`` 1/s, away from ``taken``.
+
+    Parameters
+    ----------
+    k : int
+        Number of poles wanted (>= 0).
+    taken : sequence of complex
+        Poles already used [1/s]; a candidate closer than
+        :data:`EXTRA_POLE_GAP` to any of them is skipped.
+
+    Returns
+    -------
+    ndarray (k,) of complex
+        Real poles [1/s], from :data:`EXTRA_POLE_START` in steps of
+        :data:`EXTRA_POLE_STEP`.
+
+    Examples
+    --------
+    >>> default_extra_poles(2, taken=[-31.0]).real.tolist()
+    [-33.0, -36.0]
+    """
     taken = np.asarray(list(taken), dtype=complex)
     out, s = [], EXTRA_POLE_START
     while len(out) < k:
@@ -240,8 +407,27 @@ def default_extra_poles(k: int, taken=()) -> np.ndarray:
 def observer_poles(poles, states: Sequence[str], where: str = "poles", dt: float | None = None) -> np.ndarray:
     """All ``n = len(states)`` poles of one observer, validated (:func:`check_poles`).
 
-    ``poles`` holds either the 4 body poles (the extra states then get
-    :func:`default_extra_poles`) or exactly ``n`` poles.
+    Parameters
+    ----------
+    poles : sequence of complex
+        Continuous poles [1/s]: either the 4 body poles (the extra states then
+        get :func:`default_extra_poles`) or exactly ``n`` poles.
+    states : sequence of str
+        The observer's state names (``n = len(states)``, the 4 body states first).
+    where : str
+        Location for error messages.
+    dt : float, optional
+        Sample time [s], for the aliasing check of :func:`check_poles`.
+
+    Returns
+    -------
+    ndarray (n,) of complex
+        The body poles first, then those of the extra states.
+
+    Raises
+    ------
+    ConfigError
+        Wrong number of poles, or poles that :func:`check_poles` rejects.
     """
     n = len(states)
     if n == N_BODY:
@@ -280,6 +466,29 @@ def place_observer_gain(A, C, poles, name: str = "") -> np.ndarray:
 
     By duality: ``scipy.signal.place_poles(A.T, C.T, poles).gain_matrix.T``
     (python-control: ``control.place(A.T, C.T, poles).T``).
+
+    Parameters
+    ----------
+    A : (n, n) array
+        Continuous state matrix [1/s].
+    C : (p, n) array
+        Output matrix.
+    poles : sequence of complex
+        ``n`` continuous poles [1/s] (rules of :func:`check_poles`).
+    name : str
+        Sensor name, for error messages.
+
+    Returns
+    -------
+    ndarray (n, p)
+        The gain ``L``.
+
+    Raises
+    ------
+    ConfigError
+        Invalid poles.
+    ObservabilityError
+        The placement missed the poles (pair too close to unobservable).
     """
     A = np.asarray(A, dtype=float)
     C = np.atleast_2d(np.asarray(C, dtype=float))
@@ -290,7 +499,32 @@ def place_observer_gain(A, C, poles, name: str = "") -> np.ndarray:
 def discrete_observer_gain(Ad, C, poles, dt: float, name: str = "") -> np.ndarray:
     """Discrete observer gain ``L`` with ``eig(Ad - L C) = exp(poles dt)``.
 
-    ``poles`` are the continuous poles [1/s] the user configures.
+    Parameters
+    ----------
+    Ad : (n, n) array
+        ZOH state matrix for the step ``dt`` (:func:`discretise`).
+    C : (p, n) array
+        Output matrix.
+    poles : sequence of complex
+        ``n`` continuous poles [1/s], as the user configures them (rules of
+        :func:`check_poles`, including ``|Im p| dt < pi``).
+    dt : float
+        Sample time [s].
+    name : str
+        Sensor name, for error messages.
+
+    Returns
+    -------
+    ndarray (n, p)
+        The predictor-form gain ``L`` (the current-estimator gain is
+        ``M = Ad^-1 L``).
+
+    Raises
+    ------
+    ConfigError
+        Invalid poles.
+    ObservabilityError
+        The placement missed the poles (pair too close to unobservable).
     """
     Ad = np.asarray(Ad, dtype=float)
     C = np.atleast_2d(np.asarray(C, dtype=float))

@@ -55,10 +55,28 @@ def speed_grid(speed_range=None, step: float = DEFAULT_GRID[2], margin: float = 
         and its last point is ``>= hi + margin``.
     step : float
         Grid step [m/s] above ``refine_below``.
+    margin : float
+        Extra speed [m/s] added below ``lo`` and above ``hi``.
     refine_below : float
-        Below this speed the spacing is relative, ``step / refine_below`` of
+        Below this speed [m/s] the spacing is relative, ``step / refine_below`` of
         the speed (geometric grid, 0.15 m/s at 3 m/s by default), because the
         model's ``1/v_x`` terms change fastest there.  0 disables it.
+
+    Returns
+    -------
+    ndarray (g,)
+        Strictly increasing speeds [m/s], ``g >= 2``.
+
+    Raises
+    ------
+    ConfigError
+        ``lo > hi``, a non-finite bound, ``step <= 0``, or a range entirely
+        below ``MIN_SPEED``.
+
+    Examples
+    --------
+    >>> speed_grid((12.0, 14.0)).tolist()
+    [12.0, 12.5, 13.0, 13.5, 14.0]
     """
     lo, hi = DEFAULT_GRID[:2] if speed_range is None else (float(speed_range[0]), float(speed_range[1]))
     if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
@@ -85,8 +103,32 @@ def speed_grid(speed_range=None, step: float = DEFAULT_GRID[2], margin: float = 
 def interpolate(grid: np.ndarray, table: np.ndarray, speed, what: str = "observer") -> np.ndarray:
     """Linear interpolation of ``table`` (g, ...) at ``speed`` (n,) -> (n, ...).
 
-    Raises :class:`ConfigError` for a speed outside the grid (no silent
-    extrapolation: widen the observer's ``speed_range`` instead).
+    Parameters
+    ----------
+    grid : ndarray (g,)
+        Increasing grid speeds [m/s].
+    table : ndarray (g, ...)
+        Values at the grid speeds.
+    speed : float or array_like (n,)
+        Speeds [m/s]; a scalar is treated as ``n = 1``.
+    what : str
+        Name of the table's owner, for the error message.
+
+    Returns
+    -------
+    ndarray (n, ...)
+
+    Raises
+    ------
+    ConfigError
+        For a non-finite speed or one outside the grid (beyond a relative
+        tolerance of 1e-9; no silent extrapolation: widen the observer's
+        ``speed_range`` instead).
+
+    Examples
+    --------
+    >>> interpolate(np.array([10.0, 20.0]), np.array([1.0, 3.0]), [12.5, 20.0]).tolist()
+    [1.5, 3.0]
     """
     speed = np.asarray(speed, dtype=float)
     if speed.ndim == 0:
@@ -118,15 +160,27 @@ class ScheduledObserver:
     Attributes
     ----------
     sensor : str
-    poles : (n,) complex, the continuous poles [1/s] (n = 4 + extra effect states)
+        The sensor whose measurement drives the observer (one of ``OUTPUTS``).
+    poles : ndarray (n,) of complex
+        The continuous poles [1/s] (``n`` = 4 + extra effect states).
     dt : float
-    grid : (g,)
-    Ad, Bd : (g, n, n), (g, n, 1)
-    L, M : (g, n, 1) predictor and current-estimator gains
-    Ci, Di : (g, 1, n), (g, 1, 1) the sensor's output row
-    C, D : (g, 3, n), (g, 3, 1) all outputs (OUTPUTS order)
-    offset : (3,) constant output offset (``y = C x + D u + offset``)
-    states : tuple of the n state names
+        ECU sample time [s].
+    grid : ndarray (g,)
+        Scheduling speeds [m/s].
+    Ad, Bd : ndarray (g, n, n), (g, n, 1)
+        ZOH model.
+    L, M : ndarray (g, n, 1)
+        Predictor and current-estimator gains.
+    Ci, Di : ndarray (g, 1, n), (g, 1, 1)
+        The sensor's output row.
+    C, D : ndarray (g, 3, n), (g, 3, 1)
+        All outputs (``OUTPUTS`` order).
+    names : tuple of str
+        The tabulated matrices :meth:`at` interpolates.
+    offset : ndarray (3,)
+        Constant output offset (``y = C x + D u + offset``), in SI.
+    states : tuple of str
+        The ``n`` state names.
     """
 
     sensor: str
@@ -147,14 +201,37 @@ class ScheduledObserver:
 
     @property
     def n_states(self) -> int:
+        """Number of observer states ``n``."""
         return self.Ad.shape[-1]
 
     def at(self, speed) -> dict[str, np.ndarray]:
-        """All matrices interpolated at ``speed`` (n,): name -> (n, ...)."""
+        """All matrices interpolated at ``speed`` (n,): name -> (n, ...).
+
+        Parameters
+        ----------
+        speed : float or array_like (n,)
+            Speeds [m/s] inside the grid.
+
+        Returns
+        -------
+        dict name -> ndarray (n, ...)
+            Every matrix of :attr:`names`.
+        """
         return {k: interpolate(self.grid, getattr(self, k), speed, f"observer '{self.sensor}'") for k in self.names}
 
     def error_matrix(self, speed) -> np.ndarray:
-        """Current-estimator error map ``(I - M C_i) Ad`` at ``speed`` (m,) -> (m, n, n)."""
+        """Current-estimator error map ``(I - M C_i) Ad`` at ``speed`` (m,) -> (m, n, n).
+
+        Parameters
+        ----------
+        speed : float or array_like (m,)
+            Speeds [m/s] inside the grid.
+
+        Returns
+        -------
+        ndarray (m, n, n)
+            Interpolated gain with the interpolated model.
+        """
         m = self.at(speed)
         n = m["Ad"].shape[-1]
         return (np.eye(n) - m["M"] @ m["Ci"]) @ m["Ad"]
@@ -163,10 +240,26 @@ class ScheduledObserver:
 def tabulate_model(vehicle: VehicleParams, grid, dt: float, effects=()) -> dict:
     """Continuous ``A, B, C, D`` and ZOH ``Ad, Bd`` at every grid speed (g, ...).
 
-    With ``effects`` (Effect objects) the model is
-    ``augmented_matrices(vehicle, grid, effects, pade=True)``; the dict also
-    holds its ``offset`` (3,) and ``states`` (names).  A negative dead time
-    (logging latency) is dropped there, not represented.
+    The model is ``augmented_matrices(vehicle, grid, effects, pade=True)``
+    (without effects: the plain linear model); the dict also holds its
+    ``offset`` (3,) and ``states`` (names).  A negative dead time (logging
+    latency) is dropped there, not represented.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    grid : array_like (g,)
+        Speeds [m/s].
+    dt : float
+        ECU sample time [s] of the ZOH model.
+    effects : sequence of Effect
+        Model effects; default none (the vehicle's ``effects:`` are not read here).
+
+    Returns
+    -------
+    dict
+        ``A, B, C, D, Ad, Bd`` (g, ...) arrays, ``offset`` (3,) [SI] and
+        ``states`` (tuple of n names).
     """
     m = augmented_matrices(vehicle, np.asarray(grid, dtype=float), list(effects), pade=True)
     Ad, Bd = discretise(m.A, m.B, dt)
@@ -196,10 +289,18 @@ def build_scheduled_observer(vehicle: VehicleParams, sensor: str, poles, dt: flo
         Model effects (used when ``model`` is not given); default
         ``effects_of(vehicle.effects)``.
 
+    Returns
+    -------
+    ScheduledObserver
+
     Raises
     ------
+    ConfigError
+        Unknown sensor, a grid that is not strictly increasing (or has fewer
+        than two speeds), or invalid poles.
     ObservabilityError
-        At the first (lowest) grid speed where ``(A, C_sensor)`` is not observable.
+        At the first (lowest) grid speed where ``(A, C_sensor)`` is not
+        observable, or where the placement fails.
     """
     if sensor not in OUTPUTS:
         from diagbench.errors import closest

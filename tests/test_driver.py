@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from diagbench.driver import DRIVER_FIELDS, DelayLine, DriverParams, PathFollower
+from diagbench.driver import DRIVER_FIELDS, DriverParams, PathFollower
 from diagbench.errors import ConfigError, UnitError
 from diagbench.maneuvers import make_maneuver
 from vehicle_models.params import load_vehicle
@@ -32,17 +32,6 @@ def kinematic_run(maneuvers, params=None, dt=1e-3, duration=None):
             out[name][:, k] = val
         X, Y, yaw = X + dt * v * np.cos(yaw), Y + dt * v * np.sin(yaw), yaw + dt * r
     return out
-
-
-def test_delay_line_delays_by_exactly_n_samples():
-    rng = np.random.default_rng(1)
-    u = rng.normal(size=(500, 3))
-    for n in (0, 1, 150):
-        line = DelayLine(n, 3)
-        y = np.array([line.push(uk) for uk in u])
-        assert np.array_equal(y[n:], u[: len(u) - n]) and np.all(y[:n] == 0)
-        line.reset()
-        assert np.all(line.push(u[0]) == (u[0] if n == 0 else 0))
 
 
 def test_driver_delay_is_round_delay_over_dt_samples_of_the_command():

@@ -136,7 +136,7 @@ def test_roll_gravity_sign_from_the_specific_force(phi):
 def test_a_plugin_effect_as_in_the_readme(sedan):
     """The README's plugin example: one class, registered by name, reaches the linear model and simulations."""
     from vehicle_models.effects import Effect, ParamSpec, register
-    from diagbench.validation.model import simulate_model
+    from vehicle_models.response import simulate_model
 
     @register
     class YawRateScale(Effect):

@@ -1,5 +1,6 @@
 """Measurement import: readers, mapping, unit handling, quality report, errors."""
 import math
+import re
 import sys
 import types
 from pathlib import Path
@@ -280,12 +281,17 @@ def test_mapping_names_absent_column(tmp_path, ref):
     one_line(e)
 
 
-def test_non_monotonic_time_says_where(tmp_path, ref):
+def test_non_monotonic_time_splits_the_log_and_says_where(tmp_path, ref):
+    """Time going backwards is a break like a gap (it used to be an error): the log is split there."""
     t = ref["time"].copy()
     t[50] = t[48]
-    with pytest.raises(DataError, match=r"does not increase at line 52 \(t = 0.96 s after 0.98 s") as e:
-        load_measurement(canon_csv(tmp_path, ref, time=t))  # header is line 1, sample i is line i + 2
-    one_line(e)
+    m = load_measurement(canon_csv(tmp_path, ref, time=t))  # header is line 1, sample i is line i + 2
+    text = [str(f) for f in m.findings]
+    assert any("goes back by 0.02 s (from 0.98 s to 0.96 s in the file) at t = 0.960 s (line 52)" in f for f in text)
+    assert [(s.t0, s.t1) for s in m.segments] == [(pytest.approx(1.02), pytest.approx(4.0))]
+    np.testing.assert_array_equal(m.time, t[51:])
+    assert [(d.start, d.stop) for d in m.dropped] == [(0, 50), (50, 51)]
+    assert all("shorter than min_segment = 2 s" in d.reason for d in m.dropped)
 
 
 def test_nan_in_time(tmp_path, ref):
@@ -301,8 +307,8 @@ def test_yaw_rate_in_deg_s_labelled_rad_s(tmp_path, ref):
     p = canon_csv(tmp_path, ref, yaw_rate=r)
     with pytest.raises(DataError) as e:
         load_measurement(p)
-    assert ("column 'yaw_rate': max |value| 40 is implausible for rad/s; is it deg/s? write 'yaw_rate [deg/s]'"
-            in one_line(e))
+    assert re.search(r"column 'yaw_rate': typical \|value\| 39\.\d \(99th percentile\) is implausible for rad/s; "
+                     r"is it deg/s\? write 'yaw_rate \[deg/s\]'", one_line(e))
     with pytest.raises(DataError, match="set unit: deg/s for yaw_rate in the mapping"):
         load_measurement(p, {"columns": {"yaw_rate": "yaw_rate"}})
     m = load_measurement(p, check_units=False)  # the user insists
@@ -310,7 +316,7 @@ def test_yaw_rate_in_deg_s_labelled_rad_s(tmp_path, ref):
 
 
 @pytest.mark.parametrize("header, change, match", [
-    ("ay [g]", lambda r: r["ay"] * 2, r"max \|value\| .* is implausible for g; is it m/s\^2\? write 'ay \[m/s\^2\]'"),
+    ("ay [g]", lambda r: r["ay"] * 2, r"typical \|value\| .* implausible for g; is it m/s\^2\? write 'ay \[m/s\^2\]'"),
     ("speed", lambda r: r["speed"] * 6.0, r"implausible for m/s; is it km/h\? write 'speed \[km/h\]'"),
     ("steer", lambda r: np.rad2deg(r["steer"]) * 15.5, r"implausible for rad; is it deg\?.*steering_wheel"),
     ("roll_rate", lambda r: np.rad2deg(r["roll_rate"]) * 3, r"implausible for rad/s; is it deg/s\?"),
@@ -397,21 +403,34 @@ def test_uneven_sampling_jitter_and_irregular_intervals(tmp_path, ref):
 def test_gaps_where_and_how_long(tmp_path, ref):
     keep = np.r_[0:50, 56:150, 151:201]  # drop 6 samples, then 1 sample
     cols = {n: ref[n][keep] for n in NAMES}
-    q = load_measurement(write_csv(tmp_path / "g.csv", NAMES, [cols[n] for n in NAMES])).quality
+    m = load_measurement(write_csv(tmp_path / "g.csv", NAMES, [cols[n] for n in NAMES]), min_segment=0.5)
+    q = m.quality
     assert q.gaps == [(pytest.approx(0.98), pytest.approx(0.14)), (pytest.approx(2.98), pytest.approx(0.04))]
     assert q.n_irregular == 0
-    assert len(load_measurement(tmp_path / "g.csv").time) == keep.size  # nothing filled in
+    assert len(m.time) == keep.size  # nothing filled in: the gaps split the log into segments
+    assert [(s.start, s.stop) for s in m.segments] == [(0, 50), (50, 144), (144, 194)]
+    assert sum("gap of" in str(f) for f in m.findings) == 2
+    with pytest.raises(DataError, match=r"no segment .* at least min_segment = 2 s long \(the longest is 1.86 s"):
+        load_measurement(tmp_path / "g.csv")  # the default min_segment is 2 s
 
 
-def test_nan_counts_and_spans_kept_in_data(tmp_path, ref):
+def test_nan_counts_and_spans_reported_short_runs_bridged(tmp_path, ref):
+    """The quality report describes the file; the loader bridges runs up to 0.05 s and cuts longer ones.
+
+    (It used to keep the NaNs in the data; the loader now cleans, and keeps the file in ``raw``.)"""
     ay = ref["ay"].copy()
-    ay[[10, 11, 12, 100]] = np.nan
-    m = load_measurement(canon_csv(tmp_path, ref, ay=ay))
+    ay[[10, 11, 12, 100]] = np.nan  # 0.06 s at 50 Hz: cut; one sample: bridged
+    m = load_measurement(canon_csv(tmp_path, ref, ay=ay), min_segment=0.1)
     assert m.quality.nans == {"ay": {"count": 4, "spans": [(0.2, 0.24, 3), (2.0, 2.0, 1)]}}
-    assert np.isnan(m["ay"]).sum() == 4 and m.time.size == 201
+    assert not np.isnan(m["ay"]).any() and m.time.size == 198
+    assert [(s.t0, s.t1) for s in m.segments] == [(0.0, pytest.approx(0.18)), (pytest.approx(0.26), 4.0)]
+    assert m["ay"][np.flatnonzero(m.index == 100)[0]] == pytest.approx((ref["ay"][99] + ref["ay"][101]) / 2)
+    assert m.invalid["ay"] == {"nonfinite": 4, "limit": 0, "spike": 0, "bridged": 1, "removed": 3, "left": 0}
+    np.testing.assert_array_equal(np.isnan(m.raw["ay"]), np.isnan(ay))
 
 
-def test_spikes_found_at_their_times_and_not_removed(tmp_path, ref):
+def test_spikes_found_at_their_times_bridged_and_kept_in_raw(tmp_path, ref):
+    """Spikes are reported (quality), marked invalid and bridged (they used to stay in the data)."""
     r = ref["yaw_rate"].copy()
     idx = [30, 77, 160]
     r[idx] += [0.05, -0.06, 0.05]  # 25-30 x the 0.002 rad/s noise
@@ -419,7 +438,10 @@ def test_spikes_found_at_their_times_and_not_removed(tmp_path, ref):
     sp = m.quality.spikes
     assert list(sp) == ["yaw_rate"] and sp["yaw_rate"]["count"] == 3
     np.testing.assert_allclose(sp["yaw_rate"]["times"], ref["time"][idx])
-    np.testing.assert_allclose(m["yaw_rate"], r, rtol=1e-9)  # kept, not removed
+    np.testing.assert_allclose(m.raw["yaw_rate"], r, rtol=1e-9)  # the file's values are kept
+    assert np.flatnonzero(~m.valid["yaw_rate"]).tolist() == idx
+    np.testing.assert_allclose(m["yaw_rate"][idx], (r[np.add(idx, -1)] + r[np.add(idx, 1)]) / 2, rtol=1e-9)
+    assert any(f.signal == "yaw_rate" and "3 spikes" in str(f) for f in m.findings)
 
 
 def test_no_false_spikes_on_smooth_quantized_or_noisy_signals():

@@ -83,21 +83,20 @@ def _bad_csv(tmp_path, text):
     return p
 
 
-@pytest.mark.parametrize("case", ["missing data", "missing column", "non-monotonic time", "deg/s as rad/s",
-                                  "nan steer", "standstill", "uneven sampling", "bad mapping", "missing vehicle",
+@pytest.mark.parametrize("case", ["missing data", "missing column", "deg/s as rad/s",
+                                  "standstill", "too short", "bad mapping", "missing vehicle", "duplicate params",
                                   "bad params", "bad effect param", "bad tolerance", "bad steps", "missing baseline"])
 def test_validation_bad_inputs(tmp_path, log, capsys, case):
     hdr = "time,speed,steer,ay,yaw_rate,roll_rate\n"
-    rows = [f"{0.01 * i:.2f},20,0.01,0.5,0.02,0.001\n" for i in range(50)]
+    rows = [f"{0.01 * i:.2f},20,0.01,0.5,0.02,0.001\n" for i in range(300)]
     args = ["compare", "--vehicle", "sedan", "--data", log, "--out", tmp_path / "o"]
     want = {
         "missing data": r"not found",
         "missing column": r"roll_rate",
-        "non-monotonic time": r"time",
         "deg/s as rad/s": r"deg/s",
-        "nan steer": r"'steer'.*missing value",
         "standstill": r"speed",
-        "uneven sampling": r"not uniform",
+        "too short": r"no segment .* at least .* 2 s",
+        "duplicate params": r"--params: izz given more than once",
         "bad mapping": r"mapping|unknown key",
         "missing vehicle": r"vehicle file not found",
         "bad params": r"not a fittable vehicle parameter",
@@ -110,21 +109,14 @@ def test_validation_bad_inputs(tmp_path, log, capsys, case):
         args[4] = tmp_path / "none.csv"
     elif case == "missing column":
         args[4] = _bad_csv(tmp_path, "time,speed,steer,ay,yaw_rate\n" + "".join(r.rsplit(",", 1)[0] + "\n" for r in rows))
-    elif case == "non-monotonic time":
-        r2 = rows[:]
-        r2[10], r2[11] = r2[11], r2[10]
-        args[4] = _bad_csv(tmp_path, hdr + "".join(r2))
     elif case == "deg/s as rad/s":
         args[4] = _bad_csv(tmp_path, hdr + "".join(r.replace(",0.02,", ",40,") for r in rows))
-    elif case == "nan steer":
-        r2 = rows[:]
-        r2[5] = "0.05,20,nan,0.5,0.02,0.001\n"
-        args[4] = _bad_csv(tmp_path, hdr + "".join(r2))
     elif case == "standstill":
         args[4] = _bad_csv(tmp_path, hdr + "".join(r.replace(",20,", ",0.5,") for r in rows))
-    elif case == "uneven sampling":
-        r2 = rows[:20] + rows[25:]
-        args[4] = _bad_csv(tmp_path, hdr + "".join(r2))
+    elif case == "too short":  # gaps every second leave no piece of uniform sampling as long as min_segment
+        args[4] = _bad_csv(tmp_path, hdr + "".join(r for i, r in enumerate(rows) if i % 100 != 50))
+    elif case == "duplicate params":
+        args = ["fit", "--vehicle", "sedan", "--data", log, "--out", tmp_path / "o", "--params", "izz,izz"]
     elif case == "bad mapping":
         m = tmp_path / "map.yaml"
         m.write_text("colums: {}\n")

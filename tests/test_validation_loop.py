@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from diagbench.validation.explain import explain, explain_steps
+from diagbench.validation.explain import explain_signals as explain, explain_steps
 from diagbench.validation.fit import fit_parameters
 from diagbench.validation.synth import CATALOGUE_CASES, make_measurement
 from vehicle_models.effects import EFFECTS
@@ -41,13 +41,13 @@ def test_explain_finds_the_hidden_effect(sedan, effect):
     params, opts = CASES[effect]
     d = make_measurement(sedan, {effect: params}, duration=DUR, seed=3, **opts)
     r = explain(sedan, d.t, d.steer, d.speed, d.y)
-    top = r["ranking"][0]
-    assert top["effect"] == effect, [(x["effect"], x["overall_nrmse"]) for x in r["ranking"][:3]]
-    assert r["verdict"] == effect and top["significant"]
+    top = r.ranking[0]
+    assert top["effect"] == effect, [(x["effect"], x["overall_nrmse"]) for x in r.ranking[:3]]
+    assert r.verdict == effect and top["significant"]
     for p, true in params.items():
         got = top["params"][p]
         assert abs(got - true) <= 0.2 * abs(true), (p, got, true)
-    base, floor = r["baseline"]["overall_nrmse"], heldout_floor(d)
+    base, floor = r.baseline["overall_nrmse"], heldout_floor(d)
     assert base - top["overall_nrmse"] >= 0.5 * (base - floor), (base, top["overall_nrmse"], floor)
     # the evidence names a signal and a lag
     assert top["evidence"]["signal"] in ("ay", "yaw_rate", "roll_rate")
@@ -57,8 +57,8 @@ def test_explain_finds_the_hidden_effect(sedan, effect):
 def test_clean_data_gives_no_verdict(sedan):
     d = make_measurement(sedan, {}, duration=DUR, seed=4)
     r = explain(sedan, d.t, d.steer, d.speed, d.y)
-    assert r["verdict"] is None
-    assert "noise" in r["advice"]
+    assert r.verdict is None
+    assert "noise" in r.advice
 
 
 def test_wrong_cornering_stiffness_is_a_parameter_problem(sedan):
@@ -67,24 +67,24 @@ def test_wrong_cornering_stiffness_is_a_parameter_problem(sedan):
                                 cornering_stiffness_rear=1.25 * sedan.cornering_stiffness_rear)
     d = make_measurement(truth, {}, duration=DUR, seed=5)
     r = explain(wrong, d.t, d.steer, d.speed, d.y)
-    assert r["verdict"] == "cornering_stiffness_scale"
-    assert r["verdict_category"] == "parameter"
-    assert "diagbench fit" in r["advice"] and "parameter" in r["advice"]
-    assert r["verdict_params"]["scale"] == pytest.approx(0.8, rel=0.05)
+    assert r.verdict == "cornering_stiffness_scale"
+    assert r.verdict_category == "parameter"
+    assert "diagbench fit" in r.advice and "parameter" in r.advice
+    assert r.verdict_params["scale"] == pytest.approx(0.8, rel=0.05)
 
 
 def test_two_hidden_effects_found_by_two_steps(sedan):
     hidden = {"steering_dead_time": {"dead_time": 0.08}, "accel_lever_arm": {"x": 0.8}}
     d = make_measurement(sedan, hidden, duration=DUR, seed=6)
-    steps = explain_steps(sedan, d.t, d.steer, d.speed, d.y, steps=2)
-    found = [s["verdict"] for s in steps]
+    steps = explain_steps(sedan, d.t, d.steer, d.speed, d.y, steps=2).steps
+    found = [s.verdict for s in steps]
     assert sorted(found) == sorted(hidden)
-    final = steps[-1]["verdict_all_params"]
+    final = steps[-1].verdict_all_params
     assert final["steering_dead_time"]["dead_time"] == pytest.approx(0.08, rel=0.2)
     assert final["accel_lever_arm"]["x"] == pytest.approx(0.8, rel=0.2)
     # the error falls at each step
-    e = [steps[0]["baseline"]["overall_nrmse"]] + [
-        next(x for x in s["ranking"] if x["effect"] == s["verdict"])["overall_nrmse"] for s in steps]
+    e = [steps[0].baseline["overall_nrmse"]] + [s.best["overall_nrmse"] for s in steps]
+    assert [h["overall_nrmse"] for h in steps[0].error_history()] == e
     assert e[0] > e[1] > e[2]
 
 
@@ -94,9 +94,9 @@ def test_negative_dead_time_is_allowed_and_explained(sedan):
     k = 6
     late_steer = np.concatenate([np.zeros(k), d.steer[:-k]])
     r = explain(sedan, d.t, late_steer, d.speed, d.y, candidates=["steering_dead_time", "steering_lag"])
-    assert r["verdict"] == "steering_dead_time"
-    assert r["verdict_params"]["dead_time"] == pytest.approx(-0.06, abs=0.012)
-    assert "logged steer lags the vehicle" in r["advice"]
+    assert r.verdict == "steering_dead_time"
+    assert r.verdict_params["dead_time"] == pytest.approx(-0.06, abs=0.012)
+    assert "logged steer lags the vehicle" in r.advice
 
 
 def test_fit_recovers_known_parameters_within_5_percent(sedan):
@@ -115,7 +115,7 @@ def test_fit_recovers_known_parameters_within_5_percent(sedan):
 
 def test_fit_standard_errors_match_the_monte_carlo_spread(sedan):
     """On data from the model itself plus white noise, the reported SE must match the spread of the estimates."""
-    from diagbench.validation.model import simulate_models
+    from vehicle_models.response import simulate_models
     from diagbench.validation.synth import DEFAULT_NOISE
 
     d0 = make_measurement(sedan, {}, duration=15.0, seed=0)

@@ -44,12 +44,46 @@ def _factor(r, eps):
 
 
 def wheel_friction(fz, fz0, friction, tyre):
-    """Load-dependent friction coefficient ``mu(Fz)`` of one wheel."""
+    """Load-dependent friction coefficient ``mu(Fz)`` of one wheel.
+
+    Parameters
+    ----------
+    fz : array_like
+        Vertical wheel load [N].
+    fz0 : array_like
+        Static wheel load [N], the reference of the load sensitivity.
+    friction : array_like
+        Road friction coefficient at ``fz0`` [-].
+    tyre : TyreParams-like
+        Uses ``friction_load_sensitivity``.
+
+    Returns
+    -------
+    ndarray
+        ``friction (1 - eps_mu (Fz/Fz0 - 1))``, clipped at zero [-].
+    """
     return friction * _factor(np.asarray(fz, dtype=float) / fz0, tyre.friction_load_sensitivity)
 
 
 def wheel_cornering_stiffness(fz, fz0, c_axle, tyre):
-    """Cornering stiffness ``Cw(Fz)`` of one wheel [N/rad] (``C_axle/2`` at ``Fz0``)."""
+    """Cornering stiffness ``Cw(Fz)`` of one wheel [N/rad] (``C_axle/2`` at ``Fz0``).
+
+    Parameters
+    ----------
+    fz : array_like
+        Vertical wheel load [N].
+    fz0 : array_like
+        Static wheel load [N].
+    c_axle : array_like
+        Axle cornering stiffness at static load (both wheels) [N/rad].
+    tyre : TyreParams-like
+        Uses ``stiffness_load_sensitivity``.
+
+    Returns
+    -------
+    ndarray
+        ``(C_axle / 2) r (1 - eps_c (r - 1))`` with ``r = Fz / Fz0`` [N/rad].
+    """
     r = np.asarray(fz, dtype=float) / fz0
     return 0.5 * c_axle * r * _factor(r, tyre.stiffness_load_sensitivity)
 
@@ -60,15 +94,21 @@ def wheel_force(alpha, fz, fz0, c_axle, friction, tyre):
     Parameters
     ----------
     alpha, fz : array_like
-        Slip angle (positive left = force positive left) and vertical load.
+        Slip angle [rad] (positive left = force positive left) and vertical
+        load [N] (negative loads count as 0).
     fz0 : array_like
-        Static wheel load, the reference of the load sensitivity.
+        Static wheel load [N], the reference of the load sensitivity.
     c_axle : array_like
         Axle cornering stiffness [N/rad] at static load (both wheels).
     friction : array_like
-        Road friction coefficient at the reference load.
+        Road friction coefficient at the reference load [-].
     tyre : TyreParams-like
         ``shape`` (C), ``curvature`` (E) and the two load sensitivities.
+
+    Returns
+    -------
+    ndarray
+        Lateral force [N], broadcast shape of the inputs.
     """
     alpha = np.asarray(alpha, dtype=float)
     fz = np.maximum(np.asarray(fz, dtype=float), 0.0)
@@ -83,14 +123,46 @@ def wheel_force(alpha, fz, fz0, c_axle, friction, tyre):
 
 
 def axle_force(alpha, fz_left, fz_right, fz0, c_axle, friction, tyre):
-    """Sum of the left and right wheel forces of one axle at a common slip angle."""
+    """Sum of the left and right wheel forces of one axle at a common slip angle.
+
+    Parameters
+    ----------
+    alpha : array_like
+        Axle slip angle [rad].
+    fz_left, fz_right : array_like
+        Vertical loads of the two wheels [N].
+    fz0 : array_like
+        Static load of one wheel [N].
+    c_axle : array_like
+        Axle cornering stiffness at static load (both wheels) [N/rad].
+    friction : array_like
+        Road friction coefficient at the reference load [-].
+    tyre : TyreParams-like
+        As for :func:`wheel_force`.
+
+    Returns
+    -------
+    ndarray
+        Axle lateral force [N].
+    """
     return wheel_force(alpha, fz_left, fz0, c_axle, friction, tyre) + wheel_force(
         alpha, fz_right, fz0, c_axle, friction, tyre
     )
 
 
 def static_wheel_loads(v: VehicleParams) -> tuple[float, float]:
-    """Static load of one front and one rear wheel [N] (split by ``lf``/``lr``)."""
+    """Static load of one front and one rear wheel [N] (split by ``lf``/``lr``).
+
+    Parameters
+    ----------
+    v : VehicleParams
+        Uses ``mass``, ``wheelbase``, ``lf``, ``lr``.
+
+    Returns
+    -------
+    front, rear : float
+        Load of one wheel of each axle [N].
+    """
     w = v.mass * G / (2.0 * v.wheelbase)
     return w * v.lr, w * v.lf
 
@@ -100,6 +172,17 @@ def load_transfer_per_ay(v: VehicleParams) -> tuple[float, float]:
 
     Same law as the plant, ``dFz = (share k_s phi + m_axle ay (h - h_s)) / track``,
     with the steady roll angle ``phi = M_s h_s ay / (k_s - M_s g h_s)``.
+
+    Parameters
+    ----------
+    v : VehicleParams
+        Uses the masses, ``roll_arm``, ``roll_stiffness``, ``cg_height``,
+        ``track`` and ``tyres.roll_stiffness_front_share``.
+
+    Returns
+    -------
+    front, rear : float
+        Load moved from the inner to the outer wheel per unit ``ay`` [N/(m/s^2)].
     """
     mh = v.sprung_mass * v.roll_arm
     phi_per_ay = mh / (v.roll_stiffness - mh * G)
@@ -120,6 +203,22 @@ def axle_linear_limit(c_axle, fz0, friction, tyre, fraction=0.1, transfer_per_ay
     the outer wheel; the slip angle solves
     ``F(alpha, Fz0 -+ dFz) = (1 - fraction) C_axle alpha`` with ``ay`` from that force.
 
+    Parameters
+    ----------
+    c_axle : float
+        Axle cornering stiffness at static load [N/rad].
+    fz0 : float
+        Static load of one wheel [N].
+    friction : float
+        Road friction coefficient [-].
+    tyre : TyreParams-like
+        As for :func:`wheel_force`.
+    fraction : float
+        Allowed shortfall below linear (0.1 = 10 %), in (0, 1).
+    transfer_per_ay : float
+        Lateral load transfer of the axle per unit ``ay`` [N/(m/s^2)]
+        (:func:`load_transfer_per_ay`).
+
     Returns
     -------
     alpha : float
@@ -127,6 +226,11 @@ def axle_linear_limit(c_axle, fz0, friction, tyre, fraction=0.1, transfer_per_ay
     ay : float
         Corresponding lateral acceleration ``(1 - fraction) C alpha / m_axle`` [m/s^2] (approximate:
         the axle's static mass share and steady load transfer).
+
+    Raises
+    ------
+    ValueError
+        The force never falls below the line (an unphysical tyre).
     """
     m_axle = 2.0 * fz0 / G
     k = (1.0 - fraction) * c_axle
@@ -147,7 +251,17 @@ def axle_linear_limit(c_axle, fz0, friction, tyre, fraction=0.1, transfer_per_ay
 
 @dataclass(frozen=True)
 class LinearLimit:
-    """Where the linear tyre model stops being valid (per axle and for the vehicle)."""
+    """Where the linear tyre model stops being valid (per axle and for the vehicle).
+
+    Parameters
+    ----------
+    fraction : float
+        Shortfall below linear that defines the limit (0.1 = 10 %).
+    slip_front, slip_rear : float
+        Slip angle of each axle at its limit [rad].
+    ay_front, ay_rear : float
+        Lateral acceleration at each axle's limit [m/s^2].
+    """
 
     fraction: float
     slip_front: float
@@ -162,7 +276,20 @@ class LinearLimit:
 
 
 def linear_limit(v: VehicleParams, fraction: float = 0.1) -> LinearLimit:
-    """Slip angles and ``ay`` at which each axle is ``fraction`` (e.g. 10 %) below linear."""
+    """Slip angles and ``ay`` at which each axle is ``fraction`` (e.g. 10 %) below linear.
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle (static loads, load transfer, friction, tyres).
+    fraction : float
+        Allowed shortfall below ``C_alpha * alpha`` (0.1 = 10 %).
+
+    Returns
+    -------
+    LinearLimit
+        Per axle, from :func:`axle_linear_limit`.
+    """
     fz0f, fz0r = static_wheel_loads(v)
     tf, tr = load_transfer_per_ay(v)
     af, ayf = axle_linear_limit(v.cornering_stiffness_front, fz0f, v.friction, v.tyres, fraction, tf)

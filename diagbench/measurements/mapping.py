@@ -34,7 +34,21 @@ FORMATS = ("csv", "vbo", "mdf", "mat")
 
 @dataclass(frozen=True)
 class ColumnSpec:
-    """Where one canonical signal comes from: ``sign * scale * raw [unit] + offset``."""
+    """Where one canonical signal comes from: ``sign * scale * raw [unit] + offset``.
+
+    Parameters
+    ----------
+    column : str
+        Column name in the file.
+    unit : str, optional
+        Unit of the raw values (else the file's unit, else SI).
+    sign : float
+        1 or -1.
+    scale : float
+        Factor applied to the raw values (counts -> unit).
+    offset : float or str
+        A number in ``unit`` or a quantity such as ``"0.2 deg/s"``.
+    """
 
     column: str
     unit: str | None = None
@@ -43,6 +57,12 @@ class ColumnSpec:
     offset: float | str = 0.0
 
     def to_dict(self) -> dict:
+        """Plain data as in a mapping file.
+
+        Returns
+        -------
+        dict
+        """
         out: dict[str, Any] = {"column": self.column}
         if self.unit is not None:
             out["unit"] = self.unit
@@ -52,7 +72,27 @@ class ColumnSpec:
 
 @dataclass(frozen=True)
 class ColumnMapping:
-    """A validated mapping file (schema: the :mod:`diagbench.measurements` docstring)."""
+    """A validated mapping file (schema: the :mod:`diagbench.measurements` docstring).
+
+    Parameters
+    ----------
+    format : str, optional
+        One of :data:`FORMATS`; default from the file suffix.
+    time : ColumnSpec, optional
+        The time column (unit may be ``hhmmss``).
+    columns : dict
+        Canonical name -> ColumnSpec.
+    steering_ratio : float, optional
+        ``steer = steering_wheel / steering_ratio``.
+    check_units : bool
+        Plausibility checks of units.
+    delimiter : str, optional
+        CSV delimiter (default: sniffed).
+    decimal : str
+        CSV decimal mark, ``"."`` or ``","``.
+    source : str
+        Where the mapping came from, for messages.
+    """
 
     format: str | None = None
     time: ColumnSpec | None = None
@@ -64,6 +104,12 @@ class ColumnMapping:
     source: str = ""
 
     def to_dict(self) -> dict:
+        """Plain data as in a mapping file (round trip with :func:`mapping_from_dict`).
+
+        Returns
+        -------
+        dict
+        """
         out: dict[str, Any] = {}
         if self.format:
             out["format"] = self.format
@@ -111,7 +157,24 @@ def _spec(raw, name: str, where: str, keys) -> ColumnSpec:
 
 
 def mapping_from_dict(data, where: str = "mapping") -> ColumnMapping:
-    """Validate a mapping given as a dict (strict keys, closest-name suggestions)."""
+    """Validate a mapping given as a dict (strict keys, closest-name suggestions).
+
+    Parameters
+    ----------
+    data : dict
+        As read from a mapping YAML file.
+    where : str
+        Prefix of error messages (the file name).
+
+    Returns
+    -------
+    ColumnMapping
+
+    Raises
+    ------
+    ConfigError
+        Unknown key (with the closest one), bad value or unit.
+    """
     check_keys(data, _TOP_KEYS, where)
     fmt = data.get("format")
     if fmt is not None and fmt not in FORMATS:
@@ -141,7 +204,21 @@ def mapping_from_dict(data, where: str = "mapping") -> ColumnMapping:
 
 
 def read_mapping_file(path) -> ColumnMapping:
-    """Read and validate a mapping YAML file."""
+    """Read and validate a mapping YAML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    ColumnMapping
+
+    Raises
+    ------
+    ConfigError
+        Missing file or bad content.
+    """
     return mapping_from_dict(load_yaml(path, "mapping file"), str(path))
 
 

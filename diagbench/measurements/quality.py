@@ -18,14 +18,36 @@ MAX_LISTED = 200       #: longest list of times kept per quality item (counts st
 
 @dataclass
 class QualityReport:
-    """Sampling and signal-quality findings; nothing is removed or filled.
+    """Sampling and signal-quality findings of the data as read (after ``start``/``end``).
 
-    Attributes: ``n_samples``, ``median_dt`` [s], ``jitter`` (std, max_abs, rel_std of dt
-    over non-gap intervals), ``irregular`` [(t, dt)], ``n_irregular``, ``gaps``
-    [(t_start, duration)], ``nans`` {signal: {count, spans [(t0, t1, n)]}}, ``spikes``
-    {signal: {count, times}}, ``consistency`` (ay / (speed*yaw_rate) check), ``warnings``
-    (worth a look) and ``notes`` (how the data were read).  Lists hold at most
-    :data:`MAX_LISTED` entries; counts are exact.
+    The report describes the file; what the loader removed, bridged or rebuilt is in
+    ``Measurement.findings``.
+
+    Lists hold at most :data:`MAX_LISTED` entries; counts are exact.
+
+    Attributes
+    ----------
+    n_samples : int
+    median_dt : float
+        Median time step [s].
+    jitter : dict
+        ``std``, ``max_abs`` and ``rel_std`` of the time steps that are not gaps.
+    irregular : list
+        ``(t, dt)`` of steps off the median by more than :data:`IRREGULAR_TOL`.
+    n_irregular : int
+    gaps : list
+        ``(t_start, duration)`` of steps longer than :data:`GAP_FACTOR` x median.
+    nans : dict
+        Signal -> ``{"count", "spans": [(t0, t1, n)]}``.
+    spikes : dict
+        Signal -> ``{"count", "times"}``.
+    consistency : dict
+        Kinematic checks (``ay_over_speed_yaw_rate``, ``samples``, ``steer_over_curvature`` [m],
+        ``steer_samples``).
+    warnings : list
+        Worth a look.
+    notes : list
+        How the data were read.
     """
 
     n_samples: int
@@ -42,6 +64,7 @@ class QualityReport:
 
     @property
     def rate_hz(self) -> float:
+        """``1 / median_dt`` [Hz]."""
         return 1.0 / self.median_dt if self.median_dt > 0 else float("nan")
 
     @property
@@ -50,12 +73,22 @@ class QualityReport:
         return not (self.n_irregular or self.gaps or self.nans or self.spikes or self.warnings)
 
     def to_dict(self) -> dict:
-        """Plain JSON-ready data."""
+        """Plain JSON-ready data.
+
+        Returns
+        -------
+        dict
+        """
         return {k: getattr(self, k) for k in ("n_samples", "median_dt", "jitter", "irregular", "n_irregular",
                                                "gaps", "nans", "spikes", "consistency", "warnings", "notes")}
 
     def summary(self) -> str:
-        """A few human-readable lines."""
+        """A few human-readable lines.
+
+        Returns
+        -------
+        str
+        """
         out = [f"{self.n_samples} samples at {self.rate_hz:.4g} Hz (median dt {self.median_dt:.4g} s, "
                f"jitter std {self.jitter['std']:.2g} s); {self.n_irregular} irregular intervals; {len(self.gaps)} gaps"]
         out += [f"  gap at t={t:.6g} s lasting {d:.4g} s" for t, d in self.gaps[:10]]
@@ -78,14 +111,39 @@ def _median(a: np.ndarray, axis=None):
     return np.median(a, axis=axis)
 
 
+def _local_step(x: np.ndarray, half: int) -> np.ndarray:
+    """Smallest non-zero step between neighbours within +-half samples (0 where there is none)."""
+    d = np.abs(np.diff(x))
+    d = np.where(np.isfinite(d) & (d > 0), d, np.inf)
+    lo = np.minimum(np.concatenate([[np.inf], d]), np.concatenate([d, [np.inf]]))  # steps touching each sample
+    view = np.lib.stride_tricks.sliding_window_view(np.pad(lo, half, mode="constant", constant_values=np.inf),
+                                                    2 * half + 1)
+    m = view.min(axis=1)
+    return np.where(np.isfinite(m), m, 0.0)
+
+
 def find_spikes(x, k: float = SPIKE_K, window: int = SPIKE_WINDOW) -> np.ndarray:
     """Indices where ``|x - rolling median| > k * 1.4826 * MAD`` (a Hampel test).
 
     Each window is first detrended by a robust slope (difference of the medians of its
     two halves), so that steep slopes neither bias the median nor inflate the MAD; the
     MAD is the larger of the window's and the global one of the residual.  The
-    threshold is at least three quantization steps (smallest non-zero step of ``x``),
-    so quantized, noise-free signals raise no spikes.  NaNs are ignored.
+    threshold is at least three quantization steps (smallest non-zero step of ``x``, over
+    the whole signal and within the window), so quantized, noise-free signals (a ramp
+    logged with a fixed number of digits) raise no spikes.  NaNs are ignored.
+
+    Parameters
+    ----------
+    x : array_like (T,)
+    k : float
+        Threshold in robust standard deviations.
+    window : int
+        Rolling-median window [samples].
+
+    Returns
+    -------
+    int ndarray
+        Indices of the spikes.
     """
     x = np.asarray(x, dtype=float)
     fin = np.isfinite(x)
@@ -104,7 +162,7 @@ def find_spikes(x, k: float = SPIKE_K, window: int = SPIKE_WINDOW) -> np.ndarray
     steps = np.abs(np.diff(x[fin]))
     steps = steps[steps > 0]
     floor = max(3.0 * (float(steps.min()) if steps.size else 0.0), 1e-12 * (1.0 + float(np.nanmax(np.abs(x)))))
-    thr = np.maximum(k * 1.4826 * np.maximum(np.nan_to_num(mad), glob), floor)
+    thr = np.maximum(k * 1.4826 * np.maximum(np.nan_to_num(mad), glob), np.maximum(floor, 3.0 * _local_step(x, half)))
     return np.flatnonzero(np.isfinite(res) & (np.abs(res) > thr))
 
 
@@ -115,7 +173,21 @@ def _spans(mask: np.ndarray, t: np.ndarray) -> list:
 
 
 def quality_report(time, signals: dict, spike_k: float = SPIKE_K, spike_window: int = SPIKE_WINDOW) -> QualityReport:
-    """Sampling (jitter, irregular intervals, gaps), NaN and spike report of SI signals."""
+    """Sampling (jitter, irregular intervals, gaps), NaN and spike report of SI signals.
+
+    Parameters
+    ----------
+    time : array_like (T,)
+        [s].
+    signals : dict
+        Name -> array (T,).
+    spike_k, spike_window : float, int
+        Passed to :func:`find_spikes`.
+
+    Returns
+    -------
+    QualityReport
+    """
     t = np.asarray(time, dtype=float)
     dt = np.diff(t)
     med = float(np.median(dt)) if dt.size else float("nan")

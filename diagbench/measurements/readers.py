@@ -18,16 +18,45 @@ __all__ = ["RawTable", "split_header", "read_csv_table", "read_vbo_table", "read
 
 @dataclass
 class RawTable:
-    """What a reader returns: column data in file units, before any mapping."""
+    """What a reader returns: column data in file units, before any mapping.
 
-    columns: dict                               # name -> float array
-    units: dict = field(default_factory=dict)   # name -> unit string from the file
-    aliases: dict = field(default_factory=dict)  # other spelling (full header, long name) -> name
-    lines: np.ndarray | None = None             # file line of each row (text formats)
+    Parameters
+    ----------
+    columns : dict
+        Name -> float array (None for a lazily loaded channel).
+    units : dict
+        Name -> unit string from the file.
+    aliases : dict
+        Other spelling (full header, long name) -> name.
+    lines : ndarray, optional
+        File line of each row (text formats).
+    notes : list of str
+        How the data were read.
+    loader : callable, optional
+        Lazy reader ``loader(names) -> {name: array}`` (it sets the time base).
+    warnings : list of str
+        Metadata of the file that could not be used (e.g. an unmatched units section).
+    """
+
+    columns: dict
+    units: dict = field(default_factory=dict)
+    aliases: dict = field(default_factory=dict)
+    lines: np.ndarray | None = None
     notes: list = field(default_factory=list)
-    loader: Callable | None = None              # lazy: loader(names) -> {name: array}; sets time base
+    loader: Callable | None = None
+    warnings: list = field(default_factory=list)
 
     def load(self, names) -> dict:
+        """Columns by name (``{name: array}``), through the lazy loader if there is one.
+
+        Parameters
+        ----------
+        names : iterable of str
+
+        Returns
+        -------
+        dict
+        """
         if self.loader is not None:
             return self.loader(list(names))
         return {n: self.columns[n] for n in names}
@@ -37,7 +66,18 @@ _HEADER_UNIT = re.compile(r"^(.*?)\s*(?:\[([^\]]*)\]|\(([^)]*)\))\s*$")
 
 
 def split_header(text: str) -> tuple[str, str | None]:
-    """``'yaw_rate [deg/s]' -> ('yaw_rate', 'deg/s')``; also ``(unit)``."""
+    """``'yaw_rate [deg/s]' -> ('yaw_rate', 'deg/s')``; also ``(unit)``.
+
+    Parameters
+    ----------
+    text : str
+        One header cell.
+
+    Returns
+    -------
+    (str, str or None)
+        Name and unit.
+    """
     text = text.strip().strip('"').strip()
     m = _HEADER_UNIT.match(text)
     if m and m.group(1):
@@ -80,7 +120,23 @@ def _table(path, names, units, rows, lines, aliases=None) -> RawTable:
 
 
 def read_csv_table(path: Path, m: ColumnMapping) -> RawTable:
-    """CSV with one header line (``#`` comment lines and blank lines are skipped)."""
+    """CSV with one header line (``#`` comment lines and blank lines are skipped).
+
+    Parameters
+    ----------
+    path : Path
+    m : ColumnMapping
+        Gives ``delimiter`` and ``decimal``.
+
+    Returns
+    -------
+    RawTable
+
+    Raises
+    ------
+    DataError
+        Empty file, ragged rows, a cell that is not a number, a duplicate column.
+    """
     content = [(i + 1, s) for i, s in enumerate(_read_text(path)) if s.strip() and not s.lstrip().startswith("#")]
     if not content:
         raise DataError(f"{path}: empty file (no header line)")
@@ -112,7 +168,23 @@ def read_vbo_table(path: Path, m: ColumnMapping) -> RawTable:
 
     ``lat`` and ``long`` are converted from minutes to degrees (VBOX longitude is
     positive West; the table's ``long`` is positive East).  The ``time`` column
-    keeps its HHMMSS.SS values (unit ``hhmmss``, converted by the loader).
+    keeps its HHMMSS.SS values (unit ``hhmmss``, converted by the loader).  Units of the
+    non-standard channels come from ``[channel units]`` when its lines can be matched to
+    the columns (a note says which); otherwise ``warnings`` says so.
+
+    Parameters
+    ----------
+    path : Path
+    m : ColumnMapping
+
+    Returns
+    -------
+    RawTable
+
+    Raises
+    ------
+    DataError
+        No ``[column names]`` or ``[data]`` section, ragged rows, a value that is not a number.
     """
     sections: dict[str, list[tuple[int, str]]] = {}
     current = None
@@ -128,20 +200,8 @@ def read_vbo_table(path: Path, m: ColumnMapping) -> RawTable:
             raise DataError(f"{path}: not a VBOX .vbo file: no [{need}] section")
     names = " ".join(t for _, t in sections["column names"]).split()
     header = [t for _, t in sections.get("header", []) if t]
-    units_lines = [t for _, t in sections.get("channel units", [])]
-    while units_lines and not units_lines[-1]:
-        units_lines.pop()
     units = [_VBO_UNITS.get(n.lower()) for n in names]
-    nonstd = [i for i, n in enumerate(names) if n.lower() not in _VBO_STANDARD]
-    if units_lines and len(units_lines) == len(names):
-        pairs = list(range(len(names)))
-    elif units_lines and len(units_lines) == len(nonstd):
-        pairs = nonstd
-    else:
-        pairs = []
-    for i, u in zip(pairs, units_lines):
-        if u and names[i].lower() not in _VBO_UNITS:
-            units[i] = u
+    notes, warnings = _vbo_units(names, units, sections)
     rows, lines = [], []
     for ln, t in sections["data"]:
         if t:
@@ -152,6 +212,8 @@ def read_vbo_table(path: Path, m: ColumnMapping) -> RawTable:
                                 f"got {len(rows[-1])}")
     aliases = dict(zip(header, names)) if len(header) == len(names) else {}
     table = _table(path, names, units, rows, lines, aliases)
+    table.notes.extend(notes)
+    table.warnings.extend(warnings)
     for n in names:
         if n.lower() == "lat":
             table.columns[n] = table.columns[n] / 60.0
@@ -160,9 +222,53 @@ def read_vbo_table(path: Path, m: ColumnMapping) -> RawTable:
     return table
 
 
+def _vbo_units(names: list, units: list, sections: dict) -> tuple[list, list]:
+    """Fill ``units`` from ``[channel units]``: one line per non-standard channel (blank = no unit).
+
+    Blank lines are units too: the last blank line is the section separator, and further
+    trailing blank lines are tried as units of the last channels; the list must match the
+    non-standard columns, or all columns.  Returns (notes, warnings).
+    """
+    if "channel units" not in sections:
+        return [], []
+    lines = [t for _, t in sections["channel units"]]
+    nonstd = [i for i, n in enumerate(names) if n.lower() not in _VBO_STANDARD]
+    blanks = next((j for j in range(len(lines)) if lines[len(lines) - 1 - j]), len(lines))  # trailing
+    for j in range(1, blanks + 1) if blanks else [0]:
+        cand = lines[:len(lines) - j]
+        for pairs in (nonstd, list(range(len(names)))):
+            if cand and len(cand) == len(pairs):
+                for i, u in zip(pairs, cand):
+                    if u and names[i].lower() not in _VBO_UNITS:
+                        units[i] = u
+                used = [f"{names[i]} {u}" for i, u in zip(pairs, cand) if u and names[i].lower() not in _VBO_UNITS]
+                return [f"units from [channel units]: {', '.join(used) or 'none given'}"], []
+    listed = [t for t in lines if t]
+    if not listed and not nonstd:
+        return [], []
+    return [], [f"[channel units] lists {len(lines) - blanks} line(s) ({', '.join(listed) or 'all blank'}) for "
+                f"{len(nonstd)} non-standard column(s) ({', '.join(names[i] for i in nonstd)}) of {len(names)}: "
+                "they cannot be matched and are not used; give the units in the mapping or the header"]
+
+
 def read_mat_table(path: Path, m: ColumnMapping) -> RawTable:
     """MATLAB ``.mat`` (v4 to v7) via :func:`scipy.io.loadmat`: 1-D numeric variables,
-    at the top level or as fields of structs (``s.yaw_rate``, also reachable as ``yaw_rate``)."""
+    at the top level or as fields of structs (``s.yaw_rate``, also reachable as ``yaw_rate``).
+
+    Parameters
+    ----------
+    path : Path
+    m : ColumnMapping
+
+    Returns
+    -------
+    RawTable
+
+    Raises
+    ------
+    DataError
+        Not a MAT file, or MAT v7.3.
+    """
     import scipy.io
 
     try:
@@ -199,6 +305,20 @@ def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
     Channels are loaded lazily; ``time`` is the master time of the first loaded
     channel with the most samples, and channels on another time base are linearly
     interpolated onto it (reported in ``quality.notes``).
+
+    Parameters
+    ----------
+    path : Path
+    m : ColumnMapping
+
+    Returns
+    -------
+    RawTable
+
+    Raises
+    ------
+    DataError
+        asammdf missing, or not an MDF file.
     """
     try:
         from asammdf import MDF
@@ -242,7 +362,25 @@ READERS: dict[str, Callable[[Path, ColumnMapping], RawTable]] = {
 
 
 def parse_hhmmss(values, where: str = "time") -> np.ndarray:
-    """UTC ``HHMMSS.SS`` -> seconds, continuing past midnight (``235959.9 -> 000000.0``)."""
+    """UTC ``HHMMSS.SS`` -> seconds, continuing past midnight (``235959.9 -> 000000.0``).
+
+    Parameters
+    ----------
+    values : array_like
+        HHMMSS.SS numbers.
+    where : str
+        Prefix of the error message.
+
+    Returns
+    -------
+    ndarray
+        Seconds since the first day's midnight.
+
+    Raises
+    ------
+    DataError
+        A value that is not a time of day.
+    """
     v = np.asarray(values, dtype=float)
     hh = np.floor(v / 10000.0)
     mm = np.floor((v - hh * 10000.0) / 100.0)

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from diagbench.errors import ConfigError, DataError
+from diagbench.errors import ConfigError
+from diagbench.signals import SENSOR_DIMENSIONS, SENSORS
 
-__all__ = ["add_commands", "load_inputs", "DEFAULT_TOLERANCE"]
+from .loop import DEFAULT_TOLERANCE
 
-#: error tolerances of the "where it fails" intervals, SI
-DEFAULT_TOLERANCE = {"ay": 0.5, "yaw_rate": np.deg2rad(1.5), "roll_rate": np.deg2rad(1.5)}
-_DIMS = {"ay": "acceleration", "yaw_rate": "angular_rate", "roll_rate": "angular_rate"}
+__all__ = ["add_commands", "load_inputs"]
+
 
 
 def _parse_tolerance(text: str | None) -> dict:
@@ -31,38 +31,37 @@ def _parse_tolerance(text: str | None) -> dict:
             from diagbench.errors import closest
 
             raise ConfigError(f"--tolerance: unknown signal '{k}'{closest(k, tol)}; expected {sorted(tol)}")
-        tol[k] = parse_quantity(v, _DIMS[k], f"--tolerance {k}")
+        tol[k] = parse_quantity(v, SENSOR_DIMENSIONS[k], f"--tolerance {k}")
         if tol[k] <= 0:
             raise ConfigError(f"--tolerance {k}: must be > 0")
     return tol
 
 
 def load_inputs(vehicle_path, data_path, mapping=None):
-    """Vehicle + measurement, checked for what the model needs (uniform sampling, complete inputs)."""
+    """Vehicle, measurement and the checked model inputs of a CLI call.
+
+    Parameters
+    ----------
+    vehicle_path : str or Path
+        Vehicle file or shipped name.
+    data_path : str or Path
+        Measurement file.
+    mapping : str or Path, optional
+        Column mapping file.
+
+    Returns
+    -------
+    tuple
+        ``(VehicleParams, Measurement, ModelInputs)``.
+    """
     from diagbench.measurements import load_measurement
     from vehicle_models.params import load_vehicle
 
+    from .loop import model_inputs
+
     v = load_vehicle(vehicle_path)
     m = load_measurement(data_path, mapping=mapping, vehicle=v)
-    t = np.asarray(m.time, float) - float(m.time[0])
-    dt = np.diff(t)
-    med = float(np.median(dt))
-    bad = np.flatnonzero(np.abs(dt - med) > 0.01 * med)
-    if bad.size:
-        raise DataError(f"{data_path}: time: sampling is not uniform ({bad.size} irregular interval(s), the first at "
-                        f"t = {t[bad[0]]:.3f} s, median step {med:g} s); the model is simulated on a uniform grid: "
-                        "resample the log or cut it at the gap")
-    for k in ("steer", "speed"):
-        x = np.asarray(m.signals[k], float)
-        if not np.all(np.isfinite(x)):
-            i = int(np.flatnonzero(~np.isfinite(x))[0])
-            raise DataError(f"{data_path}: column '{k}': {int((~np.isfinite(x)).sum())} missing value(s), the first at "
-                            f"t = {t[i]:.3f} s; the model needs a complete input signal")
-    if float(np.min(m.signals["speed"])) < 1.0:
-        raise DataError(f"{data_path}: column 'speed' drops below 1 m/s (min {float(np.min(m.signals['speed'])):.2f}); "
-                        "the 3-DOF model is not defined near standstill: cut the log to the driving part")
-    y = np.stack([np.asarray(m.signals[k], float) for k in ("ay", "yaw_rate", "roll_rate")], axis=-1)
-    return v, m, t, y
+    return v, m, model_inputs(m)
 
 
 def _write_vehicle(v, path: Path, header: str) -> None:
@@ -75,50 +74,36 @@ def _quality(m) -> dict:
     return q
 
 
+def _num(x, fmt: str = ".3f") -> str:
+    """A figure for the terminal; ``n/a`` where it is undefined (a signal without spread)."""
+    return "n/a" if x is None or not np.isfinite(x) else format(x, fmt)
+
+
 # ------------------------------------------------------------------ compare
-def compare_run(v, m, t, y, tolerance, baseline=None):
-    """compare.json for ``v`` (and optionally ``baseline``) on one measurement."""
-    from .metrics import compare_summary
-    from vehicle_models.response import simulate_model
-
-    inputs = {"steer": m.signals["steer"], "speed": m.signals["speed"]}
-    meas = {k: y[:, i] for i, k in enumerate(("ay", "yaw_rate", "roll_rate"))}
-    models = {"model": (v, simulate_model(v, t, inputs["steer"], inputs["speed"]))}
-    if baseline is not None:
-        models["baseline"] = (baseline, simulate_model(baseline, t, inputs["steer"], inputs["speed"]))
-    out = {}
-    for label, (veh, sim) in models.items():
-        s = compare_summary(meas, sim, t, inputs, tolerance, min_duration=0.05, merge_gap=0.2)
-        s["vehicle"] = veh.name
-        s["effects"] = {k: dict(p) for k, p in veh.effects.items()}
-        out[label] = (s, sim)
-    return out
-
-
 def _cmd_compare(args) -> int:
     from diagbench.report import atomic_output_dir
-    from vehicle_models.params import load_vehicle
 
+    from .loop import compare
     from .report import compare_report
 
     tol = _parse_tolerance(args.tolerance)
-    v, m, t, y = load_inputs(args.vehicle, args.data, args.mapping)
-    base = load_vehicle(args.baseline) if args.baseline else None
-    res = compare_run(v, m, t, y, tol, base)
-    main, sim = res["model"]
+    v, m, inp = load_inputs(args.vehicle, args.data, args.mapping)
+    res = compare(v, inp, tolerance=tol, baseline=args.baseline)
+    main = res.summary
     doc = {"vehicle_file": str(args.vehicle), "data_file": str(args.data), **main,
            "data_quality": _quality(m)}
-    if base is not None:
-        b, _ = res["baseline"]
-        doc["baseline"] = {"vehicle_file": str(args.baseline), **b}
+    sims = {"model": res.simulated}
+    if res.baseline is not None:
+        doc["baseline"] = {"vehicle_file": str(args.baseline), **res.baseline}
+        sims["baseline"] = res.baseline_simulated
     with atomic_output_dir(args.out) as tmp:
         (tmp / "compare.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-        compare_report(tmp, doc, t, y, {k: s for k, (_, s) in res.items()}, m)
-    line = ", ".join(f"{k} fit {main['signals'][k]['fit_percent']:.1f} %" for k in ("ay", "yaw_rate", "roll_rate"))
+        compare_report(tmp, doc, inp.t, inp.y, sims, m)
+    line = ", ".join(f"{k} fit {_num(main['signals'][k]['fit_percent'], '.1f')} %" for k in SENSORS)
     extra = ""
-    if base is not None:
-        extra = f" (baseline overall NRMSE {doc['baseline']['overall_nrmse']:.3f})"
-    print(f"compare: {line}; overall NRMSE {main['overall_nrmse']:.3f}{extra} -> {args.out}/report.md")
+    if res.baseline is not None:
+        extra = f" (baseline overall NRMSE {_num(doc['baseline']['overall_nrmse'])})"
+    print(f"compare: {line}; overall NRMSE {_num(main['overall_nrmse'])}{extra} -> {args.out}/report.md")
     return 0
 
 
@@ -126,12 +111,12 @@ def _cmd_compare(args) -> int:
 def _cmd_fit(args) -> int:
     from diagbench.report import atomic_output_dir
 
-    from .fit import fit_parameters
+    from .loop import fit
     from .report import fit_report
 
     names = [n.strip() for n in args.params.split(",") if n.strip()]
-    v, m, t, y = load_inputs(args.vehicle, args.data, args.mapping)
-    fr = fit_parameters(v, v.effects, names, t, m.signals["steer"], m.signals["speed"], y)
+    v, m, inp = load_inputs(args.vehicle, args.data, args.mapping)
+    fr = fit(v, inp, names)
     doc = {"vehicle_file": str(args.vehicle), "data_file": str(args.data), **fr.to_dict()}
     vf = dataclasses.replace(fr.vehicle_, effects=fr.effects_)
     with atomic_output_dir(args.out) as tmp:
@@ -152,30 +137,13 @@ def _cmd_fit(args) -> int:
 def _cmd_explain(args) -> int:
     from diagbench.report import atomic_output_dir
 
-    from .explain import explain_steps
+    from .loop import explain
     from .report import explain_report
 
-    if args.steps < 1:
-        raise ConfigError("--steps: expected an integer >= 1")
-    v, m, t, y = load_inputs(args.vehicle, args.data, args.mapping)
-    steps = explain_steps(v, t, m.signals["steer"], m.signals["speed"], y, steps=args.steps)
-    first = steps[0]
-    doc = {"vehicle_file": str(args.vehicle), "data_file": str(args.data), **first}
-    if args.steps > 1:
-        doc["steps"] = [{"verdict": s["verdict"], "verdict_params": s["verdict_params"],
-                         "baseline": s["baseline"], "advice": s["advice"],
-                         "ranking": s["ranking"]} for s in steps]
-    final_effects = dict(v.effects)
-    history = [("baseline", first["baseline"])]
-    for s in steps:
-        if s["verdict"] is None:
-            break
-        final_effects = {k: dict(p) for k, p in s["verdict_all_params"].items()}
-        best = next(r for r in s["ranking"] if r["effect"] == s["verdict"])
-        history.append((f"+ {s['verdict']}", {"signals": {k: {"nrmse": best["nrmse"][k]} for k in best["nrmse"]},
-                                              "overall_nrmse": best["overall_nrmse"]}))
-    doc["error_history"] = [{"model": lab, "overall_nrmse": h["overall_nrmse"],
-                             "signals": {k: h["signals"][k]["nrmse"] for k in h["signals"]}} for lab, h in history]
+    v, m, inp = load_inputs(args.vehicle, args.data, args.mapping)
+    res = explain(v, inp, steps=args.steps)
+    doc = {"vehicle_file": str(args.vehicle), "data_file": str(args.data), **res.to_dict()}
+    final_effects = res.final_effects()
     vx = dataclasses.replace(v, effects=final_effects)
     with atomic_output_dir(args.out) as tmp:
         (tmp / "explain.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
@@ -186,7 +154,7 @@ def _cmd_explain(args) -> int:
     for i, h in enumerate(doc["error_history"]):
         sig = ", ".join(f"{k} {x:.3f}" for k, x in h["signals"].items())
         print(f"step {i}: {h['model']:<28s} overall NRMSE {h['overall_nrmse']:.3f} ({sig})")
-    print(f"verdict: {first['verdict']}; {first['advice']} -> {args.out}/report.md")
+    print(f"verdict: {res.verdict}; {res.advice} -> {args.out}/report.md")
     return 0
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from diagbench.errors import ConfigError, closest
+from diagbench.errors import ArgumentError, closest
 from vehicle_models.effects import EFFECTS, effects_of
 
 from vehicle_models.response import OUT, simulate_models
@@ -53,19 +53,22 @@ class Parameterisation:
         self.vehicle, self.effects = vehicle, {k: dict(v) for k, v in effects.items()}
         self.names = list(names)
         if not self.names:
-            raise ConfigError("--params: give at least one parameter name")
+            raise ArgumentError("names", "give at least one parameter name")
+        dup = sorted({n for n in self.names if self.names.count(n) > 1})
+        if dup:
+            raise ArgumentError("names", f"{', '.join(dup)} given more than once; name each parameter once")
         x0, lo, hi, scale = [], [], [], []
         for n in self.names:
             if "." in n:
                 eff, par = n.split(".", 1)
                 if eff not in EFFECTS:
-                    raise ConfigError(f"--params: unknown effect '{eff}' in '{n}'{closest(eff, EFFECTS)}")
+                    raise ArgumentError("names", f"unknown effect '{eff}' in '{n}'{closest(eff, EFFECTS)}")
                 if eff not in self.effects:
-                    raise ConfigError(f"--params: '{n}': the model has no effect '{eff}'; add it to the vehicle "
+                    raise ArgumentError("names", f"'{n}': the model has no effect '{eff}'; add it to the vehicle "
                                       f"file's effects first (it has {sorted(self.effects) or 'none'})")
                 spec = EFFECTS[eff].params.get(par)
                 if spec is None:
-                    raise ConfigError(f"--params: effect '{eff}' has no parameter '{par}'"
+                    raise ArgumentError("names", f"effect '{eff}' has no parameter '{par}'"
                                       f"{closest(par, EFFECTS[eff].params)}; it has {sorted(EFFECTS[eff].params)}")
                 val = self.effects[eff].get(par, spec.default)
                 x0.append(val)
@@ -74,7 +77,7 @@ class Parameterisation:
                 scale.append(max(abs(spec.upper - spec.lower) / 10.0, 1e-6))
             else:
                 if n not in FITTABLE:
-                    raise ConfigError(f"--params: '{n}' is not a fittable vehicle parameter{closest(n, FITTABLE)}; "
+                    raise ArgumentError("names", f"'{n}' is not a fittable vehicle parameter{closest(n, FITTABLE)}; "
                                       f"fittable: {sorted(FITTABLE)} or effect.param")
                 val = float(getattr(vehicle, n))
                 rel = FITTABLE[n]

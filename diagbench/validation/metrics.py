@@ -27,6 +27,7 @@ import numpy as np
 from scipy import stats
 
 from diagbench.errors import ConfigError, DataError, closest
+from diagbench.signals import SENSORS
 
 __all__ = [
     "DEFAULT_BANDS",
@@ -44,7 +45,7 @@ __all__ = [
 ]
 
 DEFAULT_BANDS = ((0.0, 0.5), (0.5, 1.0), (1.0, 2.0), (2.0, 5.0))
-OVERALL_SIGNALS = ("ay", "yaw_rate", "roll_rate")
+OVERALL_SIGNALS = SENSORS
 Z99 = 2.58  # two-sided 99 % normal quantile, as MATLAB resid
 
 
@@ -66,10 +67,44 @@ def _same_length(a: np.ndarray, b: np.ndarray, where: str) -> None:
 def estimate_lag(y, yhat, dt: float, max_lag: float = 0.5) -> tuple[float, bool]:
     """Lag [s] of ``yhat`` behind ``y`` (positive: model late); sub-sample by parabola.
 
-    Returns ``(lag, at_limit)``; ``at_limit`` is True when the best shift is
-    ``±max_lag`` (no interpolation, the true lag may be larger).  Means are removed;
-    for each integer shift the correlation coefficient over the overlapping finite
-    samples is used, so edge effects do not bias the estimate towards zero.
+    Means are removed; for each integer shift the correlation coefficient over the
+    overlapping finite samples is used, so edge effects do not bias the estimate
+    towards zero.
+
+    Parameters
+    ----------
+    y : array_like (N,)
+        Measurement (a leading batch axis of one is dropped).
+    yhat : array_like (N,)
+        Model output, same sampling.
+    dt : float
+        Sample period [s].
+    max_lag : float
+        Largest shift searched [s], either way.
+
+    Returns
+    -------
+    lag : float
+        Shift ``L`` [s] maximising the correlation of ``y(t)`` with ``yhat(t + L)``;
+        NaN when no shift has a defined correlation (e.g. a flat signal).
+    at_limit : bool
+        True when the best shift is ``±max_lag`` (no interpolation, the true
+        lag may be larger).
+
+    Raises
+    ------
+    DataError
+        A signal is empty or not 1-D.
+
+    Examples
+    --------
+    A model 0.1 s late gives a positive lag:
+
+    >>> import numpy as np
+    >>> t = np.arange(0.0, 10.0, 0.01)
+    >>> lag, at_limit = estimate_lag(np.sin(np.pi * t), np.sin(np.pi * (t - 0.1)), dt=0.01)
+    >>> round(lag, 3), at_limit
+    (0.1, False)
     """
     y, yhat = _vec(y, "lag"), _vec(yhat, "lag")
     n = y.size
@@ -101,11 +136,31 @@ def estimate_lag(y, yhat, dt: float, max_lag: float = 0.5) -> tuple[float, bool]
 def signal_metrics(y, yhat, dt: float, max_lag: float = 0.5, name: str = "signal") -> dict:
     """Fit metrics of one signal, as MATLAB ``compare``.
 
+    Samples where ``y`` or ``yhat`` is NaN are ignored.
+
+    Parameters
+    ----------
+    y : array_like (N,)
+        Measurement, SI.
+    yhat : array_like (N,)
+        Model output, SI.
+    dt : float
+        Sample period [s].
+    max_lag : float
+        Largest shift searched for the lag [s].
+    name : str
+        Signal name for error messages.
+
     Returns
     -------
     dict
         ``fit_percent, nrmse, rmse, max_abs_error, bias, lag, lag_at_limit, n_used,
         n_ignored`` (``bias = mean(y - yhat)``; ``lag`` see :func:`estimate_lag`).
+
+    Raises
+    ------
+    DataError
+        Not 1-D, different lengths, or no sample where both are finite.
     """
     y, yhat = _vec(y, name), _vec(yhat, name)
     _same_length(y, yhat, name)
@@ -138,10 +193,38 @@ def failure_intervals(t, err, tolerance, min_duration: float = 0.0, merge_gap: f
     record end or a NaN).  Intervals whose failing samples are at most ``merge_gap``
     apart are merged; those shorter than ``min_duration`` are dropped.  NaN errors never fail.
 
+    Parameters
+    ----------
+    t : array_like (N,)
+        Times [s], increasing.
+    err : array_like (N,)
+        Error ``y - yhat``, SI.
+    tolerance : float or array_like (N,)
+        Allowed ``|err|`` (finite, ``>= 0``), in the unit of ``err``.
+    min_duration : float
+        Shortest interval kept [s].
+    merge_gap : float
+        Largest time between failing samples that still joins two intervals [s].
+
     Returns
     -------
     list of dict
-        ``start, end, duration, n_samples, peak_abs_error, peak_error, peak_time``.
+        ``start, end, duration, n_samples, peak_abs_error, peak_error, peak_time``
+        (times in [s]), in time order.
+
+    Raises
+    ------
+    ConfigError
+        ``tolerance`` is negative or not finite.
+    DataError
+        ``t`` and ``err`` are not 1-D signals of the same length.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> iv = failure_intervals(np.arange(6.0), np.array([0, 0, 2, 3, 0, 0.0]), 1.0)
+    >>> [(round(i["start"], 3), round(i["end"], 3), i["n_samples"]) for i in iv]
+    [(1.5, 3.667, 2)]
     """
     t, err = _vec(t, "failure_intervals t"), _vec(err, "failure_intervals err")
     _same_length(t, err, "failure_intervals")
@@ -180,17 +263,34 @@ def failure_intervals(t, err, tolerance, min_duration: float = 0.0, merge_gap: f
 def binned_errors(err, operating_point: dict, bins: dict | None = None, n_default: int = 5) -> dict:
     """RMSE and bias of ``err`` binned by operating-point variables.
 
+    Samples with a NaN error or variable, and values outside the edges, are not
+    counted.
+
     Parameters
     ----------
-    err : (N,) error ``y - yhat``
-    operating_point : name -> (N,) variable (e.g. ``abs_ay``, ``speed``, ``abs_steer_rate``)
-    bins : name -> increasing edges; a variable without edges gets ``n_default``
-        equal-width bins over its finite range.  Bins are ``[lo, hi)``, the last ``[lo, hi]``.
+    err : array_like (N,)
+        Error ``y - yhat``, SI.
+    operating_point : dict
+        Name -> (N,) variable (e.g. ``abs_ay`` [m/s^2], ``speed`` [m/s],
+        ``abs_steer_rate`` [rad/s]).
+    bins : dict, optional
+        Name -> increasing edges (at least two).  Bins are ``[lo, hi)``, the
+        last ``[lo, hi]``.
+    n_default : int
+        Number of equal-width bins over its finite range for a variable
+        without edges.
 
     Returns
     -------
     dict
         name -> list of ``{lo, hi, count, rmse, bias}`` (``rmse``/``bias`` NaN when empty).
+
+    Raises
+    ------
+    ConfigError
+        ``bins`` names an unknown variable or has bad edges.
+    DataError
+        A variable is not a 1-D signal of the length of ``err``.
     """
     err = _vec(err, "binned_errors err")
     bins = dict(bins or {})
@@ -231,12 +331,30 @@ def band_errors(err, dt: float, bands=DEFAULT_BANDS) -> dict:
     ``rfft`` over the whole record (rectangular window, no detrending); the RMS in a
     band ``[lo, hi)`` [Hz] is the RMS of the inverse transform of the bins in the band.
     Bands partition the energy exactly: the squared band RMS values plus
-    ``rmse_outside**2`` sum to ``rmse_total**2``.  A band starting at 0 contains the bias.
+    ``rmse_outside**2`` sum to ``rmse_total**2`` (when the bands do not overlap).  A
+    band starting at 0 contains the bias.
+
+    Parameters
+    ----------
+    err : array_like (N,)
+        Error ``y - yhat``, SI, uniformly sampled.
+    dt : float
+        Sample period [s].
+    bands : sequence of (lo, hi)
+        Frequency bands [Hz], ``0 <= lo < hi``.
 
     Returns
     -------
     dict
-        ``method, bands: [{lo, hi, rmse}], rmse_total, rmse_outside, n_interpolated``.
+        ``method, bands: [{lo, hi, rmse}], rmse_total, rmse_outside, n_interpolated``
+        (RMS values in the unit of ``err``).
+
+    Raises
+    ------
+    ConfigError
+        A band is not ``0 <= lo < hi``.
+    DataError
+        The error is not 1-D or has no finite sample.
     """
     e = _vec(err, "band_errors err")
     ok = np.isfinite(e)
@@ -295,6 +413,32 @@ def resid_correlation(e, u: dict, dt: float, max_lag_samples: int = 25) -> dict:
     (equal to ``band99`` when either signal is white).  A test passes when the lags
     outside (auto: k = 1..M; cross: k = 0..M, past inputs only) are no more than a
     white residual leaves outside at 99 % confidence (binomial count, 2 of 25).
+
+    Parameters
+    ----------
+    e : array_like (N,)
+        Residual (simulation error), NaN samples ignored.
+    u : dict
+        Input name -> (N,) signal (e.g. ``steer``, ``speed``); may be empty.
+    dt : float
+        Sample period [s] (only for ``lags_s``).
+    max_lag_samples : int
+        ``M``, the largest lag [samples], ``>= 1``.
+
+    Returns
+    -------
+    dict
+        ``lags``, ``lags_s`` [s], ``n``, ``auto``, ``cross`` (name -> list),
+        ``band99``, ``cross_band99``, ``auto_outside``, ``cross_outside``
+        (name -> counts, lags outside and peak), ``whiteness_ok``,
+        ``independence_ok``.
+
+    Raises
+    ------
+    ConfigError
+        ``max_lag_samples < 1``.
+    DataError
+        Too few finite samples (``<= M + 1``), or an input of another length.
     """
     e = _vec(e, "resid e")
     m = int(max_lag_samples)
@@ -342,7 +486,23 @@ def resid_correlation(e, u: dict, dt: float, max_lag_samples: int = 25) -> dict:
 
 
 def default_operating_points(t, meas: dict, inputs: dict) -> dict:
-    """``abs_ay``, ``speed`` and ``abs_steer_rate`` from whichever of meas / inputs holds them."""
+    """``abs_ay``, ``speed`` and ``abs_steer_rate`` from whichever of meas / inputs holds them.
+
+    Parameters
+    ----------
+    t : array_like (N,)
+        Times [s].
+    meas : dict
+        Measured signals (``ay`` [m/s^2] is used, and ``speed``/``steer`` if there).
+    inputs : dict
+        Inputs (``speed`` [m/s], ``steer`` [rad]); they win over ``meas``.
+
+    Returns
+    -------
+    dict
+        Name -> (N,) array, only for the variables that can be formed:
+        ``abs_ay`` [m/s^2], ``speed`` [m/s], ``abs_steer_rate`` [rad/s].
+    """
     t = _vec(t, "time")
     src = {**meas, **inputs}
     op = {}
@@ -356,7 +516,25 @@ def default_operating_points(t, meas: dict, inputs: dict) -> dict:
 
 
 def to_jsonable(obj):
-    """Plain Python copy: numpy scalars/arrays -> float/int/list, NaN/inf -> None."""
+    """Plain Python copy for JSON: numpy scalars/arrays -> float/int/list, NaN/inf -> None.
+
+    Parameters
+    ----------
+    obj : object
+        Nested dicts, lists, tuples, arrays and scalars; other objects are
+        returned unchanged.
+
+    Returns
+    -------
+    object
+        The copy; dict keys become ``str``, tuples and arrays become lists.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> to_jsonable({"a": np.float64("nan"), "b": (np.int64(2), np.bool_(True))})
+    {'a': None, 'b': [2, True]}
+    """
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple, np.ndarray)):
@@ -378,11 +556,26 @@ def compare_summary(signals_meas: dict, signals_model: dict, t, inputs: dict, to
 
     Parameters
     ----------
-    signals_meas, signals_model : name -> (N,) signal in SI (model names must be measured)
-    t : (N,) uniformly sampled time [s]
-    inputs : name -> (N,) inputs for the residual cross-correlation (e.g. steer, speed)
-    tolerance : name -> error tolerance [SI] of every compared signal
-    operating_point : name -> (N,); default :func:`default_operating_points`
+    signals_meas, signals_model : dict
+        Name -> (N,) signal in SI; every model signal must be measured.
+    t : array_like (N,)
+        Uniformly sampled time [s] (at least 3 samples).
+    inputs : dict
+        Name -> (N,) inputs for the residual cross-correlation (e.g. steer, speed).
+    tolerance : dict
+        Name -> error tolerance (SI) of every compared signal, exactly the model's names.
+    operating_point : dict, optional
+        Name -> (N,) variable; default :func:`default_operating_points`.
+    bins : dict, optional
+        Bin edges per operating-point variable (:func:`binned_errors`).
+    bands : sequence of (lo, hi)
+        Frequency bands [Hz] (:func:`band_errors`).
+    max_lag : float
+        Largest shift for the lag [s] (:func:`estimate_lag`).
+    max_lag_samples : int
+        Largest lag of the residual correlations (:func:`resid_correlation`).
+    min_duration, merge_gap : float
+        Failure-interval options [s] (:func:`failure_intervals`).
 
     Returns
     -------
@@ -390,6 +583,14 @@ def compare_summary(signals_meas: dict, signals_model: dict, t, inputs: dict, to
         ``signals``, ``overall_nrmse`` (mean nrmse over those of ay, yaw_rate, roll_rate
         compared), ``where_it_fails`` (``intervals``, ``by_operating_point``, ``by_band``),
         ``residual_analysis``; plain JSON types, undefined numbers as ``None``.
+
+    Raises
+    ------
+    DataError
+        Bad or non-uniform time, a model signal that is not measured, or signals
+        of another length.
+    ConfigError
+        ``tolerance`` misses a model signal or names an unknown one, or a bad option.
     """
     t = _vec(t, "time")
     dt_all = np.diff(t)

@@ -14,7 +14,20 @@ __all__ = ["new_axes", "overlay_plot", "error_plot", "correlation_plot", "binned
 
 
 def new_axes(nrows: int = 1, figsize=(8.0, 3.0)):
-    """A new Agg figure with ``nrows`` stacked axes (one axes if ``nrows == 1``)."""
+    """A new Agg figure with ``nrows`` stacked axes (one axes if ``nrows == 1``).
+
+    Parameters
+    ----------
+    nrows : int
+        Number of axes, stacked vertically.
+    figsize : (float, float)
+        Width and height of *one* axes row [inch].
+
+    Returns
+    -------
+    matplotlib Axes or list of them
+        One axes if ``nrows == 1``, else a list of ``nrows``.
+    """
     fig = Figure(figsize=(figsize[0], figsize[1] * nrows), constrained_layout=True)
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, 1, squeeze=False)[:, 0]
@@ -26,7 +39,28 @@ def _none_to_nan(values) -> np.ndarray:
 
 
 def overlay_plot(t, meas, models: dict, ax=None, label: str = "measurement", ylabel: str = ""):
-    """Measurement and one or more model outputs (label -> array) over time."""
+    """Measurement and one or more model outputs over time.
+
+    Parameters
+    ----------
+    t : array_like (N,)
+        Times [s].
+    meas : array_like (N,)
+        Measured signal (black).
+    models : dict
+        Legend label -> (N,) model output.
+    ax : matplotlib Axes, optional
+        Axes to draw on; ``None`` = :func:`new_axes`.
+    label : str
+        Legend label of the measurement.
+    ylabel : str
+        Y-axis label (give the unit).
+
+    Returns
+    -------
+    matplotlib Axes
+        The axes drawn on.
+    """
     ax = ax if ax is not None else new_axes()
     ax.plot(t, meas, color="k", lw=1.2, label=label)
     for name, y in models.items():
@@ -39,7 +73,28 @@ def overlay_plot(t, meas, models: dict, ax=None, label: str = "measurement", yla
 
 
 def error_plot(t, err, intervals=(), ax=None, tolerance=None, ylabel: str = "error (meas - model)"):
-    """Error over time, the tolerance as dashed lines and the failure intervals shaded."""
+    """Error over time, the tolerance as dashed lines and the failure intervals shaded.
+
+    Parameters
+    ----------
+    t : array_like (N,)
+        Times [s].
+    err : array_like (N,)
+        Error ``y - yhat``.
+    intervals : sequence of dict
+        :func:`~diagbench.validation.metrics.failure_intervals` (peaks marked ``x``).
+    ax : matplotlib Axes, optional
+        Axes to draw on; ``None`` = :func:`new_axes`.
+    tolerance : float, optional
+        Drawn at ``±tolerance``; ``None`` = no lines.
+    ylabel : str
+        Y-axis label.
+
+    Returns
+    -------
+    matplotlib Axes
+        The axes drawn on.
+    """
     ax = ax if ax is not None else new_axes()
     ax.plot(t, err, color="C3", lw=1.0, label="error")
     if tolerance is not None:
@@ -75,6 +130,25 @@ def correlation_plot(resid_result: dict, ax=None, which=None):
     ``which=None`` draws the autocorrelation and every cross-correlation (``ax`` must
     then be None or a sequence of ``1 + len(cross)`` axes); ``which="auto"`` or an input
     name draws that one panel.  The 99 % bands are dashed.
+
+    Parameters
+    ----------
+    resid_result : dict
+        Result of ``resid_correlation`` (or its JSON form).
+    ax : matplotlib Axes or sequence of them, optional
+        ``None`` = new axes.
+    which : str, optional
+        ``"auto"``, an input name, or ``None`` for all panels.
+
+    Returns
+    -------
+    matplotlib Axes or list of them
+        One axes if ``which`` is given, else the list of all panels.
+
+    Raises
+    ------
+    ValueError
+        The number of axes given does not match the panels.
     """
     lags = np.asarray(resid_result["lags"])
     cross = resid_result.get("cross", {})
@@ -98,8 +172,24 @@ def correlation_plot(resid_result: dict, ax=None, which=None):
 def binned_error_plot(binned, ax=None, name: str | None = None, metric: str = "rmse", xlabel: str | None = None):
     """Bars of ``rmse`` (or ``bias``) per operating-point bin, bin counts written above.
 
-    ``binned`` is one variable's list of bins, or the dict of
-    :func:`~diagbench.validation.metrics.binned_errors` together with ``name``.
+    Parameters
+    ----------
+    binned : list of dict or dict
+        One variable's list of bins, or the dict of
+        :func:`~diagbench.validation.metrics.binned_errors` together with ``name``.
+    ax : matplotlib Axes, optional
+        Axes to draw on; ``None`` = :func:`new_axes`.
+    name : str, optional
+        Variable to draw when ``binned`` is a dict; also the default x label.
+    metric : str
+        ``"rmse"`` or ``"bias"``.
+    xlabel : str, optional
+        X-axis label; default ``name``.
+
+    Returns
+    -------
+    matplotlib Axes
+        The axes drawn on.
     """
     rows = binned[name] if isinstance(binned, dict) else binned
     ax = ax if ax is not None else new_axes()

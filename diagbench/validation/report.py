@@ -5,11 +5,13 @@ from pathlib import Path
 
 import numpy as np
 
+from diagbench.signals import SENSORS
+
 from .plots import binned_error_plot, correlation_plot, error_plot, new_axes, overlay_plot
 
 __all__ = ["compare_report", "fit_report", "explain_report"]
 
-SIG = ("ay", "yaw_rate", "roll_rate")
+
 UNIT = {"ay": ("m/s²", 1.0), "yaw_rate": ("deg/s", 180 / np.pi), "roll_rate": ("deg/s", 180 / np.pi)}
 META = {"Software": None}
 
@@ -36,29 +38,29 @@ def compare_report(out: Path, doc: dict, t, y, sims: dict, m) -> None:
     win = (t >= lo) & (t <= hi)
     for name, sel in (("fig_overlay.png", slice(None)), ("fig_overlay_zoom.png", win)):
         axes = new_axes(3, figsize=(9, 2.6))
-        for ax, (i, k) in zip(axes, enumerate(SIG)):
+        for ax, (i, k) in zip(axes, enumerate(SENSORS)):
             u, sc = UNIT[k]
             overlay_plot(t[sel], y[sel, i] * sc, {label(lab): sim[k][sel] * sc for lab, sim in sims.items()}, ax=ax,
                          ylabel=f"{k} [{u}]")
         _save(axes, out / name)
     axes = new_axes(3, figsize=(9, 2.4))
-    for ax, (i, k) in zip(axes, enumerate(SIG)):
+    for ax, (i, k) in zip(axes, enumerate(SENSORS)):
         u, s = UNIT[k]
         w = doc["where_it_fails"][k]
         ivs = [{**iv, "peak_abs_error": (iv["peak_abs_error"] or 0) * s} for iv in w["intervals"]]
         error_plot(t, (y[:, i] - sims["model"][k]) * s, ivs, ax=ax, tolerance=w["tolerance"] * s,
                    ylabel=f"{k} error [{u}]")
     _save(axes, out / "fig_error.png")
-    panels = ["auto", *doc["residual_analysis"][SIG[0]]["cross"]]
+    panels = ["auto", *doc["residual_analysis"][SENSORS[0]]["cross"]]
     axes = new_axes(3 * len(panels), figsize=(9, 1.9))
-    for j, k in enumerate(SIG):
+    for j, k in enumerate(SENSORS):
         for p, name in enumerate(panels):
             ax = axes[j * len(panels) + p]
             correlation_plot(doc["residual_analysis"][k], ax=ax, which=name)
             ax.set_title(f"{k}: {ax.get_title()} (99 % band dashed)", fontsize=8)
     _save(axes, out / "fig_correlation.png")
     axes = new_axes(3, figsize=(9, 2.4))
-    for ax, k in zip(axes, SIG):
+    for ax, k in zip(axes, SENSORS):
         binned_error_plot(doc["where_it_fails"][k]["by_operating_point"], ax=ax, name="abs_ay",
                           xlabel="|a_y| [m/s²]")
         ax.set_title(f"{k}: error by |a_y|", fontsize=9)
@@ -68,7 +70,7 @@ def compare_report(out: Path, doc: dict, t, y, sims: dict, m) -> None:
     lines += [f"Model: linear 3-DOF + effects ({effs}); data: `{doc['data_file']}`.", "",
               "## Fit per signal", "",
               "| signal | fit % | NRMSE | RMSE | max abs error | bias | lag [s] |", "|---|---|---|---|---|---|---|"]
-    for k in SIG:
+    for k in SENSORS:
         s = doc["signals"][k]
         lines.append(f"| {k} | {_f(s['fit_percent'], '.1f')} | {_f(s['nrmse'])} | {_f(s['rmse'], '.4g')} | "
                      f"{_f(s['max_abs_error'], '.4g')} | {_f(s['bias'], '.3g')} | {_f(s['lag'], '.3f')} |")
@@ -77,11 +79,11 @@ def compare_report(out: Path, doc: dict, t, y, sims: dict, m) -> None:
         b = doc["baseline"]
         lines += ["## Side by side", "", f"| signal | NRMSE {doc['vehicle']} | NRMSE baseline ({b['vehicle']}) |",
                   "|---|---|---|"]
-        for k in SIG:
+        for k in SENSORS:
             lines.append(f"| {k} | {_f(doc['signals'][k]['nrmse'])} | {_f(b['signals'][k]['nrmse'])} |")
         lines += [f"| overall | {_f(doc['overall_nrmse'])} | {_f(b['overall_nrmse'])} |", ""]
     lines += ["## Where it fails", ""]
-    for k in SIG:
+    for k in SENSORS:
         w = doc["where_it_fails"][k]
         iv = w["intervals"]
         u, s = UNIT[k]
@@ -120,7 +122,7 @@ def fit_report(out: Path, doc: dict) -> None:
         lines.append(f"| {n} | {p['initial']:.5g} | {p['value']:.5g} | {_f(p['std_error'], '.3g')} | "
                      f"{_f(p['relative_std_error'], '.2%')} |")
     lines += ["", "| signal | NRMSE before | NRMSE after |", "|---|---|---|"]
-    for k in SIG:
+    for k in SENSORS:
         lines.append(f"| {k} | {doc['nrmse_before'][k]:.4f} | {doc['nrmse_after'][k]:.4f} |")
     lines += [f"| overall | {doc['overall_nrmse_before']:.4f} | {doc['overall_nrmse_after']:.4f} |", ""]
     if doc["warnings"]:
@@ -135,7 +137,7 @@ def explain_report(out: Path, doc: dict) -> None:
     hist = doc["error_history"]
     ax = new_axes(1, figsize=(8, 3.5))
     x = np.arange(len(hist))
-    for k in SIG:
+    for k in SENSORS:
         ax.plot(x, [h["signals"][k] for h in hist], "o-", label=k)
     ax.plot(x, [h["overall_nrmse"] for h in hist], "ks-", lw=2, label="overall")
     floor = doc["noise_floor"]["overall_nrmse"]
@@ -175,10 +177,10 @@ def explain_report(out: Path, doc: dict) -> None:
         lines.append(f"| {r['effect']} | {r['category']} | {p} | {r['overall_nrmse']:.3f} | "
                      f"{r['error_reduction']:.1%} | {share} | {r['blocks_improved']} | "
                      f"{'yes' if r['significant'] else 'no'} | {evs} |")
-    lines += ["", "## The error after each added effect", "", "| model | " + " | ".join(SIG) + " | overall |",
-              "|---|" + "---|" * (len(SIG) + 1)]
+    lines += ["", "## The error after each added effect", "", "| model | " + " | ".join(SENSORS) + " | overall |",
+              "|---|" + "---|" * (len(SENSORS) + 1)]
     for h in hist:
-        lines.append(f"| {h['model']} | " + " | ".join(f"{h['signals'][k]:.3f}" for k in SIG)
+        lines.append(f"| {h['model']} | " + " | ".join(f"{h['signals'][k]:.3f}" for k in SENSORS)
                      + f" | {h['overall_nrmse']:.3f} |")
     lines += ["", "![error after each step](fig_error_steps.png)", "", "![ranking](fig_ranking.png)", "",
               "The extended vehicle (input + verdicts with their fitted parameters) is in `vehicle_extended.yaml`.",

@@ -16,7 +16,7 @@ from scipy.signal import butter, sosfiltfilt
 
 from vehicle_models.effects import effects_of
 
-from .model import OUT, simulate_models
+from vehicle_models.response import OUT, simulate_models
 
 __all__ = ["SynthData", "make_measurement", "DEFAULT_NOISE", "CATALOGUE_CASES"]
 
@@ -39,7 +39,26 @@ DEFAULT_NOISE = {"ay": 0.05, "yaw_rate": np.deg2rad(0.15), "roll_rate": np.deg2r
 
 @dataclass
 class SynthData:
-    """A synthetic measurement: inputs, noisy outputs ``y`` and noise-free ``truth`` (T, 3)."""
+    """A synthetic measurement: inputs, noisy outputs ``y`` and noise-free ``truth`` (T, 3).
+
+    Output columns are in the order of ``OUT`` (``ay`` [m/s^2], ``yaw_rate``,
+    ``roll_rate`` [rad/s]).
+
+    Parameters
+    ----------
+    t : ndarray (T,)
+        Times [s], uniform, from 0.
+    steer : ndarray (T,)
+        Road-wheel angle [rad].
+    speed : ndarray (T,)
+        Forward speed [m/s].
+    y : ndarray (T, 3)
+        Noisy measurement.
+    truth : ndarray (T, 3)
+        Noise-free plant output.
+    hidden : dict
+        The hidden effects used, name -> parameters (SI), as given.
+    """
 
     t: np.ndarray
     steer: np.ndarray
@@ -49,13 +68,29 @@ class SynthData:
     hidden: dict
 
     def signals(self) -> dict:
+        """Canonical signals of the measurement.
+
+        Returns
+        -------
+        dict
+            Name -> (T,) array: ``speed``, ``steer`` and the noisy outputs.
+        """
         return {"speed": self.speed, "steer": self.steer, **{k: self.y[:, i] for i, k in enumerate(OUT)}}
 
     def noise_floor(self, start_fraction: float = 0.0) -> dict:
         """NRMSE of the noisy data against the noise-free truth, per signal and ``overall``.
 
-        ``start_fraction`` scores only the samples after that share of the record
-        (0.7 = the held-out window of ``explain``).
+        Parameters
+        ----------
+        start_fraction : float
+            Score only the samples after this share of the record, in [0, 1)
+            (0.7 = the held-out window of ``explain``).
+
+        Returns
+        -------
+        dict
+            Output name -> NRMSE (``||y - truth|| / ||y - mean(y)||``), and
+            ``overall``, their mean.
         """
         k0 = int(round(start_fraction * self.t.size))
         out = {}
@@ -66,7 +101,14 @@ class SynthData:
         return out
 
     def to_csv(self, path) -> None:
-        """Canonical CSV (SI units)."""
+        """Write the canonical CSV (SI units).
+
+        Parameters
+        ----------
+        path : str or path-like
+            File to write (overwritten); columns ``time, speed, steer, ay,
+            yaw_rate, roll_rate``.
+        """
         cols = {"time": self.t, **self.signals()}
         names = ["time", "speed", "steer", "ay", "yaw_rate", "roll_rate"]
         with open(path, "w", encoding="utf-8") as fh:
@@ -80,8 +122,20 @@ def make_measurement(vehicle, hidden: dict | None = None, duration: float = 40.0
                      seed: int = 0) -> SynthData:
     """Measurement of the nonlinear plant with ``hidden`` effects (name -> params, SI).
 
+    Unless ``hidden`` sets ``tire_saturation``, the tyres saturate at
+    ``vehicle.friction``.  The steer ramps in over the first second.
+
     Parameters
     ----------
+    vehicle : VehicleParams
+        The simulated vehicle.
+    hidden : dict, optional
+        Effect name -> parameters (SI), e.g. ``{"steering_dead_time": {"dead_time": 0.08}}``;
+        see :data:`CATALOGUE_CASES`.
+    duration : float
+        Record length [s].
+    dt : float
+        Sample period [s].
     peak_ay : float
         Target peak |a_y| of the linear model for the generated steer [m/s^2]
         (about 2 keeps the tyres linear; 7 drives them into saturation).
@@ -89,6 +143,15 @@ def make_measurement(vehicle, hidden: dict | None = None, duration: float = 40.0
         Speed varies slowly (one period over the record) between these [m/s].
     bandwidth : float
         Steer content up to this frequency [Hz].
+    noise : dict, optional
+        White-noise standard deviation per output (SI); default :data:`DEFAULT_NOISE`.
+    seed : int
+        Seed of the steer and the noise.
+
+    Returns
+    -------
+    SynthData
+        Same ``seed`` and arguments, same data.
     """
     hidden = dict(hidden or {})
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))

@@ -1,0 +1,381 @@
+"""``load_measurement``: read table -> columns to SI -> time base -> cut -> units -> segments -> held
+-> invalid values -> clean -> assemble.  Each step is one short function on a :class:`_Log`."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ArgumentError, DataError, closest
+from .cleaning import BRIDGE_MAX_S, INVALID_KINDS, LIMIT_TEXT, bridge_linear, invalid_masks, invalid_runs
+from .columns import check_time, columns_to_si, read_table, resolve_columns
+from .held import HELD_CHOICES, detect_held, reconstruct_held
+from .mapping import REQUIRED, SIGNALS
+from .measurement import Measurement
+from .plausibility import check_channel_unit, check_kinematics
+from .quality import quality_report
+from .readers import RawTable
+from .records import FINDING_KINDS, Finding, HeldChannel
+from .segments import MAX_REPORTED, Removal, assemble, keep_pieces, split_pieces, time_pieces, trim_pieces
+
+__all__ = ["load_measurement"]
+
+_KIND_TEXT = {"nonfinite": "not a number", "limit": "beyond the physical limit", "spike": "spike"}
+_KIND_PLURAL = {"nonfinite": "not a number", "limit": "beyond the physical limit", "spike": "spikes"}
+
+
+@dataclass
+class _Log:
+    """Working state of one load (whole-file arrays; ``window`` marks the samples after the cut)."""
+
+    path: Path
+    mapping: object
+    check: bool
+    table: RawTable
+    use: dict = field(default_factory=dict)
+    raw: dict = field(default_factory=dict)        # "time" and signals, SI, whole file
+    origin: dict = field(default_factory=dict)
+    gains: dict = field(default_factory=dict)      # name -> (SI per file value, SI offset, unit, SI per unit)
+    ratio: float | None = None                     # steer = steering_wheel / ratio when derived
+    window: np.ndarray | None = None
+    dt: float = float("nan")
+    nolimits: set = field(default_factory=set)
+    held: dict = field(default_factory=dict)
+    bad: dict = field(default_factory=dict)        # name -> {kind: mask}
+    left: dict = field(default_factory=dict)       # name -> mask of invalid samples left NaN
+    removal: Removal | None = None
+    findings: list = field(default_factory=list)
+    cut: dict = field(default_factory=lambda: {"start": None, "end": None})
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.raw["time"]
+
+    @property
+    def channels(self) -> list:
+        """Signals judged on their own (a derived steer follows its steering_wheel)."""
+        return [k for k in SIGNALS if k in self.raw and not (k == "steer" and self.ratio is not None)]
+
+    @property
+    def required(self) -> list:
+        return [k for k in self.channels if k in REQUIRED or (k == "steering_wheel" and self.ratio is not None)]
+
+    def at(self, i: int) -> str:
+        lines = self.table.lines
+        line = f" (line {lines[i]})" if lines is not None and len(lines) == len(self.t) else ""
+        return f"t = {self.t[i] - self.t[0]:.3f} s{line}"
+
+    def note(self, kind: str, message: str, signal: str | None = None) -> None:
+        self.findings.append(Finding(kind, message, signal))
+
+
+def load_measurement(path, mapping=None, vehicle=None, *, check_units: bool | None = None, start=None, end=None,
+                     held: str = "reconstruct", min_segment: float = 2.0) -> Measurement:
+    """Read a measurement file into canonical SI signals, as it comes off a test track.
+
+    Parameters
+    ----------
+    path : str or Path
+        CSV, VBOX ``.vbo``, MDF4 (``.mf4``, needs asammdf) or ``.mat`` file.
+    mapping : None, path, dict or ColumnMapping
+        Column names, units, signs and offsets (see the package docstring).
+    vehicle : VehicleParams, name or path, optional
+        Gives the steering ratio when only ``steering_wheel`` is present.
+    check_units : bool, optional
+        Override the mapping's ``check_units`` (plausibility checks of units).
+    start, end : float, optional
+        Keep only log time ``start <= t - t_first <= end`` [s since the file's first
+        sample]; cut before anything else is judged.
+    held : {"reconstruct", "keep"}
+        Sample-and-hold channels: rebuild them by interpolation between their updates,
+        or keep the held values (they are reported either way).
+    min_segment : float
+        Shortest segment of uniform sampling kept [s].
+
+    Returns
+    -------
+    Measurement
+        Cleaned signals on the kept segments; ``findings`` say what was done.
+
+    Raises
+    ------
+    ArgumentError
+        A bad ``start``, ``end``, ``held`` or ``min_segment`` (a ConfigError; its
+        ``argument`` names it, for the CLI to report its option).
+    DataError
+        Missing file, missing columns, missing time values, implausible units, a cut
+        outside the log, no segment at least ``min_segment`` long.
+    """
+    _check_options(start, end, held, min_segment)
+    log = _read_table(path, mapping, check_units)
+    _map_columns(log, vehicle)
+    _time_base(log)
+    _cut(log, start, end)
+    _check_channels(log)
+    pieces = _segment_time(log)
+    _detect_held(log, pieces, held)
+    _mark_invalid(log)
+    pieces = _cut_invalid(log, pieces)
+    pieces = _keep(log, pieces, min_segment)
+    return _assemble(log, pieces, _clean(log, pieces))
+
+
+def _number(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value):
+        raise ArgumentError(name, f"expected a finite number of seconds, got {value!r}")
+    return float(value)
+
+
+def _check_options(start, end, held, min_segment) -> None:
+    if held not in HELD_CHOICES:
+        raise ArgumentError("held", f"expected one of {list(HELD_CHOICES)}, got {held!r}"
+                                    f"{closest(str(held), HELD_CHOICES)}")
+    if _number(min_segment, "min_segment") < 0:
+        raise ArgumentError("min_segment", f"must be >= 0 s, got {min_segment!r}")
+    s = None if start is None else _number(start, "start")
+    e = None if end is None else _number(end, "end")
+    if s is not None and s < 0:
+        raise ArgumentError("start", f"must be >= 0 s of log time (seconds since the first sample), got {start!r}")
+    if e is not None and e <= 0:
+        raise ArgumentError("end", f"must be > 0 s of log time (seconds since the first sample), got {end!r}")
+    if s is not None and e is not None and s >= e:
+        raise ArgumentError("start", f"must be less than end, got start = {start!r} s and end = {end!r} s")
+
+
+# ----------------------------------------------------------------------------- read and map
+def _read_table(path, mapping, check_units) -> _Log:
+    path, m, table = read_table(path, mapping)
+    return _Log(path, m, m.check_units if check_units is None else bool(check_units), table)
+
+
+def _map_columns(log: _Log, vehicle) -> None:
+    log.use = resolve_columns(log.path, log.mapping, log.table)
+    log.raw, log.origin, log.gains, log.ratio = columns_to_si(log.path, log.mapping, log.table, log.use, vehicle)
+    for n in log.table.notes:
+        log.note("read", n)
+    for w in log.table.warnings:
+        log.note("units", w)
+
+
+# ----------------------------------------------------------------------------- time, cut, units
+def _time_base(log: _Log) -> None:
+    check_time(log.t, log.table, log.use["time"], log.path)
+    log.removal = Removal(log.t.size)
+
+
+def _cut(log: _Log, start, end) -> None:
+    tl = log.t - log.t[0]
+    span = f"the log lasts {tl.max():.6g} s"
+    if start is not None and start > tl.max():
+        raise DataError(f"{log.path}: start = {start:g} s is beyond the end of the log ({span})")
+    lo = -np.inf if start is None else start
+    hi = np.inf if end is None else end
+    log.window = (tl >= lo) & (tl <= hi)
+    n = int(log.window.sum())
+    given = ", ".join(f"{k} = {v:g} s" for k, v in (("start", start), ("end", end)) if v is not None)
+    if n < 2:
+        raise DataError(f"{log.path}: {given} leave {n} sample(s) of the log ({span})")
+    log.cut = {"start": None if start is None else float(start), "end": None if end is None else float(end)}
+    if start is not None:
+        log.removal.mark(~log.window & (tl < lo), f"before start = {start:g} s")
+    if end is not None:
+        log.removal.mark(~log.window, f"after end = {end:g} s")
+    if given:
+        log.note("cut", f"{given} (log time; {span}): {n} of {tl.size} samples kept, {tl.size - n} left out")
+
+
+def _check_channels(log: _Log) -> None:
+    for k in log.channels:
+        if not np.isfinite(log.raw[k][log.window]).any():
+            msg = f"column '{log.use[k]}' ({k}) has no numeric value in the {int(log.window.sum())} samples read"
+            if k in log.required:
+                raise DataError(f"{log.path}: {msg}")
+            log.note("invalid", f"{msg}: left NaN (optional channel)", k)
+            continue
+        _, _, unit, factor = log.gains[k]
+        f = check_channel_unit(k, log.raw[k][log.window], unit, factor, log.use[k],
+                               k in log.mapping.columns, log.path, log.check)
+        if f is not None:
+            log.nolimits.add(k)
+            log.findings.append(f)
+
+
+# ----------------------------------------------------------------------------- segments, held, invalid
+def _segment_time(log: _Log) -> list:
+    idx = np.flatnonzero(log.window)
+    pieces, found, log.dt = time_pieces(log.t, int(idx[0]), int(idx[-1]) + 1, log.at)
+    if not math.isfinite(log.dt):
+        raise DataError(f"{log.path}: column '{log.use['time']}' (time) never increases "
+                        f"(from {log.t[idx[0]]:.6g} s over {idx.size} samples)")
+    log.findings.extend(found)
+    return split_pieces(pieces, ~log.window)
+
+
+def _detect_held(log: _Log, pieces: list, mode: str) -> None:
+    rate = 1.0 / log.dt
+    for k in log.channels:
+        res = detect_held(np.where(log.window, log.raw[k], np.nan), pieces)
+        if res is None:
+            continue
+        period, updates = res
+        h = HeldChannel(k, period, rate / period, rate, updates, mode == "reconstruct")
+        log.held[k] = h
+        what = ("rebuilt by linear interpolation between the updates, each placed where it changed "
+                "(held='keep' leaves it)" if h.reconstructed else "kept as held (held='keep')")
+        log.note("held", f"{k}: sample-and-hold, changes every {period:.3g} samples: {h.rate_hz:.3g} Hz updates "
+                         f"in a {rate:.4g} Hz log ({updates} updates); {what}", k)
+
+
+def _mark_invalid(log: _Log) -> None:
+    for k in log.channels:
+        x = np.where(log.window, log.raw[k], np.nan)
+        masks = invalid_masks(k, x, limits=k not in log.nolimits, held=k in log.held)
+        masks["nonfinite"] &= log.window
+        log.bad[k] = masks
+
+
+def _bad(log: _Log, k: str) -> np.ndarray:
+    return np.logical_or.reduce([log.bad[k][c] for c in INVALID_KINDS])
+
+
+def _max_run(log: _Log, k: str) -> int:
+    one = int(round(log.held[k].period)) if k in log.held else 1
+    return max(one, int(math.floor(BRIDGE_MAX_S / log.dt + 1e-9)))
+
+
+def _run_text(log: _Log, k: str, a: int, b: int, pieces: list) -> str:
+    kinds = [_KIND_TEXT[c] for c in INVALID_KINDS if log.bad[k][c][a:b].any()]
+    edge = any(a == p0 or b == p1 for p0, p1 in pieces)
+    whole = any(a == p0 and b == p1 for p0, p1 in pieces)
+    why = "the whole segment" if whole else "at the edge of a segment (nothing to bridge from)" if edge else \
+        f"{(b - a) * log.dt:.3g} s, longer than the {_max_run(log, k) * log.dt:.3g} s that are bridged"
+    span = f"at {log.at(a)}" if b - a == 1 else f"from {log.at(a)} to {log.at(b - 1)}"
+    return f"{k}: {b - a} invalid sample(s) ({', '.join(kinds)}) {span}: {why}"
+
+
+def _runs_of(mask: np.ndarray) -> list:
+    d = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def _cut_invalid(log: _Log, pieces: list) -> list:
+    cut_all = np.zeros(log.t.size, dtype=bool)
+    for k in log.channels:
+        _, cut = invalid_runs(_bad(log, k), pieces, _max_run(log, k))
+        if k not in log.required:
+            log.left[k] = cut
+            continue
+        for j, (a, b) in enumerate(_runs_of(cut)):
+            log.removal.mark(slice(a, b), f"invalid {k}")
+            if j < MAX_REPORTED:
+                log.note("invalid", f"{_run_text(log, k, a, b, pieces)}; the log is cut there", k)
+        cut_all |= cut
+    pieces = split_pieces(pieces, cut_all)
+    bad_any = np.logical_or.reduce([_bad(log, k) for k in log.required])
+    trimmed = trim_pieces(pieces, bad_any)
+    inside = np.zeros(log.t.size, dtype=bool)
+    for a, b in trimmed:
+        inside[a:b] = True
+    for a, b in pieces:
+        log.removal.mark(np.arange(a, b)[~inside[a:b]], "invalid values at a segment edge")
+    return trimmed
+
+
+def _keep(log: _Log, pieces: list, min_segment: float) -> list:
+    kept = keep_pieces(pieces, log.t, min_segment, log.removal)
+    if not kept:
+        longest = max(((log.t[b - 1] - log.t[a], a, b) for a, b in pieces), default=None)
+        where = (f"the longest is {longest[0]:.3g} s, from {log.at(longest[1])} to {log.at(longest[2] - 1)}"
+                 if longest else "every sample is cut")
+        why = [str(f) for f in log.findings if f.kind in ("cut", "gap", "invalid")]
+        raise DataError(f"{log.path}: no segment of uniform sampling and valid values is at least min_segment = "
+                        f"{min_segment:g} s long ({where}" + (f"; {len(why)} finding(s): {'; '.join(why[:3])}" if why
+                                                              else "") + ")")
+    return kept
+
+
+# ----------------------------------------------------------------------------- clean and assemble
+def _clean(log: _Log, kept: list) -> dict:
+    out = {}
+    for k in log.channels:
+        good, x = ~_bad(log, k), log.raw[k]
+        if k in log.held and log.held[k].reconstructed:
+            y = reconstruct_held(log.t, x, good, kept, log.held[k].period)
+        else:
+            y = bridge_linear(log.t, x, good, kept)
+        if k in log.left:
+            y = np.where(log.left[k], np.nan, y)
+        out[k] = y
+    if log.ratio is not None:
+        out["steer"] = out["steering_wheel"] / log.ratio
+    return out
+
+
+def _invalid_summary(log: _Log, kept_mask: np.ndarray) -> dict:
+    out = {}
+    for k in log.channels:
+        bad = _bad(log, k)
+        if not bad.any():
+            continue
+        left = log.left.get(k, np.zeros_like(bad)) & kept_mask
+        c = {n: int(log.bad[k][n].sum()) for n in INVALID_KINDS}
+        c.update(bridged=int((bad & kept_mask & ~left).sum()), removed=int((bad & ~kept_mask).sum()),
+                 left=int(left.sum()))
+        out[k] = c
+        parts = []
+        for n in INVALID_KINDS:
+            if c[n]:
+                i = int(np.argmax(log.bad[k][n]))
+                gain, off, unit, _ = log.gains[k]
+                val = "" if n == "nonfinite" else f": {(log.raw[k][i] - off) / gain:.4g} {unit} in the file"
+                lim = f" {LIMIT_TEXT[k]}" if n == "limit" else ""
+                parts.append(f"{c[n]} {(_KIND_TEXT if c[n] == 1 else _KIND_PLURAL)[n]}{lim}, the first at "
+                             f"{log.at(i)}{val}")
+        how = "rebuilt with the held channel" if k in log.held and log.held[k].reconstructed else \
+            "bridged by linear interpolation"
+        tail = f"; {c['left']} left NaN (optional channel: the log is not cut for it)" if c["left"] else ""
+        log.note("invalid", f"{k}: {int(bad.sum())} invalid samples ({'; '.join(parts)}): {c['bridged']} {how}, "
+                            f"{c['removed']} in left-out samples{tail}", k)
+    return out
+
+
+def _segment_notes(log: _Log, m: Measurement) -> None:
+    for j, d in enumerate(x for x in m.dropped if not x.reason.startswith(("before start", "after end"))):
+        if j < MAX_REPORTED:
+            log.note("dropped", f"left out {d.n} sample(s) from {log.at(d.start)} to {log.at(d.stop - 1)}: "
+                                f"{d.reason}")
+    spans = ", ".join(f"{s.t0 - log.t[0]:.3f}-{s.t1 - log.t[0]:.3f} s ({s.n} samples)" for s in m.segments)
+    log.note("segments", f"kept {len(m.segments)} segment(s) of uniform sampling at {1 / log.dt:.4g} Hz, log time "
+                         f"{spans}; {m.time.size} of {log.t.size} samples of the file")
+
+
+def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
+    index, segments = assemble(kept, log.t)
+    kept_mask = np.zeros(log.t.size, dtype=bool)
+    kept_mask[index] = True
+    invalid = _invalid_summary(log, kept_mask)
+    w = log.window
+    quality = quality_report(log.t[w], {k: v[w] for k, v in log.raw.items() if k != "time"})
+    quality.notes.extend(log.table.notes)
+    quality.warnings.extend(log.table.warnings)
+    valid = {k: ~_bad(log, k)[index] for k in log.channels}
+    if log.ratio is not None:
+        valid["steer"] = valid["steering_wheel"]
+    held = dict(log.held)
+    if log.ratio is not None and "steering_wheel" in held:
+        held["steer"] = replace(held["steering_wheel"], signal="steer")
+    m = Measurement(log.t[index], {k: cleaned[k][index] for k in SIGNALS if k in cleaned}, str(log.path), quality,
+                    log.origin, raw=log.raw, index=index, valid={k: valid[k] for k in SIGNALS if k in valid},
+                    segments=segments, dropped=log.removal.dropped(log.t, kept_mask), held=held, invalid=invalid,
+                    cut=dict(log.cut))
+    check_kinematics(m.signals, log.path, log.check, quality, log.origin, set(log.mapping.columns))
+    _segment_notes(log, m)
+    m.findings = _ordered(log.findings)
+    return m
+
+
+def _ordered(findings: list) -> list:
+    return sorted(findings, key=lambda f: FINDING_KINDS.index(f.kind))
