@@ -65,6 +65,7 @@ DIMENSIONS: dict[str, tuple[int, int, int, int]] = {
     "moment_per_angle": (2, 1, -2, -1),
     "moment_damping": (2, 1, -1, -1),
     "angle_per_angle": (0, 0, 0, 0),
+    "compliance": (-1, -1, 2, 1),  # angle per force, rad/N (steering compliance)
     "noise_density_accel": (1, 0, -1.5, 0),
 }
 

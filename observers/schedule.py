@@ -264,7 +264,8 @@ def tabulate_model(vehicle: VehicleParams, grid, dt: float, effects=()) -> dict:
     m = augmented_matrices(vehicle, np.asarray(grid, dtype=float), list(effects), pade=True)
     Ad, Bd = discretise(m.A, m.B, dt)
     return {"A": m.A, "B": m.B, "C": m.C, "D": m.D, "Ad": Ad, "Bd": Bd,
-            "offset": np.asarray(m.offset, dtype=float).copy(), "states": tuple(m.states)}
+            "offset": np.asarray(m.offset, dtype=float).copy(), "states": tuple(m.states),
+            "output_states": dict(m.output_states)}
 
 
 def build_scheduled_observer(vehicle: VehicleParams, sensor: str, poles, dt: float,
@@ -316,15 +317,21 @@ def build_scheduled_observer(vehicle: VehicleParams, sensor: str, poles, dt: flo
     n = A.shape[-1]
     states = tuple(model.get("states", STATES if n == len(STATES) else [f"x{j}" for j in range(n)]))
     offset = np.asarray(model.get("offset", np.zeros(len(OUTPUTS))), dtype=float)
-    p = observer_poles(poles, states, f"observer '{sensor}' poles", dt=dt)
+    # the delay states of the *other* sensors' outputs do not reach this sensor: unobservable but stable,
+    # they keep their own pole (zero gain); placement and the checks use the remaining states
+    passive = sorted(j for s, j in model.get("output_states", {}).items() if s != sensor)
+    keep = np.array([j for j in range(n) if j not in passive])
+    kept_states = tuple(states[j] for j in keep)
+    p = observer_poles(poles, kept_states, f"observer '{sensor}' poles", dt=dt)
     i = OUTPUTS.index(sensor)
     Ci, Di = C[:, i : i + 1, :], D[:, i : i + 1, :]
+    Ar, Cr, Adr = A[:, keep][:, :, keep], Ci[:, :, keep], Ad[:, keep][:, :, keep]
     for g, v in enumerate(grid):  # lowest failing speed first
-        check_observable(A[g], Ci[g], sensor, float(v), states)
-    L = np.empty((grid.size, n, 1))
+        check_observable(Ar[g], Cr[g], sensor, float(v), kept_states)
+    L = np.zeros((grid.size, n, 1))
     for g, v in enumerate(grid):
         try:
-            L[g] = discrete_observer_gain(Ad[g], Ci[g], p, dt, sensor)
+            L[g, keep] = discrete_observer_gain(Adr[g], Cr[g], p, dt, sensor)
         except ObservabilityError as err:
             raise ObservabilityError(f"{err} (at v_x = {v:.3g} m/s)") from None
     M = np.linalg.solve(Ad, L)

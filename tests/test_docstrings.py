@@ -43,22 +43,12 @@ PACKAGES = ("diagbench", "vehicle_models", "observers")
 #: docstrings pass; the skip reason says how many problems are left.  Every other
 #: module, including a new one, is checked.
 PENDING = {
-    "diagbench.cli",
-    "diagbench.maneuvers",
-    "diagbench.residuals",
-    "diagbench.schema",
     "diagbench.validation.cli",
     "diagbench.validation.explain",
     "diagbench.validation.fit",
     "diagbench.validation.report",
-    "observers.bank",
-    "observers.design",
-    "observers.schedule",
     "vehicle_models.effects",
-    "vehicle_models.integrate",
-    "vehicle_models.linear",
     "vehicle_models.params",
-    "vehicle_models.plant",
 }
 
 PARAMETER_SECTIONS = ("Parameters", "Other Parameters")

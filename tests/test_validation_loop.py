@@ -46,7 +46,8 @@ def test_explain_finds_the_hidden_effect(sedan, effect):
     assert r.verdict == effect and top["significant"]
     for p, true in params.items():
         got = top["params"][p]
-        assert abs(got - true) <= 0.2 * abs(true), (p, got, true)
+        spec = EFFECTS[effect].params[p]
+        assert abs(got - true) <= 0.2 * abs(true) + 0.01 * (spec.upper - spec.lower), (p, got, true)
     base, floor = r.baseline["overall_nrmse"], heldout_floor(d)
     assert base - top["overall_nrmse"] >= 0.5 * (base - floor), (base, top["overall_nrmse"], floor)
     # the evidence names a signal and a lag
@@ -84,7 +85,10 @@ def test_two_hidden_effects_found_by_two_steps(sedan):
     assert final["accel_lever_arm"]["x"] == pytest.approx(0.8, rel=0.2)
     # the error falls at each step
     e = [steps[0].baseline["overall_nrmse"]] + [s.best["overall_nrmse"] for s in steps]
-    assert [h["overall_nrmse"] for h in steps[0].error_history()] == e
+    hist = [h["overall_nrmse"] for h in steps[0].error_history()]
+    assert hist[:3] == e
+    # the joint re-fit of both effects on all data (in sample) ends at least as low
+    assert steps[0].error_history()[-1]["model"].startswith("joint re-fit") and hist[-1] <= e[-1] + 1e-3
     assert e[0] > e[1] > e[2]
 
 

@@ -21,6 +21,10 @@ up to four hooks, all optional:
     add to the output rows ``C``, ``D`` or the constant output offset (linear form).
 ``nonlinear_output(sig)``
     the same measurement-chain change on simulated signals.
+``output_delays()``
+    per-sensor latency [s] of the measurement chain (exact shift in
+    simulations; a Padé state on that sensor's output row in the observers,
+    which the other observers leave unobserved at its own fast pole).
 
 :class:`EffectChain` collects a vehicle's effects and answers, for each stage
 of the pipeline, what they do there (the steer path, the plant, the sensors,
@@ -38,7 +42,7 @@ the observers.  Writing a new effect: subclass :class:`Effect`, set ``name``,
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar, Mapping
 
 import numpy as np
@@ -47,7 +51,8 @@ from diagbench.errors import ConfigError, closest
 from diagbench.units import parse_quantity
 from diagbench.signals import G
 from .linear import body_matrices, output_rows
-from .lti import DeadTime, FirstOrderLag, append_input_filter, pade_filter
+from diagbench.signals import SENSORS
+from .lti import DeadTime, FirstOrderLag, append_input_filter, append_output_filter, pade_filter
 
 __all__ = [
     "ParamSpec", "Effect", "EFFECTS", "register", "make_effect", "validate_effects", "effects_of",
@@ -81,6 +86,10 @@ class Effect:
     linear: ClassVar[bool] = True
     #: needs the nonlinear plant
     nonlinear: ClassVar[bool] = False
+    #: for a 'parameter' effect: the vehicle parameters to fit instead of adding the effect
+    refit_params: ClassVar[tuple] = ()
+    #: parameters ``explain`` holds at these values (what a log cannot tell apart from another effect)
+    explain_fixed: ClassVar[dict] = {}
 
     def __init__(self, **values):
         self.values = {k: float(values.get(k, spec.default)) for k, spec in self.params.items()}
@@ -108,11 +117,16 @@ class Effect:
         return None
 
     def nonlinear_output(self, sig: dict) -> None:
-        """Measurement-chain part of the effect on simulated signals (nonlinear path).
+        """Measurement-chain part of the effect on simulated signals.
 
-        ``sig`` holds ``ay, yaw_rate, roll_rate, roll, yaw_acc`` arrays; modify in place.
+        ``sig`` holds ``ay, yaw_rate, roll_rate, roll, yaw_acc, roll_acc`` arrays
+        (SI, CG signals); modify in place.
         """
         return None
+
+    def output_delays(self) -> dict:
+        """Sensor -> latency [s] (positive: the sensor reports late)."""
+        return {}
 
 
 EFFECTS: dict[str, type[Effect]] = {}
@@ -238,6 +252,24 @@ class RollGravity(Effect):
 
 
 @register
+class AccelHeight(Effect):
+    name = "accel_height"
+    params = {"z": ParamSpec("length", 0.0, -1.0, 1.5, 0.3, "accelerometer height above the roll axis [m]")}
+    doc = ("The accelerometer sits z metres above the roll axis: a_y,meas = a_y - z * roll acceleration "
+           "(a point above the axis moves right when the body rolls right side down).")
+    category = "sensor"
+    observers = "output row of a_y: C_ay -= z * A[roll_rate], D_ay -= z * B[roll_rate]"
+
+    def output_terms(self, m):
+        z = self.values["z"]
+        m.C[..., 0, :] -= z * m.A[..., 2, :]
+        m.D[..., 0, :] -= z * m.B[..., 2, :]
+
+    def nonlinear_output(self, sig):
+        sig["ay"] = sig["ay"] - self.values["z"] * sig["roll_acc"]
+
+
+@register
 class SensorBias(Effect):
     name = "sensor_bias"
     params = {
@@ -258,12 +290,48 @@ class SensorBias(Effect):
 
 
 @register
+class SensorDelay(Effect):
+    name = "sensor_delay"
+    params = {
+        "ay": ParamSpec("time", 0.0, -0.2, 0.2, 0.0, "a_y sensor latency [s]"),
+        "yaw_rate": ParamSpec("time", 0.0, -0.2, 0.2, 0.0, "yaw-rate sensor latency [s]"),
+        "roll_rate": ParamSpec("time", 0.0, -0.2, 0.2, 0.0, "roll-rate sensor latency [s]"),
+    }
+    doc = ("Per-sensor latency: a positive value means the sensor reports late (bus, filtering, logger). Only "
+           "differences between the channels and the steer are visible in a log.")
+    category = "sensor"
+    observers = ("a first-order Padé state on each late sensor's output row; the other observers leave it "
+                 "unobserved at its own pole -2/T (a negative value, a logging artefact, is not passed on)")
+    #: a latency common to all channels is a steering dead time in a log: explain fits them relative to the gyro
+    explain_fixed = {"yaw_rate": 0.0}
+
+    def output_delays(self) -> dict:
+        return {k: v for k, v in self.values.items() if abs(v) > 1e-9}
+
+
+@register
+class SteeringCompliance(Effect):
+    name = "steering_compliance"
+    params = {"compliance": ParamSpec("compliance", 2e-6, 0.0, 2e-5, 2e-6,
+                                      "road-wheel angle lost per front lateral force [rad/N]")}
+    doc = ("Steering-system elasticity: the road wheels lose compliance * F_yf of the steer angle, so a fitted front "
+           "cornering stiffness comes out low (C_af / (1 + compliance * C_af)) on real cars.")
+    observers = "the effective front stiffness C_af / (1 + compliance * C_af) in A and B"
+
+    def vehicle(self, v):
+        s = v.steering
+        return dataclasses.replace(v, steering=dataclasses.replace(s, compliance=s.compliance
+                                                                   + self.values["compliance"]))
+
+
+@register
 class CorneringStiffnessScale(Effect):
     name = "cornering_stiffness_scale"
     params = {"scale": ParamSpec("dimensionless", 1.0, 0.3, 3.0, 1.0, "factor on both cornering stiffnesses")}
     doc = ("Both cornering stiffnesses scaled by one factor: a wrong parameter rather than missing physics "
            "(use `diagbench fit` on the stiffnesses instead).")
     category = "parameter"
+    refit_params = ("cornering_stiffness_front", "cornering_stiffness_rear")
     observers = "the scaled stiffnesses enter A and B directly"
 
     def vehicle(self, v):
@@ -287,6 +355,11 @@ class AugmentedModel:
         The ``n`` state names.
     delay : float
         Steer dead time [s] left for an exact shift of the input (``pade=False``), else 0.
+    output_delay : (3,) array
+        Sensor latencies [s] left for an exact shift of the outputs (``pade=False``), else 0.
+    output_states : dict
+        Sensor -> index of the Padé state on its output row (``pade=True``): the
+        observers of the *other* sensors cannot observe it and leave it at its pole.
     """
 
     A: np.ndarray
@@ -296,6 +369,8 @@ class AugmentedModel:
     offset: np.ndarray
     states: tuple
     delay: float = 0.0
+    output_delay: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    output_states: dict = field(default_factory=dict)
 
 
 class SteerPath:
@@ -473,22 +548,48 @@ class EffectChain:
         return s
 
     # -- the sensors
-    def sensor_signals(self, sig: Mapping) -> dict:
+    @property
+    def sensor_delays(self) -> dict:
+        """Sensor -> latency [s] of the measurement chain (only sensors with one)."""
+        out: dict = {}
+        for e in self.effects:
+            for k, v in e.output_delays().items():
+                out[k] = out.get(k, 0.0) + float(v)
+        return {k: v for k, v in out.items() if abs(v) > 1e-9}
+
+    def sensor_signals(self, sig: Mapping, dt: float | None = None, causal: bool = False) -> dict:
         """What the sensors see: the CG signals changed by the measurement-chain effects.
 
         Parameters
         ----------
         sig : mapping
-            ``ay, yaw_rate, roll_rate, roll, yaw_acc`` arrays (SI); not modified.
+            ``ay, yaw_rate, roll_rate, roll, yaw_acc, roll_acc`` arrays (SI), time
+            on the last axis; not modified.
+        dt : float, optional
+            Sample step [s]; needed when a sensor has a latency.
+        causal : bool
+            Refuse negative latencies (a scenario run cannot report before the event).
 
         Returns
         -------
         dict
             A new mapping with the same keys.
+
+        Raises
+        ------
+        ConfigError
+            For a latency without ``dt``, or a negative one when ``causal``.
         """
         out = dict(sig)
         for e in self.effects:
             e.nonlinear_output(out)
+        for k, delay in self.sensor_delays.items():
+            if dt is None:
+                raise ConfigError("effects.sensor_delay: the sample step is needed to delay a sensor")
+            if causal and delay < 0:
+                raise ConfigError(f"effects.sensor_delay.{k}: a negative latency ({delay:g} s) describes a logging "
+                                  "artefact of a measurement; it cannot be simulated in a scenario")
+            out[k] = DeadTime.shift(out[k], delay, dt)
         return out
 
     # -- the observer model
@@ -528,6 +629,16 @@ class EffectChain:
         m = AugmentedModel(A=A, B=B, C=C, D=D, offset=np.zeros(3), states=states, delay=float(delay))
         for e in self.effects:
             e.output_terms(m)
+        lat = self.sensor_delays
+        if not pade:
+            m.output_delay = np.array([lat.get(s, 0.0) for s in SENSORS])
+            return m
+        for s in SENSORS:
+            if lat.get(s, 0.0) > 1e-6:  # a negative latency (a logging artefact) is not passed on
+                m.A, m.B, m.C, m.D = append_output_filter(m.A, m.B, m.C, m.D, SENSORS.index(s),
+                                                          pade_filter(lat[s]))
+                m.output_states[s] = m.A.shape[-1] - 1
+                m.states = m.states + (f"{s}_delay_pade_state",)
         return m
 
 

@@ -20,7 +20,32 @@ __all__ = ["rk4_step", "simulate", "run_plant"]
 
 
 def rk4_step(f: Callable, t: float, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-    """One classical Runge-Kutta step of ``dt`` from ``(t, x)`` with ``u`` held."""
+    """One classical Runge-Kutta step of ``dt`` from ``(t, x)`` with ``u`` held.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t, x, u) -> xdot``, shape of ``x``.
+    t : float
+        Time at the start of the step [s].
+    x : ndarray (n, nx)
+        State at ``t``.
+    u : ndarray (n, nu)
+        Input, held constant over the step.
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    ndarray (n, nx)
+        State at ``t + dt``.
+
+    Examples
+    --------
+    >>> x = rk4_step(lambda t, x, u: -x, 0.0, np.ones((1, 1)), None, 0.1)  # x' = -x
+    >>> float(x[0, 0])  # exact: exp(-0.1) = 0.9048374...
+    0.9048375
+    """
     h = 0.5 * dt
     k1 = f(t, x, u)
     k2 = f(t + h, x + h * k1, u)
@@ -98,9 +123,10 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None):
         a driver and an actuator).
     x0 : (n, nx) array, optional
         Initial state; default ``plant.x0(n)`` (rest).  ``n`` is taken from
-        ``x0``, else from ``steer``.
+        ``x0``, else from an array ``steer``, else (callable ``steer``) from
+        the plant (its number of vehicles, or 1).
     record : array of int, optional
-        Steps to record (increasing); default all.
+        Steps to record, strictly increasing and in ``[0, N)``; default all.
     signals : sequence of str, optional
         Outputs (keys of ``plant.outputs``) or state names to record; default
         all outputs and states.
@@ -108,7 +134,9 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None):
     Returns
     -------
     t_rec : (R,) array
+        Times of the recorded steps [s].
     rec : dict name -> (n, R) array
+        The recorded outputs and states (SI).
     """
     t = np.asarray(t, dtype=float)
     speed = np.asarray(speed, dtype=float)

@@ -67,7 +67,28 @@ def _check_speed(vx) -> np.ndarray:
 
 
 def stability_derivatives(v: VehicleParams, vx) -> dict[str, np.ndarray]:
-    """Y_*, N_*, L_* of the paper (ISO signs) for speed(s) ``vx`` [m/s]."""
+    """Y_*, N_*, L_* of the paper (ISO signs) for speed(s) ``vx`` [m/s].
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle.
+    vx : float or array_like
+        Speed(s) [m/s], at least :data:`MIN_SPEED`.
+
+    Returns
+    -------
+    dict name -> ndarray
+        ``Y_v, Y_r, Y_phi, Y_delta`` [N s/m, N s/rad, N/rad, N/rad],
+        ``N_v, N_r, N_phi, N_delta`` (the same times a length: [N s], [N m s/rad],
+        [N m/rad], [N m/rad]) and ``L_phi`` [N m/rad], ``L_p`` [N m s/rad],
+        each of the shape of ``vx``.
+
+    Raises
+    ------
+    ConfigError
+        For a speed below :data:`MIN_SPEED` or not finite.
+    """
     vx = _check_speed(vx)
     cf, cr = v.cornering_stiffness_front, v.cornering_stiffness_rear
     lf, lr = v.lf, v.lr
@@ -88,7 +109,22 @@ def stability_derivatives(v: VehicleParams, vx) -> dict[str, np.ndarray]:
 
 
 def mass_matrix(v: VehicleParams) -> np.ndarray:
-    """Inertia matrix P of ``P x' = F x + E delta`` (ISO, symmetric positive definite)."""
+    """Inertia matrix P of ``P x' = F x + E delta`` (ISO, symmetric positive definite).
+
+    Rows and columns in :data:`STATES` order; the last row is the kinematic
+    ``phi' = p``.
+
+    Parameters
+    ----------
+    v : VehicleParams
+        Uses ``mass``, ``sprung_mass``, ``roll_arm``, ``izz``, ``ixx``, ``ixz``.
+
+    Returns
+    -------
+    ndarray (4, 4)
+        ``[[M, 0, -M_s h_s, 0], [0, I_zz, -I_xz, 0], [-M_s h_s, -I_xz, I_xx, 0],
+        [0, 0, 0, 1]]`` (SI).
+    """
     mh = v.sprung_mass * v.roll_arm
     return np.array(
         [
@@ -113,7 +149,11 @@ def body_matrices(v: VehicleParams, vx, relaxation_length: float | None = None):
     length ``sigma``, two lagged slips ``a`` appended to the state,
     ``a' = (v_x / sigma) (alpha - a)`` and ``Fy = diag(C_af, C_ar) a``.
     The plain form equals the paper's stability derivatives
-    (:func:`stability_derivatives`; tested).
+    (:func:`stability_derivatives`; tested).  Steering compliance ``k_c``
+    (``steering.compliance``): the front tyre sees ``delta - k_c F_yf``, so
+    ``F_yf = C_af / (1 + k_c C_af) alpha_f`` (relaxed: ``a_f' = (v_x/sigma)
+    (alpha_f - (1 + k_c C_af) a_f)``) — why a fitted front stiffness comes out
+    low on a real car.
 
     Parameters
     ----------
@@ -147,6 +187,9 @@ def body_matrices(v: VehicleParams, vx, relaxation_length: float | None = None):
     F0[..., 2, 2] = -v.roll_damping
     F0[..., 2, 3] = v.sprung_mass * v.roll_arm * G - v.roll_stiffness
     F0[..., 3, 2] = 1.0
+    kc = float(getattr(v.steering, "compliance", 0.0) or 0.0)
+    # steering compliance: the tyre sees delta - kc F_yf; with F_yf = C_af alpha_f that is C_af / (1 + kc C_af)
+    cfe = cf / (1.0 + kc * cf)
     Gf = np.array([[cf, cr], [lf * cf, -lr * cr], [0.0, 0.0], [0.0, 0.0]])  # force rows times stiffness
     S = np.zeros(shape + (2, 4))
     S[..., 0, 0], S[..., 0, 1], S[..., 0, 3] = -1.0 / vx, -lf / vx, cs
@@ -155,6 +198,7 @@ def body_matrices(v: VehicleParams, vx, relaxation_length: float | None = None):
     Pinv = np.linalg.inv(mass_matrix(v))
     sigma = 0.0 if relaxation_length is None else float(relaxation_length)
     if sigma <= 1e-6:
+        Gf = Gf * np.array([cfe / cf, 1.0])
         return Pinv @ (F0 + Gf @ S), np.broadcast_to(Pinv @ Gf @ s_delta, shape + (4, 1)).copy(), STATES
     k = (vx / sigma)[..., None, None]
     A = np.zeros(shape + (6, 6))
@@ -163,6 +207,7 @@ def body_matrices(v: VehicleParams, vx, relaxation_length: float | None = None):
     A[..., :4, 4:] = Pinv @ Gf
     A[..., 4:, :4] = k * S
     A[..., 4:, 4:] = -k * np.eye(2)
+    A[..., 4, 4] -= k[..., 0, 0] * kc * cf  # the lagged front force takes its steer loss with it
     B[..., 4:, :] = k * s_delta
     return A, B, STATES + ("slip_front_lag", "slip_rear_lag")
 
@@ -219,7 +264,24 @@ def linear_matrices(v: VehicleParams, vx):
 
 @dataclass(frozen=True)
 class LinearModel:
-    """The 3-DOF model at one speed: ``x' = A x + B delta``, ``y = C x + D delta``."""
+    """The 3-DOF model at one speed: ``x' = A x + B delta``, ``y = C x + D delta``.
+
+    States :data:`STATES`, input the front road-wheel angle ``delta`` [rad],
+    outputs :data:`OUTPUTS`, all SI.
+
+    Parameters
+    ----------
+    A : ndarray (4, 4)
+        State matrix.
+    B : ndarray (4, 1)
+        Input matrix.
+    C : ndarray (3, 4)
+        Output matrix.
+    D : ndarray (3, 1)
+        Feedthrough (the ``a_y`` row only).
+    speed : float
+        Longitudinal speed ``v_x`` [m/s] of the model.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -228,25 +290,82 @@ class LinearModel:
     speed: float
 
     def output_matrix(self, sensor: str):
-        """Row ``C_i`` and ``D_i`` of one output (``ay``, ``yaw_rate``, ``roll_rate``)."""
+        """Row ``C_i`` and ``D_i`` of one output (``ay``, ``yaw_rate``, ``roll_rate``).
+
+        Parameters
+        ----------
+        sensor : str
+            One of :data:`OUTPUTS`.
+
+        Returns
+        -------
+        C_i : ndarray (1, 4)
+        D_i : ndarray (1, 1)
+        """
         i = OUTPUTS.index(sensor)
         return self.C[i : i + 1], self.D[i : i + 1]
 
     def steady_state(self, delta: float = 1.0) -> dict[str, float]:
-        """Steady-state states and outputs for a constant steer ``delta``."""
+        """Steady-state states and outputs for a constant steer ``delta``.
+
+        Parameters
+        ----------
+        delta : float
+            Front road-wheel angle [rad]; default 1 rad, i.e. the gains.
+
+        Returns
+        -------
+        dict
+            Each state of :data:`STATES` (``vy`` [m/s], ``yaw_rate``,
+            ``roll_rate`` [rad/s], ``roll`` [rad]) and ``out_<sensor>`` for
+            each of :data:`OUTPUTS` (``out_ay`` [m/s^2], rates [rad/s]).
+        """
         x = -np.linalg.solve(self.A, self.B[:, 0] * delta)
         y = self.C @ x + self.D[:, 0] * delta
         return {**dict(zip(STATES, x)), **{f"out_{k}": val for k, val in zip(OUTPUTS, y)}}
 
 
 def linear_model(v: VehicleParams, vx: float) -> LinearModel:
-    """The linear 3-DOF model at speed ``vx`` [m/s]."""
+    """The linear 3-DOF model at speed ``vx`` [m/s].
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle.
+    vx : float
+        Speed [m/s], at least :data:`MIN_SPEED`.
+
+    Returns
+    -------
+    LinearModel
+
+    Raises
+    ------
+    ConfigError
+        For a speed below :data:`MIN_SPEED`.
+    """
     A, B, C, D = linear_matrices(v, float(vx))
     return LinearModel(A, B, C, D, float(vx))
 
 
 def to_statespace(v: VehicleParams, vx: float):
-    """The model as a labelled :class:`control.StateSpace`."""
+    """The model as a labelled :class:`control.StateSpace`.
+
+    Needs the optional ``control`` package (python-control).
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle.
+    vx : float
+        Speed [m/s], at least :data:`MIN_SPEED`.
+
+    Returns
+    -------
+    control.StateSpace
+        Input ``steer``, outputs :data:`OUTPUTS`, states :data:`STATES`; named
+        ``<vehicle>_3dof_<vx>mps`` (``.`` replaced by ``p``).
+    """
     import control
 
     m = linear_model(v, vx)
@@ -260,6 +379,20 @@ def paper_matrices(v: VehicleParams, vx: float):
     The state is ``[v_y, r, p, phi]`` in SAE axes; the roll-coupling
     derivatives are converted to SAE (both change sign) and N_r is the
     corrected one.  ``A = -P^-1 Q``, ``B = P^-1 R``.
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle.
+    vx : float
+        Speed [m/s], at least :data:`MIN_SPEED`.
+
+    Returns
+    -------
+    P, Q : ndarray (4, 4)
+        Inertia and stiffness/damping matrices of ``P x' + Q x = R delta``.
+    R : ndarray (4, 1)
+        Input matrix (``delta`` in SAE axes, positive right).
     """
     vx = float(_check_speed(vx))
     cf, cr, lf, lr = v.cornering_stiffness_front, v.cornering_stiffness_rear, v.lf, v.lr
@@ -283,5 +416,23 @@ def paper_matrices(v: VehicleParams, vx: float):
 
 
 def steady_state_yaw_gain(v: VehicleParams, vx: float) -> float:
-    """Textbook steady-state yaw-rate gain r/delta = v_x / (L + K v_x^2) (no roll steer)."""
+    """Textbook steady-state yaw-rate gain r/delta = v_x / (L + K v_x^2) (no roll steer).
+
+    ``L`` is the wheelbase and ``K`` the understeer gradient
+    (:attr:`VehicleParams.understeer_gradient`); roll steer and camber are
+    ignored, so this differs from :meth:`LinearModel.steady_state` when they
+    are not zero.
+
+    Parameters
+    ----------
+    v : VehicleParams
+        The vehicle.
+    vx : float
+        Speed [m/s].
+
+    Returns
+    -------
+    float
+        Yaw-rate gain [1/s] (rad/s of yaw rate per rad of road-wheel angle).
+    """
     return vx / (v.wheelbase + v.understeer_gradient * vx**2)

@@ -26,7 +26,7 @@ from scipy.signal import lfilter
 
 from diagbench.errors import ConfigError
 
-__all__ = ["discretise", "DeadTime", "FirstOrderLag", "pade_filter", "append_input_filter"]
+__all__ = ["discretise", "DeadTime", "FirstOrderLag", "pade_filter", "append_input_filter", "append_output_filter"]
 
 
 def discretise(A, B, dt: float):
@@ -290,3 +290,39 @@ def append_input_filter(A, B, C, D, flt):
                                                                            batch + (1, 1))], axis=-2)
     C2 = np.concatenate([C, D * np.asarray(c)[..., None, None]], axis=-1)
     return A2, B2, C2, D * np.asarray(d)[..., None, None]
+
+
+def append_output_filter(A, B, C, D, row: int, flt):
+    """Put the SISO filter ``flt = (a, b, c, d)`` in series with output ``row`` of ``(A, B, C, D)``.
+
+    The filter state ``z`` is appended last: ``z' = a z + b y_row``, and the
+    output becomes ``c z + d y_row`` (e.g. a Padé delay of one sensor).
+    Batched over leading axes.
+
+    Parameters
+    ----------
+    A, B, C, D : arrays (..., n, n), (..., n, 1), (..., p, n), (..., p, 1)
+        The model.
+    row : int
+        The output to filter.
+    flt : tuple of 4 floats
+        The filter.
+
+    Returns
+    -------
+    A2, B2, C2, D2 : arrays with one more state
+    """
+    a, b, c, d = (float(v) for v in flt)
+    batch = A.shape[:-2]
+    k = A.shape[-1]
+    A2 = np.zeros(batch + (k + 1, k + 1))
+    A2[..., :k, :k] = A
+    A2[..., k, :k] = b * C[..., row, :]
+    A2[..., k, k] = a
+    B2 = np.concatenate([B, b * D[..., row:row + 1, :]], axis=-2)
+    C2 = np.concatenate([C, np.zeros(batch + (C.shape[-2], 1))], axis=-1)
+    C2[..., row, :k] = d * C[..., row, :]
+    C2[..., row, k] = c
+    D2 = D.copy()
+    D2[..., row, :] = d * D[..., row, :]
+    return A2, B2, C2, D2

@@ -108,22 +108,43 @@ class SteeringParams:
     """Steering actuator from measurable quantities (road-wheel angle).
 
     Order as in vehicle_dynamics_sim: dead time -> angle limit -> low pass ->
-    rate limit.
+    rate limit.  ``compliance`` is the steering system's elasticity: the
+    road-wheel angle lost per newton of front lateral force.
+
+    Parameters
+    ----------
+    ratio : float or None
+        Steering-wheel to road-wheel ratio; None when the vehicle file does not
+        give it (a ``steering_wheel`` log column then needs it from the mapping).
+    dead_time : float
+        Actuator dead time [s].
+    time_constant : float
+        Actuator first-order lag [s].
+    max_angle : float
+        Road-wheel angle limit [rad].
+    max_rate : float
+        Road-wheel rate limit [rad/s].
+    compliance : float
+        Road-wheel angle lost per front lateral force [rad/N], >= 0.
     """
 
-    ratio: float = 15.0
+    ratio: float | None = None
     dead_time: float = 0.0
     time_constant: float = 0.0
     max_angle: float = 0.6
     max_rate: float = 2.0
+    compliance: float = 0.0
 
 
 STEERING_FIELDS = {
-    "ratio": Field("dimensionless", default=15.0, positive=True, doc="steering-wheel to road-wheel ratio"),
+    "ratio": Field("dimensionless", default=None, positive=True,
+                   doc="steering-wheel to road-wheel ratio (none if not given: a steering_wheel log column needs it)"),
     "dead_time": Field("time", default=0.0, minimum=0.0, maximum=1.0, doc="actuator dead time [s]"),
     "time_constant": Field("time", default=0.0, minimum=0.0, maximum=2.0, doc="first-order lag [s]"),
     "max_angle": Field("angle", default=0.6, positive=True, doc="road-wheel angle limit [rad]"),
     "max_rate": Field("angular_rate", default=2.0, positive=True, doc="road-wheel rate limit [rad/s]"),
+    "compliance": Field("compliance", default=0.0, minimum=0.0, maximum=1e-4,
+                        doc="road-wheel angle lost per front lateral force [rad/N], e.g. '0.1 deg/kN'"),
 }
 
 
@@ -218,7 +239,7 @@ class VehicleParams:
         if self.width is not None:
             out["width"] = float(self.width)
         out["tyres"] = {k: float(v) for k, v in dataclasses.asdict(self.tyres).items()}
-        out["steering"] = {k: float(v) for k, v in dataclasses.asdict(self.steering).items()}
+        out["steering"] = {k: float(v) for k, v in dataclasses.asdict(self.steering).items() if v is not None}
         out["sensors"] = {
             s: {k: float(v) for k, v in dataclasses.asdict(spec).items() if np.isfinite(v)}
             for s, spec in self.sensors.items()

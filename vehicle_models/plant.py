@@ -18,6 +18,12 @@ Slip angles (camber thrust enters as an equivalent front slip)::
     alpha_f = delta - atan((v_y + l_f r)/v_x) + (C_gf dgamma_f/dphi / C_af) phi
     alpha_r = (d delta_r/d phi) phi - atan((v_y - l_r r)/v_x)
 
+Steering compliance ``k_c`` (``steering.compliance``, rad/N): the front tyres
+see ``alpha_f - k_c F_yf`` (the road-wheel angle the steering elasticity
+loses), solved per evaluation from the linear solution by two fixed-point
+steps; linearised, this is the front stiffness ``C_af / (1 + k_c C_af)`` of
+:func:`vehicle_models.linear.body_matrices`.
+
 Wheel loads: static split by ``l_f/l_r``; lateral load transfer per axle
 ``dFz = (share (k_s phi + c_s p) + m_axle ay~ (h - h_s)) / track`` (outer =
 right wheel gains ``dFz`` in a left turn), with ``ay~ = v_x r``.  Using
@@ -66,7 +72,56 @@ MIN_RELAXATION = 1e-6
 class PlantParams:
     """Plant parameters as numbers (one vehicle) or arrays of shape ``(n,)`` (one per run).
 
-    Also usable as the ``tyre`` argument of :mod:`vehicle_models.tyres`.
+    Derived from :class:`~vehicle_models.params.VehicleParams` by
+    :meth:`from_vehicles` (the usual way to build one).  Also usable as the
+    ``tyre`` argument of :mod:`vehicle_models.tyres`.
+
+    Parameters
+    ----------
+    mass : ndarray
+        Total mass ``M`` [kg].
+    mh : ndarray
+        ``M_s h_s``, sprung mass times roll arm [kg m].
+    lf, lr : ndarray
+        CG to front / rear axle [m].
+    track : ndarray
+        Track width [m].
+    transfer_arm : ndarray
+        ``cg_height - roll_arm`` [m], the lever of the axle load transfer.
+    roll_stiffness, roll_damping : ndarray
+        ``k_s`` [N m/rad] and ``c_s`` [N m s/rad].
+    roll_gravity : ndarray
+        ``M_s g h_s`` [N m/rad].
+    cf, cr : ndarray
+        Axle cornering stiffnesses ``C_af``, ``C_ar`` [N/rad].
+    camber_slip : ndarray
+        Equivalent front slip per roll angle ``C_gf (dgamma_f/dphi) / C_af`` [rad/rad].
+    compliance : ndarray
+        Steering compliance ``k_c``: road-wheel angle lost per front lateral force [rad/N].
+    roll_steer_rear : ndarray
+        ``d delta_r / d phi`` [rad/rad].
+    friction : ndarray
+        Tyre-road friction coefficient [-].
+    fz0f, fz0r : ndarray
+        Static load of one front / rear wheel [N].
+    m_front, m_rear : ndarray
+        Axle masses ``2 fz0 / g`` [kg].
+    share_front : ndarray
+        Front share of the roll stiffness (load transfer split) [-].
+    shape, curvature : ndarray
+        Magic Formula ``C`` and ``E`` [-].
+    stiffness_load_sensitivity, friction_load_sensitivity : ndarray
+        Drop of cornering stiffness / friction per unit relative load change [-].
+    q00, q01, q02, q11, q12, q22 : ndarray
+        Entries of the (symmetric) inverse of the 3x3 body block of
+        :func:`~vehicle_models.linear.mass_matrix` (SI).
+    wheel_fz0 : ndarray (4,) or (n, 4)
+        Static load per wheel (FL, FR, RL, RR) [N].
+    wheel_c : ndarray (4,) or (n, 4)
+        Axle cornering stiffness [N/rad] of each wheel's axle.
+    tyre : PlantParams or None
+        The same parameters shaped to broadcast over the last (wheel) axis;
+        set by :meth:`from_vehicles`.
     """
 
     mass: np.ndarray
@@ -81,6 +136,7 @@ class PlantParams:
     cf: np.ndarray
     cr: np.ndarray
     camber_slip: np.ndarray  # C_gf dgamma/dphi / C_af
+    compliance: np.ndarray  # steering compliance k_c [rad/N]
     roll_steer_rear: np.ndarray
     friction: np.ndarray
     fz0f: np.ndarray
@@ -113,6 +169,7 @@ class PlantParams:
             roll_gravity=v.sprung_mass * G * v.roll_arm, cf=v.cornering_stiffness_front,
             cr=v.cornering_stiffness_rear,
             camber_slip=v.camber_thrust_front * v.camber_per_roll_front / v.cornering_stiffness_front,
+            compliance=float(v.steering.compliance),
             roll_steer_rear=v.roll_steer_rear, friction=v.friction, fz0f=fz0f, fz0r=fz0r,
             m_front=2.0 * fz0f / G, m_rear=2.0 * fz0r / G, share_front=t.roll_stiffness_front_share,
             shape=t.shape, curvature=t.curvature, stiffness_load_sensitivity=t.stiffness_load_sensitivity,
@@ -124,7 +181,18 @@ class PlantParams:
 
     @classmethod
     def from_vehicles(cls, vehicles) -> "PlantParams":
-        """From one :class:`VehicleParams` (scalars) or a sequence of them (arrays ``(n,)``)."""
+        """From one :class:`VehicleParams` (scalars) or a sequence of them (arrays ``(n,)``).
+
+        Parameters
+        ----------
+        vehicles : VehicleParams or sequence of VehicleParams
+            One vehicle, or one per run.
+
+        Returns
+        -------
+        PlantParams
+            With :attr:`tyre` set.
+        """
         if isinstance(vehicles, VehicleParams):
             out = cls(**{k: np.asarray(val, dtype=float) for k, val in cls._values(vehicles).items()})
             return replace(out, tyre=out)
@@ -133,7 +201,18 @@ class PlantParams:
         return replace(out, tyre=replace(out, **{k: getattr(out, k)[:, None] for k in _TYRE_KEYS}))
 
     def expand(self, extra_dims: int) -> "PlantParams":
-        """Per-run arrays reshaped ``(n,) -> (n, 1, ...)`` to broadcast over trajectories."""
+        """Per-run arrays reshaped ``(n,) -> (n, 1, ...)`` to broadcast over trajectories.
+
+        Parameters
+        ----------
+        extra_dims : int
+            Number of axes to insert after the run axis.
+
+        Returns
+        -------
+        PlantParams
+            ``self`` for scalar parameters or ``extra_dims <= 0``.
+        """
         if extra_dims <= 0 or np.ndim(self.mass) == 0:
             return self
         idx = (slice(None),) + (None,) * extra_dims
@@ -165,9 +244,26 @@ class _PlantBase:
         self.vehicles, self.n = _vehicles(vehicles)
         self.params = PlantParams.from_vehicles(self.vehicles if self.n is not None else self.vehicles[0])
         self._expanded = {0: self.params}
+        #: some run has steering compliance (the front slip is then solved, see ``_evaluate``)
+        self.compliant = bool(np.any(self.params.compliance > 0))
 
     def x0(self, n: int | None = None) -> np.ndarray:
-        """Zero initial state, shape ``(n, n_states)`` (``n`` defaults to the number of vehicles, or 1)."""
+        """Zero initial state (rest), shape ``(n, n_states)``.
+
+        Parameters
+        ----------
+        n : int, optional
+            Number of runs; default the number of vehicles, or 1 for a single vehicle.
+
+        Returns
+        -------
+        ndarray (n, n_states)
+
+        Raises
+        ------
+        ConfigError
+            ``n`` differs from the number of vehicles the plant was built for.
+        """
         n = (self.n or 1) if n is None else int(n)
         if self.n is not None and n != self.n:
             raise ConfigError(f"plant: built for {self.n} runs, asked for an initial state of {n}")
@@ -194,13 +290,48 @@ class _PlantBase:
         return out
 
     def derivatives(self, t, x, u, params=None) -> np.ndarray:
-        """``xdot = f(t, x, u)`` for ``x`` of shape ``(n, n_states)`` (or ``(n, T, n_states)``), ``u`` ``(n, 2)``."""
+        """``xdot = f(t, x, u)``.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (unused: the plant is time-invariant).
+        x : array_like (n, n_states) or (n, T, n_states)
+            State, order :attr:`state_names`, SI.
+        u : array_like (n, 2) or (n, T, 2)
+            Input ``[steer [rad], speed [m/s]]``, leading axes as ``x``.
+        params : PlantParams, optional
+            Parameters to use instead of the plant's, shaped for ``x``.
+
+        Returns
+        -------
+        ndarray
+            ``xdot``, shape of ``x``.
+        """
         return self._evaluate(np.asarray(x, dtype=float), np.asarray(u, dtype=float), params)[0]
 
     __call__ = derivatives
 
     def outputs(self, t, x, u, params=None) -> dict[str, np.ndarray]:
-        """True signals: ``ay`` (= ``v_y' + v_x r``), rates, yaw acceleration, roll, slips, sideslip, axle forces."""
+        """True signals: ``ay`` (= ``v_y' + v_x r``), rates, yaw acceleration, roll, slips, sideslip, axle forces.
+
+        Parameters
+        ----------
+        t, x, u, params
+            As for :meth:`derivatives`.
+
+        Returns
+        -------
+        dict name -> ndarray
+            Shape ``x.shape[:-1]``, SI: ``ay`` [m/s^2], ``yaw_rate``,
+            ``roll_rate`` [rad/s], ``roll`` [rad], ``vy`` [m/s], ``beta``
+            (sideslip ``atan(v_y / v_x)``) [rad], ``yaw_acc`` [rad/s^2],
+            ``slip_front``, ``slip_rear`` [rad], ``force_front``,
+            ``force_rear`` and their linear ``C alpha`` counterparts
+            ``force_*_linear`` [N]; the nonlinear plant adds the wheel loads
+            ``fz_front_left`` ... ``fz_rear_right`` [N] (and, with
+            relaxation, ``slip_*_kinematic``).
+        """
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         xdot, aux = self._evaluate(x, u, params)
@@ -213,6 +344,7 @@ class _PlantBase:
             "vy": vy.copy(),
             "beta": np.arctan(vy / vx),
             "yaw_acc": xdot[..., 1],
+            "roll_acc": xdot[..., 2],
             **aux,
         }
 
@@ -282,15 +414,13 @@ class NonlinearPlant(_PlantBase):
         p = self._prm(x, params)
         vy, r, pr, phi = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
         delta, vx = u[..., 0], u[..., 1]
-        alpha_f = delta - np.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
-        alpha_r = p.roll_steer_rear * phi - np.arctan((vy - p.lr * r) / vx)
-        lag_rates, kinematic = (), {}
+        kin_f = delta - np.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
+        kin_r = p.roll_steer_rear * phi - np.arctan((vy - p.lr * r) / vx)
+        alpha_f, alpha_r, lag = kin_f, kin_r, False
         if self.relaxation_length is not None:
             lag, rate = self._relaxation(x)
-            kinematic = {"slip_front_kinematic": alpha_f, "slip_rear_kinematic": alpha_r}
             lag_f, lag_r = x[..., 7], x[..., 8]
-            lag_rates = (rate * vx * (alpha_f - lag_f), rate * vx * (alpha_r - lag_r))
-            alpha_f, alpha_r = np.where(lag, lag_f, alpha_f), np.where(lag, lag_r, alpha_r)
+            alpha_f, alpha_r = np.where(lag, lag_f, kin_f), np.where(lag, lag_r, kin_r)
         roll_moment = p.roll_stiffness * phi + p.roll_damping * pr
         ay_approx = vx * r
         dfz_f = (p.share_front * roll_moment + p.m_front * ay_approx * p.transfer_arm) / p.track
@@ -301,10 +431,29 @@ class NonlinearPlant(_PlantBase):
         dfz[..., 0], dfz[..., 1], dfz[..., 2], dfz[..., 3] = -dfz_f, dfz_f, -dfz_r, dfz_r
         fz = np.maximum(p.wheel_fz0 + dfz, 0.0)
         alpha = np.empty(shape)
-        alpha[..., 0] = alpha[..., 1] = alpha_f
-        alpha[..., 2] = alpha[..., 3] = alpha_r
-        fy = wheel_force(alpha, fz, p.wheel_fz0, p.wheel_c, p.tyre.friction, p.tyre)
+
+        def tyres(a_f):
+            alpha[..., 0] = alpha[..., 1] = a_f
+            alpha[..., 2] = alpha[..., 3] = alpha_r
+            return wheel_force(alpha, fz, p.wheel_fz0, p.wheel_c, p.tyre.friction, p.tyre)
+
+        if self.compliant:
+            # the front tyre sees delta - k_c F_yf: solve a = kin - k_c F(a) from the linear solution
+            # (exact for linear tyres) with two fixed-point steps (contraction k_c dF/da << 1)
+            free = ~lag
+            a_f = np.where(free, kin_f / (1.0 + p.compliance * p.cf), alpha_f)
+            for _ in range(2):
+                fy = tyres(a_f)
+                a_f = np.where(free, kin_f - p.compliance * (fy[..., 0] + fy[..., 1]), a_f)
+            alpha_f = a_f
+        fy = tyres(alpha_f)
         fyf, fyr = fy[..., 0] + fy[..., 1], fy[..., 2] + fy[..., 3]
+        lag_rates, kinematic = (), {}
+        if self.relaxation_length is not None:
+            if self.compliant:
+                kin_f = kin_f - p.compliance * fyf
+            kinematic = {"slip_front_kinematic": kin_f, "slip_rear_kinematic": kin_r}
+            lag_rates = (rate * vx * (kin_f - lag_f), rate * vx * (kin_r - lag_r))
         fyf_c = fyf * np.cos(delta)
         f1 = fyf_c + fyr - p.mass * vx * r
         f2 = p.lf * fyf_c - p.lr * fyr
@@ -329,9 +478,14 @@ class LinearPlant(_PlantBase):
     """The linear 3-DOF model ``linear_matrices(v, v_x)`` at the current speed, same interface.
 
     ``A(v_x) = A0 + A1 / v_x + A2 v_x`` (the form of the stability derivatives);
-    the three terms are recovered from :func:`linear_matrices` at construction
-    and checked against it at another speed.  Slips and forces in the outputs
+    the three terms are recovered from :func:`linear_matrices` at three speeds at
+    construction, and ``A`` is checked against it at two other speeds.  Slips and forces in the outputs
     are the linearised ones.
+
+    Parameters
+    ----------
+    vehicles : VehicleParams or sequence of VehicleParams
+        One vehicle for any batch size, or one vehicle per run.
     """
 
     _SPEEDS = np.array([5.0, 20.0, 60.0])
@@ -358,7 +512,20 @@ class LinearPlant(_PlantBase):
             self._b = np.stack(b_terms, axis=1)  # (3, n, 4)
 
     def matrices(self, vx):
-        """``A, B`` (shapes ``(..., 4, 4)``, ``(..., 4)``) at speed(s) ``vx``."""
+        """``A, B`` (shapes ``(..., 4, 4)``, ``(..., 4)``) at speed(s) ``vx``.
+
+        Parameters
+        ----------
+        vx : float or array_like
+            Speed(s) [m/s]; with one vehicle per run the last axis of ``vx``
+            is the run axis ``(n,)``.
+
+        Returns
+        -------
+        A : ndarray (..., 4, 4)
+        B : ndarray (..., 4)
+            The steer column of the input matrix.
+        """
         vx = np.asarray(vx, dtype=float)[..., None]
         b = self._b[0] + self._b[1] / vx + self._b[2] * vx
         vx = vx[..., None]

@@ -198,7 +198,8 @@ def _ratio(vehicle) -> float | None:
         from vehicle_models.params import load_vehicle
 
         vehicle = load_vehicle(vehicle)
-    return float(vehicle.steering.ratio)
+    ratio = vehicle.steering.ratio
+    return None if ratio is None else float(ratio)
 
 
 def check_time(t, table, col, path) -> None:

@@ -1,8 +1,17 @@
-"""``diagbench compare | fit | explain``: the model-validation loop on measurements."""
+"""``diagbench compare | fit | explain``: the model-validation loop on measurements.
+
+Thin layers over :mod:`diagbench.validation.loop`: load the vehicle and the
+log(s) (``--data`` may be given several times; ``--start``/``--end`` cut each
+log in seconds of log time), say on the terminal what was done to the data and
+every warning, run the library call, write the JSON, the report and (``fit``,
+``explain``) the new vehicle file.  Long runs show their progress on a
+terminal (quiet when not a TTY).
+"""
 from __future__ import annotations
 
-import dataclasses
 import json
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +22,7 @@ from diagbench.signals import SENSOR_DIMENSIONS, SENSORS
 
 from .loop import DEFAULT_TOLERANCE
 
-__all__ = ["add_commands", "load_inputs"]
-
+__all__ = ["add_commands", "load_inputs", "Progress"]
 
 
 def _parse_tolerance(text: str | None) -> dict:
@@ -37,31 +45,90 @@ def _parse_tolerance(text: str | None) -> dict:
     return tol
 
 
-def load_inputs(vehicle_path, data_path, mapping=None):
-    """Vehicle, measurement and the checked model inputs of a CLI call.
+class Progress:
+    """A one-line progress display on a terminal (stage, item, elapsed and remaining time).
+
+    Parameters
+    ----------
+    stage : str
+        What runs (``explain``).
+    stream : file, optional
+        Default ``sys.stderr``; nothing is written unless it is a TTY.
+    """
+
+    def __init__(self, stage: str, stream=None):
+        self.stage, self.stream = stage, stream or sys.stderr
+        self.active = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.monotonic()
+
+    def say(self, text: str) -> None:
+        """Show a stage message (a terminal only).
+
+        Parameters
+        ----------
+        text : str
+        """
+        if self.active:
+            self.stream.write(f"\r\033[K{self.stage}: {text}")
+            self.stream.flush()
+
+    def __call__(self, done: int, total: int, label: str) -> None:
+        el = time.monotonic() - self.t0
+        left = el / max(done, 1) * max(total - done, 0)
+        self.say(f"{label} ({done}/{total}, {el:.0f} s, about {left:.0f} s left)")
+
+    def close(self) -> None:
+        """Clear the line."""
+        if self.active:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+
+
+def _mappings(data, mapping):
+    maps = list(mapping or [])
+    if len(maps) not in (0, 1, len(data)):
+        raise ConfigError(f"--mapping: give one mapping for all {len(data)} logs or one per --data, got {len(maps)}")
+    return maps * len(data) if len(maps) == 1 else (maps or [None] * len(data))
+
+
+def load_inputs(vehicle_path, data_paths, mapping=None, start=None, end=None, keep_held=False, progress=None):
+    """Vehicle, measurement(s) and the checked model inputs of a CLI call.
 
     Parameters
     ----------
     vehicle_path : str or Path
         Vehicle file or shipped name.
-    data_path : str or Path
-        Measurement file.
-    mapping : str or Path, optional
-        Column mapping file.
+    data_paths : str, Path or list of them
+        Measurement file(s).
+    mapping : str, Path or list of them, optional
+        Column mapping file(s): one for all logs or one per log.
+    start, end : float, optional
+        Cut each log to ``[start, end]`` seconds of log time.
+    keep_held : bool
+        Keep sample-and-hold channels raw instead of rebuilding them.
+    progress : Progress, optional
+        Stage messages while loading.
 
     Returns
     -------
     tuple
-        ``(VehicleParams, Measurement, ModelInputs)``.
+        ``(VehicleParams, [Measurement, ...], ModelInputs)``.
     """
     from diagbench.measurements import load_measurement
     from vehicle_models.params import load_vehicle
 
-    from .loop import model_inputs
+    from .loop import ModelInputs, model_inputs
 
+    data = list(data_paths) if isinstance(data_paths, (list, tuple)) else [data_paths]
+    maps = mapping if isinstance(mapping, (list, tuple)) else ([mapping] if mapping else [])
     v = load_vehicle(vehicle_path)
-    m = load_measurement(data_path, mapping=mapping, vehicle=v)
-    return v, m, model_inputs(m)
+    ms = []
+    for path, mp in zip(data, _mappings(data, maps)):
+        if progress:
+            progress.say(f"loading {Path(path).name}")
+        ms.append(load_measurement(path, mapping=mp, vehicle=v, start=start, end=end,
+                                   held="keep" if keep_held else "reconstruct"))
+    return v, ms, ModelInputs.concat([model_inputs(m) for m in ms])
 
 
 def _write_vehicle(v, path: Path, header: str) -> None:
@@ -69,14 +136,54 @@ def _write_vehicle(v, path: Path, header: str) -> None:
     path.write_text(text, encoding="utf-8")
 
 
-def _quality(m) -> dict:
-    q = m.quality.to_dict() if hasattr(m.quality, "to_dict") else {}
-    return q
+def _data_doc(ms, inp) -> dict:
+    """``data``: what the loader and the model inputs did to the log(s), for the JSON and the report."""
+    many = len(ms) > 1
+    findings = [f"{Path(m.source).name}: {f}" if many else str(f) for m in ms for f in m.findings]
+    findings += list(inp.findings)
+    segs = [{"log": Path(inp.logs[int(inp.log_index[a])]).name, "t0": float(inp.log_time[a]),
+             "t1": float(inp.log_time[b - 1]), "duration": float((b - a) * inp.dt), "samples": int(b - a)}
+            for a, b in inp.segments]
+    dropped = [{**d.to_dict(), "log": Path(m.source).name} for m in ms for d in getattr(m, "dropped", [])]
+    return {"findings": findings, "segments": segs, "dropped": dropped,
+            "quality": [m.quality.to_dict() for m in ms],
+            "held": {Path(m.source).name: {k: h.to_dict() for k, h in m.held.items()} for m in ms},
+            "invalid": {Path(m.source).name: dict(m.invalid) for m in ms}}
+
+
+def _say(doc: dict) -> None:
+    """Print what was done to the data and every warning (terminal; also in report.md)."""
+    for f in doc.get("data", {}).get("findings", []):
+        print(f"note: {f}")
+    for w in doc.get("warnings", []):
+        print(f"warning: {w}")
 
 
 def _num(x, fmt: str = ".3f") -> str:
     """A figure for the terminal; ``n/a`` where it is undefined (a signal without spread)."""
     return "n/a" if x is None or not np.isfinite(x) else format(x, fmt)
+
+
+def _outputs(inp, vehicle, effects) -> dict:
+    """The model's ``ay, yaw_rate, roll_rate`` on the inputs."""
+    from vehicle_models.effects import effects_of
+
+    y = inp.simulate([(vehicle, effects_of(effects))])[0]
+    return {k: y[:, i] for i, k in enumerate(SENSORS)}
+
+
+def _files(args) -> dict:
+    data = [str(d) for d in args.data]
+    out = {"vehicle_file": str(args.vehicle), "data_file": data[0] if len(data) == 1 else ", ".join(data)}
+    if len(data) > 1:
+        out["logs"] = data
+    return out
+
+
+def _load(args, stage: str):
+    prog = Progress(stage)
+    v, ms, inp = load_inputs(args.vehicle, args.data, args.mapping, args.start, args.end, args.keep_held, prog)
+    return v, ms, inp, prog
 
 
 # ------------------------------------------------------------------ compare
@@ -85,20 +192,25 @@ def _cmd_compare(args) -> int:
 
     from .loop import compare
     from .report import compare_report
+    from .sanity import vehicle_info
 
     tol = _parse_tolerance(args.tolerance)
-    v, m, inp = load_inputs(args.vehicle, args.data, args.mapping)
-    res = compare(v, inp, tolerance=tol, baseline=args.baseline)
+    v, ms, _, prog = _load(args, "compare")
+    prog.say("simulating")
+    res = compare(v, ms, tolerance=tol, baseline=args.baseline)
+    inp = res.inputs
+    prog.close()
     main = res.summary
-    doc = {"vehicle_file": str(args.vehicle), "data_file": str(args.data), **main,
-           "data_quality": _quality(m)}
+    doc = {**_files(args), **main, "data_quality": ms[0].quality.to_dict() if len(ms) == 1 else None,
+           "data": _data_doc(ms, inp), "warnings": res.warnings, "vehicle_info": vehicle_info(v)}
     sims = {"model": res.simulated}
     if res.baseline is not None:
         doc["baseline"] = {"vehicle_file": str(args.baseline), **res.baseline}
         sims["baseline"] = res.baseline_simulated
     with atomic_output_dir(args.out) as tmp:
         (tmp / "compare.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-        compare_report(tmp, doc, inp.t, inp.y, sims, m)
+        compare_report(tmp, doc, inp.log_time, inp.y, sims, ms[0])
+    _say(doc)
     line = ", ".join(f"{k} fit {_num(main['signals'][k]['fit_percent'], '.1f')} %" for k in SENSORS)
     extra = ""
     if res.baseline is not None:
@@ -111,63 +223,96 @@ def _cmd_compare(args) -> int:
 def _cmd_fit(args) -> int:
     from diagbench.report import atomic_output_dir
 
-    from .loop import fit
+    from .loop import checks, fit
     from .report import fit_report
 
     names = [n.strip() for n in args.params.split(",") if n.strip()]
-    v, m, inp = load_inputs(args.vehicle, args.data, args.mapping)
+    v, ms, inp, prog = _load(args, "fit")
+    prog.say(f"fitting {', '.join(names)}")
     fr = fit(v, inp, names)
-    doc = {"vehicle_file": str(args.vehicle), "data_file": str(args.data), **fr.to_dict()}
-    vf = dataclasses.replace(fr.vehicle_, effects=fr.effects_)
+    prog.close()
+    doc = {**_files(args), **fr.to_dict(), "data": _data_doc(ms, inp)}
+    doc["warnings"] = checks(fr.vehicle_, inp, _outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
+    vf = fr.vehicle_.replace(effects=fr.effects_)
     with atomic_output_dir(args.out) as tmp:
         (tmp / "fit.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         _write_vehicle(vf, tmp / "vehicle_fitted.yaml",
-                       f"{v.name} fitted by diagbench fit on {Path(args.data).name}\nparameters: {', '.join(names)}")
+                       f"{v.name} fitted by diagbench fit on {', '.join(Path(d).name for d in args.data)}\n"
+                       f"parameters: {', '.join(names)}")
         fit_report(tmp, doc)
+    _say(doc)
     vals = ", ".join(f"{n} = {p['value']:.4g} ± {p['std_error']:.2g}" if p["std_error"] is not None
                      else f"{n} = {p['value']:.4g}" for n, p in doc["parameters"].items())
     print(f"fit: {vals}; overall NRMSE {doc['overall_nrmse_before']:.3f} -> {doc['overall_nrmse_after']:.3f} "
           f"-> {args.out}/fit.json")
-    for w in fr.warnings:
-        print(f"warning: {w}")
     return 0
 
 
 # ------------------------------------------------------------------ explain
+def _names(text):
+    return [n.strip() for n in (text or "").split(",") if n.strip()]
+
+
 def _cmd_explain(args) -> int:
     from diagbench.report import atomic_output_dir
 
-    from .loop import explain
+    from .loop import checks, explain
     from .report import explain_report
+    from .sanity import vehicle_info
 
-    v, m, inp = load_inputs(args.vehicle, args.data, args.mapping)
-    res = explain(v, inp, steps=args.steps)
-    doc = {"vehicle_file": str(args.vehicle), "data_file": str(args.data), **res.to_dict()}
-    final_effects = res.final_effects()
-    vx = dataclasses.replace(v, effects=final_effects)
+    v, ms, inp, prog = _load(args, "explain")
+    warnings = checks(v, inp, _outputs(inp, v, v.effects), ms)
+    res = explain(v, inp, candidates=_names(args.candidates) or None, steps=args.steps, fit=_names(args.fit),
+                  progress=prog)
+    prog.close()
+    doc = {**_files(args), **res.to_dict(), "data": _data_doc(ms, inp), "warnings": warnings,
+           "vehicle_info": vehicle_info(v)}
+    final = res.final_vehicle() or v
+    added = [k for k in final.effects if k not in v.effects]
+    refit = sorted({n for s in res.steps for n in s.refitted} | {n for n in _names(args.fit) if "." not in n})
     with atomic_output_dir(args.out) as tmp:
         (tmp / "explain.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-        _write_vehicle(vx, tmp / "vehicle_extended.yaml",
-                       f"{v.name} extended by diagbench explain on {Path(args.data).name}\n"
-                       f"added effects: {', '.join(k for k in final_effects if k not in v.effects) or 'none'}")
+        _write_vehicle(final, tmp / "vehicle_extended.yaml",
+                       f"{v.name} extended by diagbench explain on {', '.join(Path(d).name for d in args.data)}\n"
+                       f"added effects: {', '.join(added) or 'none'}\n"
+                       f"re-fitted parameters: {', '.join(refit) or 'none'}")
         explain_report(tmp, doc)
+    _say(doc)
     for i, h in enumerate(doc["error_history"]):
         sig = ", ".join(f"{k} {x:.3f}" for k, x in h["signals"].items())
         print(f"step {i}: {h['model']:<28s} overall NRMSE {h['overall_nrmse']:.3f} ({sig})")
+    for s in res.steps:
+        b = s.best
+        if b is not None and b["at_bound"]:
+            print(f"warning: {s.verdict}: {', '.join(b['at_bound'])} ended on its search bound (not a fitted value)")
     print(f"verdict: {res.verdict}; {res.advice} -> {args.out}/report.md")
     return 0
 
 
 def add_commands(sub) -> None:
-    """Register ``compare``, ``fit`` and ``explain`` on the CLI's subparsers."""
+    """Register ``compare``, ``fit`` and ``explain`` on the CLI's subparsers.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subparsers of the ``diagbench`` parser.
+    """
     common = dict(vehicle=dict(required=True, help="vehicle YAML file (or a shipped vehicle name)"),
-                  data=dict(required=True, help="measurement file (CSV, VBO, MAT, MDF)"),
-                  mapping=dict(default=None, help="column mapping YAML (names, units, signs, offsets)"),
+                  data=dict(required=True, action="append",
+                            help="measurement file (CSV, VBO, MAT, MDF); give it several times for several logs "
+                                 "of one car"),
+                  mapping=dict(default=None, action="append",
+                               help="column mapping YAML (names, units, signs, offsets): one for all logs or one "
+                                    "per --data"),
+                  start=dict(type=float, default=None, help="use the log from this time on [s of log time]"),
+                  end=dict(type=float, default=None, help="use the log up to this time [s of log time]"),
                   out=dict(required=True, help="output folder (written whole or not at all)"))
 
     def add(p):
         for k, kw in common.items():
             p.add_argument(f"--{k}", **kw)
+        p.add_argument("--keep-held", action="store_true",
+                       help="keep sample-and-hold channels as logged (default: rebuild them)")
 
     c = sub.add_parser("compare", help="compare the model with a measurement: where it fails")
     add(c)
@@ -181,4 +326,8 @@ def add_commands(sub) -> None:
     e = sub.add_parser("explain", help="rank candidate missing effects")
     add(e)
     e.add_argument("--steps", type=int, default=1, help="add the verdict and explain again, N times")
+    e.add_argument("--fit", default=None,
+                   help="vehicle parameters fitted jointly with every candidate, e.g. "
+                        "cornering_stiffness_front,cornering_stiffness_rear")
+    e.add_argument("--candidates", default=None, help="comma-separated effect names to try (default: all)")
     e.set_defaults(func=_cmd_explain)

@@ -1,58 +1,56 @@
-"""Rank candidate missing effects (``diagbench explain``).
+"""Rank candidate missing effects (``diagbench explain``) and add the ones the data need.
 
 For each catalogue effect the model does not have yet, its parameters are
-fitted (one-parameter effects: a batched coarse and fine grid plus a parabola,
-robust against local minima; several parameters or re-fits: trust-region
-least squares) on the first part of the record (``fit_fraction``, default 70 %) and
-the extended model is scored on the rest (held-out data; the simulation runs
-over the whole record, only the score window differs).  The ranking is by
-held-out ``overall_nrmse`` (mean over ``ay, yaw_rate, roll_rate``).
+fitted and the extended model is scored out of sample
+(:mod:`~diagbench.validation.scoring`: cross-validation over interleaved
+blocks of the record, or over the logs when there are several).  The
+ranking is by the cross-validated ``overall_nrmse`` (mean over ``ay,
+yaw_rate, roll_rate``).  ``fit`` names vehicle parameters (e.g. the cornering
+stiffnesses) fitted jointly with every candidate *and* with the baseline, so a
+missing effect is not masked by a stiffness that moved to compensate it, and
+a wrong stiffness is not taken for a missing effect.
 
-Significance: an effect explains something only if the baseline is clearly
-above the *noise floor* and the effect removes a real part of the excess::
+Significance: the baseline must be clearly above the *noise floor*, the
+candidate must remove a real share of the excess out of sample, and it must
+not be a fit to noise (:func:`~diagbench.validation.scoring.judge`)::
 
-    excess      = nrmse_baseline - noise_floor        (overall, held-out)
+    excess      = nrmse_baseline - noise_floor             (cross-validated)
     gain        = nrmse_baseline - nrmse_with
-    significant = excess > min_excess  and  gain > min_share * excess  and  p_sign <= max_p
+    significant = excess > min_excess and gain > min_share * excess and harm <= max_harm
 
-where ``p_sign`` is a one-sided sign test over ten consecutive blocks of the
-held-out window: a systematic improvement helps in (nearly) every block, a fit
-to noise helps in about half of them.  ``max_p = 0.06`` means at least 8 of 10
-blocks.  A sign test, not a t test, because real effects are often local
-(tyre saturation only helps where |a_y| is high): their gains are positive
-everywhere but very unequal.
+``harm`` is the error a candidate adds in the blocks where it does worse over
+the error it removes where it does better: a local effect (tyre saturation in
+the few seconds at the limit) passes, a fit to noise does not.  Among
+significant candidates that remove nearly the same error (within
+:data:`TIE_SHARE`) the one with fewer parameters wins: a common latency of all
+three sensors and a steering dead time are the same thing in a log.
 
 The noise floor of each signal is estimated from the data themselves: the
 white-noise level from the second differences (``std(diff(y, 2)) / sqrt(6)``)
-divided by the signal's spread.  ``verdict`` is the best significant effect or
-null.  Evidence per effect: the per-signal error reduction, the |a_y| bin
-where it helps most and the change of the model's lag.
+divided by the signal's spread.  A parameter fitted onto its search bound is
+flagged (``at_bound``) and the advice says so.  A ``parameter`` verdict
+(``cornering_stiffness_scale``) is not added as an effect: :func:`explain_steps`
+re-fits the vehicle parameters it points at instead.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from diagbench.errors import DataError
-from vehicle_models.effects import EFFECTS, effects_of
+from vehicle_models.effects import EFFECTS
+from vehicle_models.response import OUT
 
-from .fit import fit_parameters, nrmse_per_signal
-from .metrics import estimate_lag
-from vehicle_models.response import OUT, simulate_models
+from .fit import fit_parameters
+from .scoring import Candidate, Problem, evidence, fit_candidate, judge
 
-__all__ = ["noise_floor", "explain_signals", "explain_steps", "ExplainResult", "DEFAULT_CANDIDATES"]
+__all__ = ["noise_floor", "explain_signals", "explain_steps", "ExplainResult", "DEFAULT_CANDIDATES", "TIE_SHARE"]
 
 DEFAULT_CANDIDATES = tuple(EFFECTS)
-#: the held-out window is cut into this many blocks to judge whether a gain is systematic
-N_BLOCKS = 10
-
-
-def _sign_test_p(k: int, n: int) -> float:
-    """One-sided sign test: P(at least k of n blocks improve) if improving were a coin flip."""
-    from math import comb
-
-    return sum(comb(n, j) for j in range(k, n + 1)) / 2.0**n
+#: candidates whose gain is within this share of the best one's count as a tie (fewer parameters win)
+TIE_SHARE = 0.1
 
 
 def noise_floor(y: np.ndarray) -> dict:
@@ -66,174 +64,6 @@ def noise_floor(y: np.ndarray) -> dict:
     return out
 
 
-def _overall(d: dict) -> float:
-    return float(np.mean([d[k] for k in OUT]))
-
-
-def _evidence(t, y, base, with_, hold, speed_dt) -> dict:
-    ev = {}
-    red = {}
-    for i, k in enumerate(OUT):
-        eb = np.linalg.norm((y[hold, i] - base[hold, i]))
-        ew = np.linalg.norm((y[hold, i] - with_[hold, i]))
-        red[k] = float(1.0 - ew / eb) if eb > 0 else 0.0
-    best = max(red, key=red.get)
-    ev["error_reduction_by_signal"] = {k: round(v, 4) for k, v in red.items()}
-    ev["signal"] = best
-    # operating region: |a_y| tercile where the signal's error fell most
-    i = OUT.index(best)
-    ay = np.abs(y[:, 0])
-    edges = np.quantile(ay[hold], [0, 1 / 3, 2 / 3, 1])
-    gains = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        m = hold & (ay >= lo) & (ay <= hi)
-        if m.sum() < 5:
-            continue
-        eb = np.sqrt(np.mean((y[m, i] - base[m, i]) ** 2))
-        ew = np.sqrt(np.mean((y[m, i] - with_[m, i]) ** 2))
-        gains.append((eb - ew, lo, hi))
-    if gains:
-        g = max(gains)
-        ev["region"] = {"abs_ay_from": round(float(g[1]), 3), "abs_ay_to": round(float(g[2]), 3),
-                        "rmse_drop": round(float(g[0]), 6)}
-    lag_b, _ = estimate_lag(y[hold, i], base[hold, i], speed_dt)
-    lag_w, _ = estimate_lag(y[hold, i], with_[hold, i], speed_dt)
-    ev["lag_before"] = round(float(lag_b), 4)
-    ev["lag_after"] = round(float(lag_w), 4)
-    return ev
-
-
-@dataclass(frozen=True)
-class _Problem:
-    """One measurement to explain: the model's inputs, the measured outputs and the fit window."""
-
-    vehicle: object
-    t: np.ndarray
-    steer: np.ndarray
-    speed: np.ndarray
-    y: np.ndarray
-    fit_mask: np.ndarray
-
-    def simulate(self, effect_maps) -> np.ndarray:
-        """Outputs (n, T, 3) of the vehicle with each effect mapping of ``effect_maps``."""
-        return simulate_models([(self.vehicle, effects_of(e)) for e in effect_maps], self.t, self.steer, self.speed)
-
-    def fit_cost(self, effect_maps) -> np.ndarray:
-        """Mean NRMSE on the fit window of each variant."""
-        return np.array([np.mean(list(nrmse_per_signal(self.y, yi, self.fit_mask).values()))
-                         for yi in self.simulate(effect_maps)])
-
-
-def _fit_one_parameter(prob: _Problem, effs: dict, name: str) -> dict:
-    """Batched coarse grid, batched fine grid, parabola: three simulations in all, robust to local minima."""
-    p, spec = next(iter(EFFECTS[name].params.items()))
-
-    def cost(values):
-        return prob.fit_cost([{**effs, name: {p: float(g)}} for g in values])
-
-    coarse = np.linspace(spec.lower, spec.upper, 13)
-    c = cost(coarse)
-    k = int(np.nanargmin(c))
-    step = coarse[1] - coarse[0]
-    fine = np.clip(np.linspace(coarse[k] - step, coarse[k] + step, 9), spec.lower, spec.upper)
-    f = cost(fine)
-    j = int(np.nanargmin(f))
-    best = fine[j]
-    if 0 < j < fine.size - 1:  # vertex of the parabola through the best three
-        x3, y3 = fine[j - 1:j + 2], f[j - 1:j + 2]
-        den = (x3[0] - x3[1]) * (x3[0] - x3[2]) * (x3[1] - x3[2])
-        a = b = 0.0
-        if den != 0:
-            a = (x3[2] * (y3[1] - y3[0]) + x3[1] * (y3[0] - y3[2]) + x3[0] * (y3[2] - y3[1])) / den
-            b = (x3[2] ** 2 * (y3[0] - y3[1]) + x3[1] ** 2 * (y3[2] - y3[0]) + x3[0] ** 2 * (y3[1] - y3[2])) / den
-        if a > 0:
-            best = float(np.clip(-b / (2 * a), x3[0], x3[2]))
-    return {**effs, name: {p: float(best)}}
-
-
-def _fit_candidate(prob: _Problem, effects: dict, name: str, refit):
-    """Fit the candidate's parameters (and those listed in ``refit``) on the fit window."""
-    cls = EFFECTS[name]
-    effs = {**{k: dict(v) for k, v in effects.items()}, name: {p: s.initial for p, s in cls.params.items()}}
-    names = [f"{name}.{p}" for p in cls.params] + [n for n in refit if not n.startswith(name + ".")]
-    if not names:
-        return effs, None
-    if len(cls.params) == 1:
-        effs = _fit_one_parameter(prob, effs, name)
-        if not refit or cls.nonlinear:
-            # the grid is the fit (resolution 1/48 of the search range, refined by a parabola); a nonlinear
-            # candidate keeps the re-fitted parameters at their current values (the slow path)
-            return effs, None
-    x0 = [effs[n.split(".")[0]][n.split(".")[1]] for n in names]
-    fr = fit_parameters(prob.vehicle, effs, names, prob.t, prob.steer, prob.speed, prob.y, mask=prob.fit_mask,
-                        max_nfev=30, x0=x0)
-    return fr.effects_, fr
-
-
-@dataclass
-class _Baseline:
-    """The baseline model's scores on the held-out window and its blocks."""
-
-    y: np.ndarray
-    nrmse: dict
-    floor: dict
-    blocks: list
-    block_scores: list
-
-    @property
-    def overall(self) -> float:
-        return _overall(self.nrmse)
-
-    @property
-    def excess(self) -> float:
-        return self.overall - _overall(self.floor)
-
-
-def _baseline(prob: _Problem, base_effs: dict, fit_fraction: float) -> _Baseline:
-    hold = ~prob.fit_mask
-    base = prob.simulate([base_effs])[0]
-    base_n = nrmse_per_signal(prob.y, base, hold)
-    floor = noise_floor(prob.y[hold])
-    for k in OUT:
-        if not (np.isfinite(floor[k]) and np.isfinite(base_n[k])):
-            raise DataError(f"signal '{k}' has no spread in the held-out part of the record (the last "
-                            f"{1 - fit_fraction:.0%}): there is nothing to score the model on; use a record with "
-                            "excitation throughout")
-    blocks = np.array_split(np.flatnonzero(hold), N_BLOCKS)
-    scores = [_overall(nrmse_per_signal(prob.y[b], base[b])) for b in blocks]
-    return _Baseline(base, base_n, floor, blocks, scores)
-
-
-def _score_candidate(prob: _Problem, b: _Baseline, name: str, effs: dict, fr, thresholds) -> dict:
-    """The ranking row of one fitted candidate (held-out scores, significance, evidence)."""
-    min_excess, min_share, max_p = thresholds
-    hold = ~prob.fit_mask
-    yw = prob.simulate([effs])[0]
-    wn = nrmse_per_signal(prob.y, yw, hold)
-    wo = _overall(wn)
-    base_o, excess = b.overall, b.excess
-    gain = base_o - wo
-    g_blocks = np.array(b.block_scores) - [_overall(nrmse_per_signal(prob.y[blk], yw[blk])) for blk in b.blocks]
-    improved = int(np.sum(g_blocks > 0))
-    p_sign = _sign_test_p(improved, g_blocks.size)
-    return {
-        "effect": name,
-        "category": EFFECTS[name].category,
-        "params": {k: round(float(v), 6) for k, v in effs[name].items()},
-        "all_params": {k: {p: round(float(x), 6) for p, x in v.items()} for k, v in effs.items()},
-        "overall_nrmse": round(wo, 6),
-        "nrmse": {k: round(v, 6) for k, v in wn.items()},
-        "error_reduction": round(1.0 - wo / base_o, 6) if base_o > 0 else 0.0,
-        "share_of_excess_removed": round(gain / excess, 4) if excess > 0 else None,
-        "significant": bool(excess > min_excess and gain > min_share * excess and p_sign <= max_p),
-        "blocks_improved": f"{improved}/{g_blocks.size}",
-        "sign_test_p": round(p_sign, 5),
-        "std_errors": ({n: (None if not np.isfinite(s) else float(s)) for n, s in zip(fr.names, fr.std_errors_)}
-                       if fr is not None else {}),
-        "evidence": _evidence(prob.t, prob.y, b.y, yw, hold, float(np.median(np.diff(prob.t)))),
-    }
-
-
 @dataclass
 class ExplainResult:
     """Outcome of :func:`explain_signals`: the candidates ranked, the verdict and the advice.
@@ -241,42 +71,56 @@ class ExplainResult:
     Parameters
     ----------
     baseline : dict
-        ``signals`` (per-signal ``nrmse``, ``fit_percent``), ``overall_nrmse`` and
-        ``effects`` of the model as given (held-out window).
+        ``signals`` (per-signal ``nrmse``, ``fit_percent``), ``overall_nrmse``,
+        ``effects`` and ``fitted_vehicle`` of the model as given (cross-validated).
     noise_floor : dict
         ``signals`` and ``overall_nrmse`` that white measurement noise alone gives.
     excess_over_noise : float
         Baseline overall NRMSE minus the noise floor.
-    fit_fraction : float
-        Share of the record the candidates were fitted on (the rest scores them).
+    fit_fraction : None
+        Kept for old readers of explain.json (the scoring is cross-validated now).
     ranking : list of dict
-        One row per candidate, best first: ``effect, category, params`` (fitted),
-        ``all_params`` (the whole model), ``overall_nrmse, nrmse, error_reduction,
-        share_of_excess_removed, significant, blocks_improved, sign_test_p,
-        std_errors, evidence``.
+        One row per candidate, best first: ``effect, category, n_params, params``
+        (fitted), ``all_params`` (the whole model), ``fitted_vehicle``,
+        ``fold_params``, ``at_bound``, ``overall_nrmse, nrmse, error_reduction,
+        share_of_excess_removed, significant, blocks_improved, harm, flip_p,
+        evidence, regimes``.
     verdict : str or None
-        The best significant effect, or None.
+        The chosen significant effect, or None.
     verdict_category : str or None
         ``physics``, ``sensor`` or ``parameter``.
     verdict_params, verdict_all_params : dict or None
         The verdict's fitted parameters, and the whole model's effects with it.
     advice : str
         What to do next, in one sentence.
+    folds : int
+        Number of cross-validation folds.
+    scoring : str
+        ``interleaved blocks`` or ``logs``.
     steps : list of ExplainResult
         With several steps (:func:`explain_steps`), every step's result (this is the first).
+    final : dict
+        The joint re-fit of all added effects after the last step (``values``,
+        ``overall_nrmse``, ``at_bound``, ``vehicle``, ``effects``).
+    refitted : dict
+        For a parameter verdict: the re-fitted vehicle parameters.
     """
 
     baseline: dict
     noise_floor: dict
     excess_over_noise: float
-    fit_fraction: float
+    fit_fraction: float | None
     ranking: list
     verdict: str | None
     verdict_category: str | None
     verdict_params: dict | None
     verdict_all_params: dict | None
     advice: str
+    folds: int = 2
+    scoring: str = "interleaved blocks"
     steps: list = field(default_factory=list, repr=False)
+    final: dict = field(default_factory=dict, repr=False)
+    refitted: dict = field(default_factory=dict)
 
     @property
     def best(self) -> dict | None:
@@ -284,12 +128,14 @@ class ExplainResult:
         return next((r for r in self.ranking if r["effect"] == self.verdict), None) if self.verdict else None
 
     def error_history(self) -> list:
-        """Overall and per-signal held-out NRMSE of the baseline and after each added verdict.
+        """Overall and per-signal cross-validated NRMSE of the baseline and after each step.
 
         Returns
         -------
         list of dict
-            ``{model, overall_nrmse, signals}``, ``model`` = ``baseline`` or ``+ effect``.
+            ``{model, overall_nrmse, signals}``; ``model`` is ``baseline``,
+            ``+ effect`` or ``fit a, b`` (a parameter verdict), then
+            ``joint re-fit`` (on all data) when effects were added.
         """
         hist = [{"model": "baseline", "overall_nrmse": self.baseline["overall_nrmse"],
                  "signals": {k: v["nrmse"] for k, v in self.baseline["signals"].items()}}]
@@ -297,17 +143,26 @@ class ExplainResult:
             if s.verdict is None:
                 break
             b = s.best
-            hist.append({"model": f"+ {s.verdict}", "overall_nrmse": b["overall_nrmse"], "signals": dict(b["nrmse"])})
+            label = f"fit {', '.join(s.refitted)}" if s.refitted else f"+ {s.verdict}"
+            hist.append({"model": label, "overall_nrmse": b["overall_nrmse"], "signals": dict(b["nrmse"])})
+        if self.final.get("values"):
+            hist.append({"model": "joint re-fit (all data)", "overall_nrmse": round(self.final["overall_nrmse"], 6),
+                         "signals": {k: round(v, 6) for k, v in self.final["nrmse"].items()}})
         return hist
 
+    def final_vehicle(self):
+        """The vehicle after all steps (with the joint re-fit), or None if nothing was added or re-fitted.
+
+        Returns
+        -------
+        VehicleParams or None
+        """
+        return self.final.get("vehicle")
+
     def final_effects(self) -> dict:
-        """The effects of the model after the last step with a verdict (the baseline's without one)."""
-        out = dict(self.baseline["effects"])
-        for s in self.steps or [self]:
-            if s.verdict is None:
-                break
-            out = {k: dict(p) for k, p in s.verdict_all_params.items()}
-        return out
+        """The effects of the model after the last step (the baseline's without a verdict)."""
+        v = self.final_vehicle()
+        return dict(v.effects) if v is not None else dict(self.baseline["effects"])
 
     def to_dict(self) -> dict:
         """The ``explain.json`` structure (plain types).
@@ -316,37 +171,94 @@ class ExplainResult:
         -------
         dict
         """
-        out = {k: getattr(self, k) for k in ("baseline", "noise_floor", "excess_over_noise", "fit_fraction",
+        out = {k: getattr(self, k) for k in ("baseline", "noise_floor", "excess_over_noise", "folds", "scoring",
                                              "ranking", "verdict", "verdict_category", "verdict_params",
-                                             "verdict_all_params", "advice")}
+                                             "verdict_all_params", "advice", "refitted")}
         if len(self.steps) > 1:
             out["steps"] = [{"verdict": s.verdict, "verdict_params": s.verdict_params, "baseline": s.baseline,
-                             "advice": s.advice, "ranking": s.ranking} for s in self.steps]
+                             "advice": s.advice, "refitted": s.refitted, "ranking": s.ranking} for s in self.steps]
         out["error_history"] = self.error_history()
+        if self.final.get("values"):
+            out["final"] = {k: self.final[k] for k in ("values", "overall_nrmse", "nrmse", "at_bound", "warnings")}
         return out
 
 
-def explain_signals(vehicle, t, steer, speed, y, candidates=None, fit_fraction: float = 0.7,
-                    min_excess: float = 0.01, min_share: float = 0.2, max_p: float = 0.06,
-                    refit=()) -> ExplainResult:
-    """Rank the candidate effects for one measurement (arrays; :func:`diagbench.explain` takes a Measurement).
+def _overall(d: dict) -> float:
+    return float(np.mean([d[k] for k in OUT]))
+
+
+def _row(prob: Problem, name: str, cand: Candidate, base: Candidate, floor: float, rules) -> dict:
+    sc = judge(prob, base.cv, cand.cv, floor, *rules)
+    base_o = _overall({k: v for k, v in zip(OUT, _cv_nrmse(prob, base.cv))})
+    return {
+        "effect": name,
+        "category": EFFECTS[name].category,
+        "n_params": len(EFFECTS[name].params),
+        "params": {k: round(float(v), 9) for k, v in cand.effects[name].items()},
+        "all_params": {k: {p: round(float(x), 9) for p, x in v.items()} for k, v in cand.effects.items()},
+        "fitted_vehicle": {n: round(float(getattr(cand.vehicle, n)), 6) for n in prob.fit_names if "." not in n},
+        "fold_params": cand.fold_params,
+        "at_bound": cand.at_bound,
+        "overall_nrmse": sc["overall_nrmse"],
+        "nrmse": sc["nrmse"],
+        "error_reduction": round(1.0 - sc["overall_nrmse"] / base_o, 6) if base_o > 0 else 0.0,
+        "share_of_excess_removed": sc["share_of_excess_removed"],
+        "significant": sc["significant"],
+        "blocks_improved": sc["blocks_improved"],
+        "harm": sc["harm"],
+        "flip_p": sc["flip_p"],
+        "evidence": evidence(prob, base.cv, cand.cv),
+        "regimes": None,
+    }
+
+
+def _cv_nrmse(prob: Problem, yhat) -> list:
+    from .fit import nrmse_per_signal
+
+    d = nrmse_per_signal(prob.y, yhat, np.ones(prob.t.size, bool))
+    return [d[k] for k in OUT]
+
+
+def _pick(ranking: list):
+    """The verdict row: the best significant candidate, fewer parameters winning a near tie."""
+    sig = [r for r in ranking if r["significant"]]
+    if not sig:
+        return None
+    best = sig[0]
+    for r in sig[1:]:
+        if r["n_params"] < best["n_params"] and (best["share_of_excess_removed"] or 0) - (
+                r["share_of_excess_removed"] or 0) <= TIE_SHARE * (best["share_of_excess_removed"] or 0):
+            best = r
+    return best
+
+
+def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: float = 0.01,
+                    min_share: float = 0.2, max_harm: float = 0.3, refit=(), fit=(), segments=None,
+                    log_index=None, progress=None) -> ExplainResult:
+    """Rank the candidate effects for one record (arrays; :func:`diagbench.explain` takes measurements).
 
     Parameters
     ----------
     vehicle : VehicleParams
         Its ``effects`` are the baseline model.
     t, steer, speed : (T,) arrays
-        Uniform time [s], road-wheel angle [rad], speed [m/s].
+        Model time [s] (uniform within pieces), road-wheel angle [rad], speed [m/s].
     y : (T, 3) array
         Measured ``ay, yaw_rate, roll_rate`` (SI).
     candidates : sequence of str, optional
         Effect names; default every catalogue effect the vehicle does not have.
-    fit_fraction : float
-        Share of the record used to fit (the rest scores).
-    min_excess, min_share, max_p : float
+    min_excess, min_share, max_harm : float
         Significance rule (module docstring).
     refit : sequence of str
-        Parameter names (``effect.param``) re-fitted together with each candidate.
+        Parameters (``effect.param``) of effects added before, re-fitted with each candidate.
+    fit : sequence of str
+        Vehicle parameters fitted jointly with each candidate and with the baseline.
+    segments : sequence of (int, int), optional
+        Pieces of the record (a log cut at gaps, or several logs); default one.
+    log_index : (T,) int array, optional
+        Log of every sample; with several logs the folds are the logs.
+    progress : callable, optional
+        ``progress(done, total, label)`` after each candidate (a terminal progress line).
 
     Returns
     -------
@@ -355,34 +267,52 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, fit_fraction: 
     Raises
     ------
     DataError
-        If a signal has no spread in the held-out window.
+        If a signal has no spread (nothing to score the model on).
     """
     t = np.asarray(t, float)
     y = np.asarray(y, float)
-    split = int(round(fit_fraction * t.size))
-    fit_mask = np.zeros(t.size, bool)
-    fit_mask[:split] = True
-    prob = _Problem(vehicle, t, np.asarray(steer, float), np.asarray(speed, float), y, fit_mask)
+    segments = tuple(segments) if segments else ((0, t.size),)
+    log_index = np.zeros(t.size, int) if log_index is None else np.asarray(log_index)
+    prob = Problem(vehicle, t, np.asarray(steer, float), np.asarray(speed, float), y, segments, log_index,
+                   tuple(refit) + tuple(fit))
     base_effs = {k: dict(v) for k, v in vehicle.effects.items()}
-    b = _baseline(prob, base_effs, fit_fraction)
+    names = [c for c in (candidates or DEFAULT_CANDIDATES) if c not in base_effs]
+    total = len(names) + 1
+    base = fit_candidate(prob, base_effs, None)
+    if progress:
+        progress(1, total, "baseline")
+    floor = noise_floor(y)
+    base_n = dict(zip(OUT, _cv_nrmse(prob, base.cv)))
+    for k in OUT:
+        if not (np.isfinite(floor[k]) and np.isfinite(base_n[k])):
+            raise DataError(f"signal '{k}' has no spread in the record: there is nothing to score the model on; use "
+                            "a record with excitation")
+    floor_o, base_o = _overall(floor), _overall(base_n)
     ranking = []
-    for name in (c for c in (candidates or DEFAULT_CANDIDATES) if c not in base_effs):
-        effs, fr = _fit_candidate(prob, base_effs, name, refit)
-        ranking.append(_score_candidate(prob, b, name, effs, fr, (min_excess, min_share, max_p)))
+    for i, name in enumerate(names):
+        cand = fit_candidate(prob, base_effs, name)
+        ranking.append(_row(prob, name, cand, base, floor_o, (min_excess, min_share, max_harm)))
+        if progress:
+            progress(i + 2, total, name)
     ranking.sort(key=lambda r: r["overall_nrmse"])
+    for r in ranking:
+        r["regimes"] = r["evidence"]["regimes"]
     top = ranking[0] if ranking else None
-    verdict = top["effect"] if top is not None and top["significant"] else None
+    chosen = _pick(ranking)
+    verdict = chosen["effect"] if chosen else None
+    excess = base_o - floor_o
     res = ExplainResult(
         baseline={"signals": {k: {"nrmse": round(v, 6), "fit_percent": round(100 * (1 - v), 3)}
-                              for k, v in b.nrmse.items()},
-                  "overall_nrmse": round(b.overall, 6), "effects": base_effs},
-        noise_floor={"signals": {k: round(v, 6) for k, v in b.floor.items()},
-                     "overall_nrmse": round(_overall(b.floor), 6)},
-        excess_over_noise=round(b.excess, 6), fit_fraction=fit_fraction, ranking=ranking, verdict=verdict,
+                              for k, v in base_n.items()},
+                  "overall_nrmse": round(base_o, 6), "effects": base_effs,
+                  "fitted_vehicle": {n: float(getattr(base.vehicle, n)) for n in fit if "." not in n}},
+        noise_floor={"signals": {k: round(v, 6) for k, v in floor.items()}, "overall_nrmse": round(floor_o, 6)},
+        excess_over_noise=round(excess, 6), fit_fraction=None, ranking=ranking, verdict=verdict,
         verdict_category=EFFECTS[verdict].category if verdict else None,
-        verdict_params=top["params"] if verdict else None,
-        verdict_all_params=top["all_params"] if verdict else None,
-        advice=_advice(top, verdict, b.excess, min_excess))
+        verdict_params=chosen["params"] if verdict else None,
+        verdict_all_params=chosen["all_params"] if verdict else None,
+        advice=_advice(chosen or top, verdict, excess, min_excess),
+        folds=prob.n_folds, scoring="logs" if np.unique(log_index).size > 1 else "interleaved blocks")
     res.steps = [res]
     return res
 
@@ -394,26 +324,35 @@ def _advice(top, verdict, excess, min_excess) -> str:
         if excess <= min_excess:
             return (f"the model is within {excess:.3f} NRMSE of the noise floor: nothing left to explain "
                     "beyond measurement noise")
-        return (f"no single catalogue effect explains a real part of the {excess:.3f} NRMSE above noise; the best, "
-                f"{top['effect']}, removes {top['share_of_excess_removed']:.0%} of it. Check parameters with "
-                "`diagbench fit` or consider a missing effect outside the catalogue")
+        share = top["share_of_excess_removed"] or 0.0
+        return (f"no single catalogue effect explains a real part of the {excess:.3f} NRMSE above noise out of "
+                f"sample; the best, {top['effect']}, removes {share:.0%} of it (harm {top['harm']}). Check "
+                "parameters with `diagbench fit` (or `explain --fit`) or consider a missing effect outside the "
+                "catalogue")
     cat = EFFECTS[verdict].category
     p = ", ".join(f"{k} = {v:g}" for k, v in top["params"].items()) or "no parameters"
+    bound = (f" (NOTE: {', '.join(top['at_bound'])} ended on its search bound: the value is a limit of the search, "
+             "not a fitted value; the true one may lie beyond, or another cause is at work)") if top["at_bound"] else ""
     if cat == "parameter":
-        return (f"{verdict} ({p}) explains the error best: this is a wrong parameter, not missing physics. Fit the "
-                "cornering stiffnesses instead: `diagbench fit --params cornering_stiffness_front,"
-                "cornering_stiffness_rear`")
-    msg = f"add {verdict} ({p}): it removes {top['share_of_excess_removed']:.0%} of the error above noise"
+        fit = ",".join(EFFECTS[verdict].refit_params)
+        return (f"{verdict} ({p}) explains the error best: this is a wrong parameter, not missing physics; the next "
+                f"step re-fits {fit} (`diagbench fit --params {fit}`){bound}")
+    msg = (f"add {verdict} ({p}): it removes {top['share_of_excess_removed']:.0%} of the error above noise out of "
+           f"sample{bound}")
     if verdict == "steering_dead_time" and top["params"].get("dead_time", 0) < 0:
         msg += ("; the dead time is negative: the logged steer lags the vehicle (logger or bus latency), which "
                 "is a property of the measurement, not of the car")
     return msg
 
 
-def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, **kw) -> ExplainResult:
-    """Repeat :func:`explain_signals`, adding each verdict (with its fitted parameters) to the model.
+def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=None, **kw) -> ExplainResult:
+    """Repeat :func:`explain_signals`, adding each verdict to the model; re-fit all additions jointly at the end.
 
-    Parameters already added are re-fitted together with each new candidate.
+    A physics or sensor verdict is added as an effect with its fitted
+    parameters (re-fitted with every later candidate); a parameter verdict
+    re-fits the vehicle parameters it points at.  After the last step, all
+    added effect parameters (and ``fit``) are re-fitted jointly on the whole
+    record (:attr:`ExplainResult.final`).
 
     Parameters
     ----------
@@ -422,24 +361,55 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, **kw) -> ExplainR
         As for :func:`explain_signals`.
     steps : int
         Most verdicts to add (it stops early on a null verdict).
+    fit : sequence of str
+        Vehicle parameters fitted jointly with every candidate.
+    progress : callable, optional
+        ``progress(done, total, label)``.
     **kw
-        Passed to :func:`explain_signals`.
+        Passed to :func:`explain_signals` (``candidates``, ``segments``, ``log_index``, rules).
 
     Returns
     -------
     ExplainResult
-        The first step's result; ``.steps`` holds every step's.
+        The first step's result; ``.steps`` holds every step's, ``.final`` the joint re-fit.
     """
-    import dataclasses
-
     results, v = [], vehicle
-    for _ in range(int(steps)):
+    for step in range(int(steps)):
         added = [f"{e}.{p}" for e in v.effects if e not in vehicle.effects for p in EFFECTS[e].params]
-        r = explain_signals(v, t, steer, speed, y, refit=added, **kw)
+
+        def prog(done, total, label, _s=step):
+            if progress:
+                progress(done, total, f"step {_s + 1}: {label}")
+
+        r = explain_signals(v, t, steer, speed, y, refit=added, fit=fit, progress=prog, **kw)
         results.append(r)
         if r.verdict is None:
             break
-        v = dataclasses.replace(v, effects={k: dict(p) for k, p in r.verdict_all_params.items()})
+        row = r.best
+        if r.verdict_category == "parameter":
+            names = list(EFFECTS[r.verdict].refit_params)
+            fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=kw.get("segments"))
+            r.refitted = dict(zip(names, map(float, fr.values_)))
+            v = dataclasses.replace(fr.vehicle_, effects=dict(v.effects))
+        else:
+            changes = {n: row["fitted_vehicle"][n] for n in row["fitted_vehicle"]}
+            v = dataclasses.replace(v, effects={k: dict(p) for k, p in r.verdict_all_params.items()}, **changes)
     first = results[0]
     first.steps = results
+    first.final = _final_fit(vehicle, v, t, steer, speed, y, fit, kw.get("segments"))
     return first
+
+
+def _final_fit(original, v, t, steer, speed, y, fit, segments) -> dict:
+    """Joint re-fit of every added effect parameter (and ``fit``) on the whole record."""
+    names = [f"{e}.{p}" for e in v.effects if e not in original.effects for p in EFFECTS[e].params]
+    names += [n for n in fit if n not in names]
+    out = {"vehicle": v, "effects": dict(v.effects), "names": names}
+    if not names:
+        return out
+    fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=segments, max_nfev=40)
+    out.update(vehicle=dataclasses.replace(fr.vehicle_, effects=fr.effects_), effects=fr.effects_,
+               values={n: float(x) for n, x in zip(names, fr.values_)}, nrmse=fr.nrmse_after,
+               overall_nrmse=float(np.mean(list(fr.nrmse_after.values()))), at_bound=list(fr.at_bound),
+               warnings=list(fr.warnings))
+    return out

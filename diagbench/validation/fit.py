@@ -93,6 +93,25 @@ class Parameterisation:
         self.x0, self.lower, self.upper = np.array(x0), np.array(lo), np.array(hi)
         self.scale = np.array(scale)
 
+    def at_bound(self, x, share: float = 0.005) -> list:
+        """Names whose value lies within ``share`` of its search range from a bound.
+
+        Parameters
+        ----------
+        x : sequence of float
+            Parameter values (SI).
+        share : float
+            Fraction of the range that counts as "on the bound".
+
+        Returns
+        -------
+        list of str
+        """
+        span = self.upper - self.lower
+        x = np.asarray(x, float)
+        hit = (x - self.lower <= share * span) | (self.upper - x <= share * span)
+        return [n for n, h in zip(self.names, hit) if h]
+
     def variant(self, x):
         v_changes, effs = {}, {k: dict(p) for k, p in self.effects.items()}
         for n, val in zip(self.names, x):
@@ -122,6 +141,7 @@ class FitResult:
     warnings: list = field(default_factory=list)
     success: bool = True
     message: str = ""
+    at_bound: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         def f(x):
@@ -143,6 +163,7 @@ class FitResult:
             "success": bool(self.success),
             "message": self.message,
             "warnings": list(self.warnings),
+            "at_bound": list(self.at_bound),
         }
 
 
@@ -160,8 +181,9 @@ def nrmse_per_signal(y, yhat, mask=None) -> dict:
 
 
 class _Objective:
-    def __init__(self, par: Parameterisation, t, steer, speed, y, mask):
+    def __init__(self, par: Parameterisation, t, steer, speed, y, mask, segments=None):
         self.par, self.t, self.steer, self.speed = par, t, steer, speed
+        self.segments, self.y_meas = segments, y
         self.mask = np.ones(t.size, bool) if mask is None else mask
         ok = np.isfinite(y) & self.mask[:, None]
         self.ok = ok
@@ -174,10 +196,10 @@ class _Objective:
     def sim(self, X):
         variants = [self.par.variant(x)[:2] for x in X]
         self.n_eval += len(X)
-        return simulate_models(variants, self.t, self.steer, self.speed)
+        return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y_meas)
 
     def resid_of(self, yhat):
-        r = (self.y - yhat) * self.w
+        r = np.nan_to_num(self.y - yhat) * self.w
         return np.where(self.ok, r, 0.0).ravel()
 
     def fun(self, z):
@@ -234,25 +256,46 @@ def _covariance(r: np.ndarray, J: np.ndarray, ok: np.ndarray, p: int):
 
 
 def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None, max_nfev: int = 60,
-                   x0=None) -> FitResult:
+                   x0=None, segments=None) -> FitResult:
     """Estimate ``names`` by simulation-error minimisation.
 
     Parameters
     ----------
     vehicle : VehicleParams
-    effects : dict name -> params of the model's effects
-    names : list of parameter names
-    t, steer, speed : (T,) measured inputs (SI)
-    y : (T, 3) measured ``ay, yaw_rate, roll_rate``
-    mask : (T,) bool, samples used in the cost (default all)
+    effects : dict
+        Name -> params of the model's effects.
+    names : list of str
+        Parameter names (vehicle keys or ``effect.param``).
+    t, steer, speed : (T,) arrays
+        Measured inputs (SI).
+    y : (T, 3) array
+        Measured ``ay, yaw_rate, roll_rate``.
+    mask : (T,) bool array, optional
+        Samples used in the cost (default all).
+    max_nfev : int
+        Most function evaluations of the search.
+    x0 : sequence of float, optional
+        Start values (default the model's).
+    segments : list of (start, stop), optional
+        Pieces simulated separately from matched initial states
+        (:func:`vehicle_models.response.simulate_models`).
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    ArgumentError
+        For a bad parameter name (argument ``names``).
     """
     par = Parameterisation(vehicle, effects, names)
     start = par.x0 if x0 is None else np.clip(np.asarray(x0, float), par.lower, par.upper)
     start = np.clip(start, par.lower + 1e-12, par.upper - 1e-12)
     obj = _Objective(par, np.asarray(t, float), np.asarray(steer, float), np.asarray(speed, float),
-                     np.asarray(y, float), mask)
+                     np.asarray(y, float), mask, segments)
     y0 = obj.sim([start])[0]
-    before = nrmse_per_signal(obj.y, y0, obj.mask)
+    before = nrmse_per_signal(obj.y_meas, y0, obj.mask)
     res = least_squares(obj.fun, start / par.scale, jac=obj.jac,
                         bounds=(par.lower / par.scale, par.upper / par.scale), method="trf", max_nfev=max_nfev,
                         x_scale="jac")
@@ -269,12 +312,15 @@ def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None,
             if np.isfinite(corr[i, j]) and abs(corr[i, j]) > 0.9:
                 warnings.append(f"{par.names[i]} and {par.names[j]} are strongly correlated "
                                 f"({corr[i, j]:+.2f}): the data hardly tell them apart")
-    for i, n in enumerate(par.names):
-        if np.isclose(x[i], par.lower[i], rtol=1e-6) or np.isclose(x[i], par.upper[i], rtol=1e-6):
-            warnings.append(f"{n} ended on its search bound ({x[i]:g}); the model may lack something else")
+    at_bound = par.at_bound(x)
+    for n in at_bound:
+        i = par.names.index(n)
+        warnings.append(f"{n} ended on its search bound ({x[i]:g}, range {par.lower[i]:g} to {par.upper[i]:g}): "
+                        "it is not a fitted value; the model may lack something else")
     yhat = obj.sim([x])[0]
-    after = nrmse_per_signal(obj.y, yhat, obj.mask)
+    after = nrmse_per_signal(obj.y_meas, yhat, obj.mask)
     v_fit, _, effs = par.variant(x)
     return FitResult(names=par.names, initial=start, values_=x, std_errors_=se, correlation_=corr,
                      nrmse_before=before, nrmse_after=after, vehicle_=v_fit, effects_=effs,
-                     n_evaluations=obj.n_eval, warnings=warnings, success=bool(res.success), message=str(res.message))
+                     n_evaluations=obj.n_eval, warnings=warnings, success=bool(res.success), message=str(res.message),
+                     at_bound=at_bound)

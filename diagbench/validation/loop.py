@@ -14,37 +14,60 @@ returns a result object:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from diagbench.errors import ArgumentError, DataError
 from diagbench.signals import SENSORS
-from vehicle_models.response import simulate_model
 
-__all__ = ["DEFAULT_TOLERANCE", "ModelInputs", "model_inputs", "CompareResult", "compare", "fit", "explain"]
+__all__ = ["DEFAULT_TOLERANCE", "MIN_MODEL_SPEED", "MIN_PIECE", "ModelInputs", "model_inputs", "CompareResult", "checks",
+           "compare", "fit", "explain"]
 
 #: error tolerances of the "where it fails" intervals, SI
 DEFAULT_TOLERANCE = {"ay": 0.5, "yaw_rate": np.deg2rad(1.5), "roll_rate": np.deg2rad(1.5)}
 
 
+#: below this speed [m/s] a log is not used (the 3-DOF model divides by v_x; a car braking to a stop)
+MIN_MODEL_SPEED = 2.0
+#: shortest piece of a log [s] worth simulating (shorter pieces are dropped, and said so)
+MIN_PIECE = 1.0
+#: relative jitter of the time steps above which a segment is resampled onto a uniform grid
+RESAMPLE_TOL = 0.01
+
+
 @dataclass(frozen=True)
 class ModelInputs:
-    """What the model needs from a measurement, checked: uniform time, complete inputs.
+    """What the model needs from one or several measurements, checked and cut into usable pieces.
+
+    The pieces of every log are concatenated; each is simulated on its own from
+    its own initial state (``segments``).
 
     Parameters
     ----------
     t : (T,) array
-        Time from the first sample [s], uniform.
+        Model time [s]: uniform with step ``dt`` over the concatenated pieces.
     steer : (T,) array
         Road-wheel angle [rad].
     speed : (T,) array
-        Forward speed [m/s], >= 1 m/s.
+        Forward speed [m/s], >= :data:`MIN_MODEL_SPEED`.
     y : (T, 3) array
         Measured ``ay, yaw_rate, roll_rate`` (SI, NaN where missing).
     source : str
-        The measurement's file, for messages.
+        The measurement file(s), for messages.
+    log_time : (T,) array, optional
+        Seconds of log time (since each file's first sample) of every sample; default ``t``.
+    segments : tuple of (int, int), optional
+        Index ranges of the pieces (half-open); default one piece.
+    log_index : (T,) int array, optional
+        Which log (index into ``logs``) each sample comes from; default all 0.
+    logs : tuple of str, optional
+        The files, in order.
+    findings : tuple of str
+        What was done to make the data usable (resampled, cut below a speed, pieces dropped).
+    dt : float
+        Sample step [s].
     """
 
     t: np.ndarray
@@ -52,19 +75,154 @@ class ModelInputs:
     speed: np.ndarray
     y: np.ndarray
     source: str = ""
+    log_time: np.ndarray | None = None
+    segments: tuple = ()
+    log_index: np.ndarray | None = None
+    logs: tuple = ()
+    findings: tuple = ()
+    dt: float = 0.0
+
+    def __post_init__(self):
+        T = self.t.size
+        if self.log_time is None:
+            object.__setattr__(self, "log_time", self.t)
+        if not self.segments:
+            object.__setattr__(self, "segments", ((0, T),))
+        if self.log_index is None:
+            object.__setattr__(self, "log_index", np.zeros(T, int))
+        if not self.logs:
+            object.__setattr__(self, "logs", (self.source,))
+        if not self.dt:
+            object.__setattr__(self, "dt", float(np.median(np.diff(self.t))) if T > 1 else 0.01)
 
     @property
     def measured(self) -> dict:
         """``ay, yaw_rate, roll_rate`` -> (T,) arrays."""
         return {k: self.y[:, i] for i, k in enumerate(SENSORS)}
 
+    def simulate(self, variants) -> np.ndarray:
+        """Outputs (n, T, 3) of model variants on these inputs, piece by piece from matched initial states.
 
-def model_inputs(m) -> ModelInputs:
-    """Check a measurement for what the model needs and return its inputs and outputs.
+        Parameters
+        ----------
+        variants : list of (VehicleParams, sequence of Effect)
+
+        Returns
+        -------
+        (n, T, 3) array
+        """
+        from vehicle_models.response import simulate_models
+
+        return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y)
+
+    def to_log_time(self, t_model):
+        """Model time(s) -> log time(s) (for reports: where in the file).
+
+        Parameters
+        ----------
+        t_model : float or array
+            Seconds on :attr:`t`.
+
+        Returns
+        -------
+        float or array
+        """
+        idx = np.clip(np.rint(np.asarray(t_model, float) / self.dt).astype(int), 0, self.t.size - 1)
+        return self.log_time[idx] if np.ndim(idx) else float(self.log_time[idx])
+
+    @classmethod
+    def concat(cls, parts) -> "ModelInputs":
+        """Several logs as one set of inputs (their pieces side by side).
+
+        Parameters
+        ----------
+        parts : sequence of ModelInputs
+            With the same sample step (within 1 %).
+
+        Returns
+        -------
+        ModelInputs
+
+        Raises
+        ------
+        DataError
+            If the logs have different sample steps.
+        """
+        parts = list(parts)
+        if len(parts) == 1:
+            return parts[0]
+        dt = parts[0].dt
+        for p in parts[1:]:
+            if abs(p.dt - dt) > RESAMPLE_TOL * dt:
+                raise DataError(f"{p.source}: sample step {p.dt:g} s differs from {parts[0].source}'s {dt:g} s; "
+                                "give logs of one rate")
+        segs, off, logs, idx, finds = [], 0, [], [], []
+        for i, p in enumerate(parts):
+            segs += [(a + off, b + off) for a, b in p.segments]
+            idx.append(np.full(p.t.size, i))
+            logs.append(p.source)
+            finds += [f"{Path(p.source).name}: {f}" for f in p.findings]
+            off += p.t.size
+        T = off
+        return cls(np.arange(T) * dt, np.concatenate([p.steer for p in parts]),
+                   np.concatenate([p.speed for p in parts]), np.concatenate([p.y for p in parts]),
+                   source=", ".join(logs), log_time=np.concatenate([p.log_time for p in parts]),
+                   segments=tuple(segs), log_index=np.concatenate(idx), logs=tuple(logs), findings=tuple(finds),
+                   dt=dt)
+
+
+def _pieces(m, seg, min_speed: float, min_piece: float, findings: list):
+    """Index ranges of one loader segment that the model can use (speed high enough, inputs finite)."""
+    a, b = seg
+    speed = np.asarray(m.signals["speed"][a:b], float)
+    steer = np.asarray(m.signals["steer"][a:b], float)
+    ok = np.isfinite(speed) & np.isfinite(steer) & (speed >= min_speed)
+    lt = np.asarray(m.log_time)
+    if not ok.all():
+        slow = np.isfinite(speed) & (speed < min_speed)
+        if slow.any():
+            i = int(np.flatnonzero(slow)[0])
+            findings.append(f"speed below {min_speed:g} m/s ({int(slow.sum())} samples from t = {lt[a + i]:.2f} s): "
+                            "not used (the model is not defined near standstill)")
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+    out = []
+    for s0, s1 in zip(edges[::2], edges[1::2]):
+        dur = (s1 - s0) * (np.median(np.diff(lt[a:b])) if b - a > 1 else 0.0)
+        if dur < min_piece:
+            findings.append(f"piece {lt[a + s0]:.2f}-{lt[a + s1 - 1]:.2f} s ({dur:.2f} s) dropped: shorter than "
+                            f"{min_piece:g} s")
+            continue
+        out.append((a + s0, a + s1))
+    return out
+
+
+def _uniform(t, cols: dict, src: str, findings: list):
+    """Resample columns onto a uniform grid if the time steps jitter (a logger's clock)."""
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    if np.all(np.abs(dt - med) <= RESAMPLE_TOL * med):
+        return t, cols, med
+    tu = t[0] + med * np.arange(int(np.floor((t[-1] - t[0]) / med + 1e-9)) + 1)
+    findings.append(f"time steps jitter up to {np.max(np.abs(dt - med)) / med:.0%} of {med:g} s from "
+                    f"t = {t[0]:.2f} s: resampled onto a uniform {med:g} s grid (linear interpolation)")
+    return tu, {k: np.interp(tu, t, v) for k, v in cols.items()}, med
+
+
+def model_inputs(m, min_speed: float = MIN_MODEL_SPEED, min_piece: float = MIN_PIECE) -> ModelInputs:
+    """The pieces of a measurement the model can be driven by, on a uniform grid.
+
+    Each segment of the loader (:attr:`Measurement.segments`) is cut where the
+    speed falls below ``min_speed`` (a car braking out of a manoeuvre),
+    resampled if its time steps jitter, and dropped if shorter than
+    ``min_piece``; all of it is said in :attr:`ModelInputs.findings`.
 
     Parameters
     ----------
     m : Measurement
+    min_speed : float
+        Lowest usable speed [m/s].
+    min_piece : float
+        Shortest usable piece [s].
 
     Returns
     -------
@@ -73,29 +231,32 @@ def model_inputs(m) -> ModelInputs:
     Raises
     ------
     DataError
-        For non-uniform sampling, missing input values or a speed below 1 m/s, naming the file and column.
+        If no piece is left, naming the file and why.
     """
-    src = str(getattr(m, "path", "") or getattr(m, "source", "") or "measurement")
-    t = np.asarray(m.time, float) - float(m.time[0])
-    dt = np.diff(t)
-    med = float(np.median(dt))
-    bad = np.flatnonzero(np.abs(dt - med) > 0.01 * med)
-    if bad.size:
-        raise DataError(f"{src}: time: sampling is not uniform ({bad.size} irregular interval(s), the first at "
-                        f"t = {t[bad[0]]:.3f} s, median step {med:g} s); the model is simulated on a uniform grid: "
-                        "resample the log or cut it at the gap")
-    for k in ("steer", "speed"):
-        x = np.asarray(m.signals[k], float)
-        if not np.all(np.isfinite(x)):
-            i = int(np.flatnonzero(~np.isfinite(x))[0])
-            raise DataError(f"{src}: column '{k}': {int((~np.isfinite(x)).sum())} missing value(s), the first at "
-                            f"t = {t[i]:.3f} s; the model needs a complete input signal")
-    speed = np.asarray(m.signals["speed"], float)
-    if float(np.min(speed)) < 1.0:
-        raise DataError(f"{src}: column 'speed' drops below 1 m/s (min {float(np.min(speed)):.2f}); the 3-DOF "
-                        "model is not defined near standstill: cut the log to the driving part")
-    y = np.stack([np.asarray(m.signals[k], float) for k in SENSORS], axis=-1)
-    return ModelInputs(t, np.asarray(m.signals["steer"], float), speed, y, src)
+    src = str(getattr(m, "source", "") or "measurement")
+    segs = [(s.start, s.stop) for s in getattr(m, "segments", [])] or [(0, len(m.time))]
+    lt = np.asarray(getattr(m, "log_time", np.asarray(m.time) - m.time[0]), float)
+    findings: list = []
+    parts = []
+    for seg in segs:
+        for a, b in _pieces(m, seg, min_speed, min_piece, findings):
+            cols = {k: np.asarray(m.signals[k][a:b], float) for k in ("steer", "speed") + SENSORS}
+            tl, cols, step = _uniform(lt[a:b], cols, src, findings)
+            parts.append((tl, cols, step))
+    if not parts:
+        speed = np.asarray(m.signals["speed"], float)
+        raise DataError(f"{src}: no usable piece: the model needs at least {min_piece:g} s of driving above "
+                        f"{min_speed:g} m/s with a complete steer and speed (speed {np.nanmin(speed):.2f} to "
+                        f"{np.nanmax(speed):.2f} m/s){'; ' + findings[-1] if findings else ''}")
+    dt = float(np.median([p[2] for p in parts]))
+    segments, off = [], 0
+    for tl, cols, _ in parts:
+        segments.append((off, off + tl.size))
+        off += tl.size
+    cat = {k: np.concatenate([p[1][k] for p in parts]) for k in parts[0][1]}
+    return ModelInputs(np.arange(off) * dt, cat["steer"], cat["speed"], np.stack([cat[k] for k in SENSORS], -1),
+                       source=src, log_time=np.concatenate([p[0] for p in parts]), segments=tuple(segments),
+                       findings=tuple(findings), dt=dt)
 
 
 def _vehicle(v):
@@ -107,13 +268,22 @@ def _vehicle(v):
 
 
 def _inputs(measurement, vehicle) -> tuple:
-    if isinstance(measurement, ModelInputs):
-        return measurement, None
-    if isinstance(measurement, (str, Path)):
-        from diagbench.measurements import load_measurement
+    """``(ModelInputs, [Measurement, ...])`` from a Measurement, ModelInputs, path, or a list of them."""
+    items = list(measurement) if isinstance(measurement, (list, tuple)) else [measurement]
+    parts, loaded = [], []
+    for item in items:
+        if isinstance(item, ModelInputs):
+            parts.append(item)
+            continue
+        if isinstance(item, (str, Path)):
+            from diagbench.measurements import load_measurement
 
-        measurement = load_measurement(measurement, vehicle=vehicle)
-    return model_inputs(measurement), measurement
+            item = load_measurement(item, vehicle=vehicle)
+        loaded.append(item)
+        parts.append(model_inputs(item))
+    if not parts:
+        raise ArgumentError("measurement", "give at least one measurement")
+    return ModelInputs.concat(parts), loaded
 
 
 @dataclass
@@ -134,8 +304,10 @@ class CompareResult:
         The same structure for the baseline vehicle, if one was given.
     baseline_simulated : dict or None
         Its outputs.
-    measurement : Measurement or None
-        The loaded measurement (None if :class:`ModelInputs` were given).
+    measurement : Measurement, list of Measurement or None
+        The loaded measurement(s) (None if :class:`ModelInputs` were given).
+    warnings : list of str
+        What the user must see (:func:`checks`).
     """
 
     summary: dict
@@ -144,6 +316,7 @@ class CompareResult:
     baseline: dict | None = None
     baseline_simulated: dict | None = None
     measurement: object = None
+    warnings: list = field(default_factory=list)
 
     @property
     def overall_nrmse(self) -> float:
@@ -160,15 +333,67 @@ class CompareResult:
         return {k: float(self.summary["signals"][k]["fit_percent"]) for k in SENSORS}
 
 
+def _intervals_to_log_time(summary: dict, inp: ModelInputs) -> None:
+    """Failure-interval times of ``compare_summary`` (model time) -> seconds of log time, in place."""
+    for w in summary.get("where_it_fails", {}).values():
+        for key, val in w.items():
+            if isinstance(val, list) and val and isinstance(val[0], dict) and "start" in val[0]:
+                for iv in val:
+                    for k in ("start", "end", "peak_time"):
+                        if iv.get(k) is not None:
+                            iv[k] = round(float(inp.to_log_time(iv[k])), 6)
+
+
 def _summary(vehicle, inp: ModelInputs, tolerance) -> tuple[dict, dict]:
+    from vehicle_models.effects import effects_of
+
     from .metrics import compare_summary
 
-    sim = simulate_model(vehicle, inp.t, inp.steer, inp.speed)
+    y = inp.simulate([(vehicle, effects_of(vehicle.effects))])[0]
+    sim = {k: y[:, i] for i, k in enumerate(SENSORS)}
     s = compare_summary(inp.measured, sim, inp.t, {"steer": inp.steer, "speed": inp.speed}, tolerance,
                         min_duration=0.05, merge_gap=0.2)
+    _intervals_to_log_time(s, inp)
     s["vehicle"] = vehicle.name
     s["effects"] = {k: dict(p) for k, p in vehicle.effects.items()}
     return s, sim
+
+
+def checks(vehicle, inp: ModelInputs, simulated: dict, measurements=()) -> list:
+    """Every warning a user must see before trusting a comparison.
+
+    Data quality and sign findings of the loader, model-based sign and
+    steer-gain checks (:mod:`~diagbench.validation.sanity`) and an
+    oversteering vehicle.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    inp : ModelInputs
+    simulated : dict
+        The model's outputs on ``inp``.
+    measurements : sequence of Measurement
+        The loaded logs (their quality warnings).
+
+    Returns
+    -------
+    list of str
+    """
+    from .sanity import sign_checks, steer_gain_check, vehicle_info
+
+    out = []
+    for m in measurements:
+        q = getattr(m, "quality", None)
+        for w in getattr(q, "warnings", []) or []:
+            out.append(f"{Path(m.source).name}: {w}" if len(measurements) > 1 else str(w))
+    out += sign_checks(inp.measured, simulated)
+    g = steer_gain_check(inp.measured["yaw_rate"], simulated["yaw_rate"], vehicle.steering.ratio)
+    if g:
+        out.append(g)
+    info = vehicle_info(vehicle)
+    if info["warning"]:
+        out.append(info["warning"])
+    return out
 
 
 def compare(vehicle, measurement, tolerance=None, baseline=None) -> CompareResult:
@@ -206,9 +431,10 @@ def compare(vehicle, measurement, tolerance=None, baseline=None) -> CompareResul
             raise ArgumentError("tolerance", f"{k}: must be > 0, got {val!r}")
         tol[k] = float(val)
     v = _vehicle(vehicle)
-    inp, m = _inputs(measurement, v)
+    inp, ms = _inputs(measurement, v)
     summary, sim = _summary(v, inp, tol)
-    out = CompareResult(summary, sim, inp, measurement=m)
+    out = CompareResult(summary, sim, inp, measurement=ms[0] if len(ms) == 1 else ms,
+                        warnings=checks(v, inp, sim, ms))
     if baseline is not None:
         out.baseline, out.baseline_simulated = _summary(_vehicle(baseline), inp, tol)
     return out
@@ -221,7 +447,8 @@ def fit(vehicle, measurement, params, max_nfev: int = 60):
     ----------
     vehicle : VehicleParams, str or Path
         The model; its effects stay in it.
-    measurement : Measurement, ModelInputs, str or Path
+    measurement : Measurement, ModelInputs, str, Path or a list of them
+        One log or several (fitted together).
     params : sequence of str
         Vehicle keys (``cornering_stiffness_front``) or ``effect.param``.
     max_nfev : int
@@ -241,37 +468,42 @@ def fit(vehicle, measurement, params, max_nfev: int = 60):
 
     v = _vehicle(vehicle)
     inp, _ = _inputs(measurement, v)
-    return fit_parameters(v, v.effects, list(params), inp.t, inp.steer, inp.speed, inp.y, max_nfev=max_nfev)
+    return fit_parameters(v, v.effects, list(params), inp.t, inp.steer, inp.speed, inp.y, max_nfev=max_nfev,
+                          segments=inp.segments)
 
 
-def explain(vehicle, measurement, candidates=None, steps: int = 1, fit_fraction: float = 0.7):
-    """Rank the catalogue effects the model lacks and name the one the data need.
+def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progress=None):
+    """Rank the catalogue effects the model lacks and name the ones the data need.
 
     Parameters
     ----------
     vehicle : VehicleParams, str or Path
         The model (its effects are the baseline).
-    measurement : Measurement, ModelInputs, str or Path
+    measurement : Measurement, ModelInputs, str, Path or a list of them
+        One log or several of the same car (then scored across the logs).
     candidates : sequence of str, optional
         Effect names to try; default every catalogue effect the model lacks.
     steps : int
         Add each verdict and explain again, at most this many times.
-    fit_fraction : float
-        Share of the record the candidates are fitted on (the rest scores them).
+    fit : sequence of str
+        Vehicle parameters fitted jointly with every candidate and the baseline.
+    progress : callable, optional
+        ``progress(done, total, label)`` after each candidate.
 
     Returns
     -------
     ExplainResult
-        The first step; ``.steps`` holds every step, ``.final_effects()`` the extended model's effects.
+        The first step; ``.steps`` holds every step, ``.final_vehicle()`` the extended model.
 
     Raises
     ------
     ArgumentError
-        For ``steps < 1`` or an unknown candidate.
+        For ``steps < 1``, an unknown candidate or a bad ``fit`` name.
     """
     from vehicle_models.effects import EFFECTS
 
     from .explain import explain_steps
+    from .fit import Parameterisation
 
     if int(steps) < 1:
         raise ArgumentError("steps", "expected an integer >= 1")
@@ -281,6 +513,11 @@ def explain(vehicle, measurement, candidates=None, steps: int = 1, fit_fraction:
 
             raise ArgumentError("candidates", f"unknown effect '{c}'{closest(c, EFFECTS)}; known: {sorted(EFFECTS)}")
     v = _vehicle(vehicle)
+    if fit:
+        try:
+            Parameterisation(v, v.effects, list(fit))
+        except ArgumentError as err:
+            raise ArgumentError("fit", err.detail) from None
     inp, _ = _inputs(measurement, v)
-    return explain_steps(v, inp.t, inp.steer, inp.speed, inp.y, steps=steps, candidates=candidates,
-                         fit_fraction=fit_fraction)
+    return explain_steps(v, inp.t, inp.steer, inp.speed, inp.y, steps=steps, candidates=candidates, fit=tuple(fit),
+                         segments=inp.segments, log_index=inp.log_index, progress=progress)

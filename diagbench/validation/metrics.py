@@ -18,6 +18,10 @@ Conventions used throughout
   feedback, e.g. the driver steering against the yaw response, and is not by itself
   a model error.  The residual here is the *simulation* error (an output-error
   model), so the independence test matters more than the whiteness test.
+  Lags are given in samples (``lags``) and in seconds (``lags_s``).
+* Failure intervals are listed in time order; ``rank`` (1 = worst) and
+  ``worst_intervals`` (positions, worst first) give the severity order: the largest
+  peak ``|err|`` first, then the longest.
 """
 from __future__ import annotations
 
@@ -36,6 +40,7 @@ __all__ = [
     "signal_metrics",
     "estimate_lag",
     "failure_intervals",
+    "severity_order",
     "binned_errors",
     "band_errors",
     "resid_correlation",
@@ -210,7 +215,8 @@ def failure_intervals(t, err, tolerance, min_duration: float = 0.0, merge_gap: f
     -------
     list of dict
         ``start, end, duration, n_samples, peak_abs_error, peak_error, peak_time``
-        (times in [s]), in time order.
+        (times in [s]) and ``rank`` (1 = most severe, see :func:`severity_order`);
+        the list is in time order.
 
     Raises
     ------
@@ -257,7 +263,39 @@ def failure_intervals(t, err, tolerance, min_duration: float = 0.0, merge_gap: f
         p = s + int(np.argmax(seg))
         out.append({"start": start, "end": end, "duration": end - start, "n_samples": int(bad[s:e + 1].sum()),
                     "peak_abs_error": float(abs(err[p])), "peak_error": float(err[p]), "peak_time": float(t[p])})
+    for r, i in enumerate(severity_order(out), start=1):
+        out[i]["rank"] = r
     return out
+
+
+def severity_order(intervals) -> list[int]:
+    """Indices of failure intervals, most severe first.
+
+    Severity is the peak ``|error|``, then the duration (longer is worse); equal
+    intervals keep their time order.  ``None`` (JSON null) counts as zero.
+
+    Parameters
+    ----------
+    intervals : sequence of dict
+        :func:`failure_intervals` (or their JSON form), with ``peak_abs_error``
+        and ``duration``.
+
+    Returns
+    -------
+    list of int
+        Positions in ``intervals``, the worst first.
+
+    Examples
+    --------
+    >>> severity_order([{"peak_abs_error": 1.0, "duration": 0.5}, {"peak_abs_error": 2.0, "duration": 0.1},
+    ...                 {"peak_abs_error": 1.0, "duration": 0.9}])
+    [1, 2, 0]
+    """
+    def key(i):
+        iv = intervals[i]
+        return (-(iv.get("peak_abs_error") or 0.0), -(iv.get("duration") or 0.0), i)
+
+    return sorted(range(len(intervals)), key=key)
 
 
 def binned_errors(err, operating_point: dict, bins: dict | None = None, n_default: int = 5) -> dict:
@@ -421,17 +459,18 @@ def resid_correlation(e, u: dict, dt: float, max_lag_samples: int = 25) -> dict:
     u : dict
         Input name -> (N,) signal (e.g. ``steer``, ``speed``); may be empty.
     dt : float
-        Sample period [s] (only for ``lags_s``).
+        Sample period [s]; only converts the lags to seconds (``lags_s = dt * lags``,
+        ``peak_lag_s``).
     max_lag_samples : int
         ``M``, the largest lag [samples], ``>= 1``.
 
     Returns
     -------
     dict
-        ``lags``, ``lags_s`` [s], ``n``, ``auto``, ``cross`` (name -> list),
+        ``lags`` [samples], ``lags_s`` [s], ``n``, ``auto``, ``cross`` (name -> list),
         ``band99``, ``cross_band99``, ``auto_outside``, ``cross_outside``
-        (name -> counts, lags outside and peak), ``whiteness_ok``,
-        ``independence_ok``.
+        (name -> counts, ``lags_outside`` [samples], ``peak_lag`` [samples],
+        ``peak_lag_s`` [s], ``peak_value``), ``whiteness_ok``, ``independence_ok``.
 
     Raises
     ------
@@ -476,7 +515,8 @@ def resid_correlation(e, u: dict, dt: float, max_lag_samples: int = 25) -> dict:
         cout[name] = {"count_past": n_past, "fraction_past": n_past / (m + 1),
                       "count_future": int(np.sum(outside & ~past)),
                       "lags_outside": lags[outside].tolist(),
-                      "peak_lag": int(lags[i_pk]), "peak_value": float(r[i_pk])}
+                      "peak_lag": int(lags[i_pk]), "peak_lag_s": float(lags[i_pk] * dt),
+                      "peak_value": float(r[i_pk])}
     return {
         "lags": lags.tolist(), "lags_s": (lags * dt).tolist(), "n": n,
         "auto": auto.tolist(), "cross": cross, "band99": band, "cross_band99": cband,
@@ -581,8 +621,11 @@ def compare_summary(signals_meas: dict, signals_model: dict, t, inputs: dict, to
     -------
     dict
         ``signals``, ``overall_nrmse`` (mean nrmse over those of ay, yaw_rate, roll_rate
-        compared), ``where_it_fails`` (``intervals``, ``by_operating_point``, ``by_band``),
-        ``residual_analysis``; plain JSON types, undefined numbers as ``None``.
+        compared), ``where_it_fails`` (per signal: ``tolerance``, ``intervals`` in time
+        order, each with its ``rank``; ``worst_intervals``, the positions in ``intervals``
+        most severe first (:func:`severity_order`); ``by_operating_point``, ``by_band``),
+        ``residual_analysis`` (lags in samples and in seconds, ``lags_s``, from the
+        median time step); plain JSON types, undefined numbers as ``None``.
 
     Raises
     ------
@@ -616,9 +659,11 @@ def compare_summary(signals_meas: dict, signals_model: dict, t, inputs: dict, to
         _same_length(yhat, t, name)
         err = y - yhat
         res["signals"][name] = signal_metrics(y, yhat, dt, max_lag, name)
+        ivs = failure_intervals(t, err, tolerance[name], min_duration, merge_gap)
         res["where_it_fails"][name] = {
             "tolerance": float(tolerance[name]),
-            "intervals": failure_intervals(t, err, tolerance[name], min_duration, merge_gap),
+            "intervals": ivs,
+            "worst_intervals": severity_order(ivs),
             "by_operating_point": binned_errors(err, operating_point, bins),
             "by_band": band_errors(err, dt, bands),
         }

@@ -31,6 +31,9 @@ CATALOGUE_CASES = {
     "roll_gravity": ({}, {"peak_ay": 3.0}),
     "sensor_bias": ({"ay": 0.3, "yaw_rate": 0.01, "roll_rate": -0.01}, {}),
     "cornering_stiffness_scale": ({"scale": 0.8}, {}),
+    "accel_height": ({"z": 0.6}, {"peak_ay": 5.0}),
+    "sensor_delay": ({"ay": 0.04, "yaw_rate": 0.0, "roll_rate": 0.0}, {}),
+    "steering_compliance": ({"compliance": 4e-6}, {}),
 }
 
 #: white-noise standard deviations, SI (typical ESC-cluster sensors)
