@@ -2,7 +2,7 @@
 
 Measures, in one process:
 
-1. the full pipeline ``diagbench.simulate.simulate`` (closed-loop driver and
+1. the full pipeline ``diagbench.batch.simulate`` (closed-loop driver and
    steering actuator, nonlinear plant at 1 kHz, sensors, faults, observer bank,
    residuals, metrics) on ``fault_scenarios/paper_yaw_rate_fault.yaml`` for a
    batch of 1 and a batch of ``--runs`` (default 1000) runs in one call;
@@ -60,7 +60,7 @@ def best_time(fn, repeat: int):
 
 def record_inputs(scenario):
     """Closed-loop steer and speed at the plant rate, the initial state and the yaw rate of one run."""
-    from diagbench.simulate import simulate_plant
+    from diagbench.batch import simulate_plant
     from vehicle_models.plant import NonlinearPlant
 
     if scenario.plant_model != "nonlinear":
@@ -120,7 +120,7 @@ def run(n_runs: int = 1000, repeat: int = 2, zoh_check: bool = False, log=print)
     import scipy
 
     from diagbench.scenario import load_scenario
-    from diagbench.simulate import simulate
+    from diagbench.batch import simulate
 
     sc = load_scenario(SCENARIO)
     res: dict = {
@@ -141,7 +141,7 @@ def run(n_runs: int = 1000, repeat: int = 2, zoh_check: bool = False, log=print)
     log(f"  {'what':<64s} {'runs':>5s} {'seconds':>9s} {'runs/s':>10s}")
     for n in (1, n_runs):
         sec, _ = best_time(lambda: simulate(sc, n), repeat)
-        row("full pipeline, diagbench.simulate.simulate", n, sec)
+        row("full pipeline, diagbench.batch.simulate", n, sec)
     full_n = res["rows"][-1]["runs_per_s"]
 
     plant, t, steer, speed, x0, yaw_closed = record_inputs(sc)

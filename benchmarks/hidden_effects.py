@@ -2,7 +2,7 @@
 
     python benchmarks/hidden_effects.py [--duration 25] [--seed 3]
 
-Columns: hidden and recovered parameters, the held-out overall NRMSE of the
+Columns: hidden and recovered parameters, the cross-validated overall NRMSE of the
 baseline and with the verdict, the noise floor (noisy data vs. noise-free
 truth on the same window) and the share of the error above it that the
 effect removes.  The same datasets as tests/test_validation_loop.py.
@@ -28,7 +28,7 @@ def main():
         d = make_measurement(v, {name: params}, duration=a.duration, seed=a.seed, **opts)
         r = explain_signals(v, d.t, d.steer, d.speed, d.y)
         top = r.ranking[0]
-        base, floor = r.baseline["overall_nrmse"], d.noise_floor(0.7)["overall"]
+        base, floor = r.baseline["overall_nrmse"], d.noise_floor(0.0)["overall"]
         rec = ", ".join(f"{k}={x:.4g}" for k, x in top["params"].items()) or "-"
         hid = ", ".join(f"{k}={x:g}" for k, x in params.items()) or "-"
         removed = (base - top["overall_nrmse"]) / (base - floor)

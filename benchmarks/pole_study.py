@@ -6,7 +6,7 @@ are simulated once (closed-loop nonlinear plant, true signals at the ECU
 rate).  Then, for many candidate sets of four continuous poles (seeded random:
 four real poles, one complex pair and two real poles, two complex pairs; plus
 the two shipped default sets), an ``ObserverBank`` is built exactly as
-``diagbench.simulate`` builds it (the scenario's ECU period and speed range)
+``diagbench.batch`` builds it (the scenario's ECU period and speed range)
 with the candidate for every observer, and run over each scenario.
 
 Score of observer ``i`` at a speed: the worst, over the two *other* outputs

@@ -23,7 +23,7 @@ OPTIONS = {"names": "--params", "tolerance": "--tolerance", "steps": "--steps", 
 def _cmd_run(args) -> int:
     from .report import write_run_outputs
     from .scenario import load_scenario
-    from .simulate import simulate
+    from .batch import simulate
 
     sc = load_scenario(args.scenario)
     result = simulate(sc, n_runs=1, with_linear=True)

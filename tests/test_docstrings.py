@@ -42,14 +42,7 @@ PACKAGES = ("diagbench", "vehicle_models", "observers")
 #: Modules not checked yet (owned by a refactor in progress): remove a module once its
 #: docstrings pass; the skip reason says how many problems are left.  Every other
 #: module, including a new one, is checked.
-PENDING = {
-    "diagbench.validation.cli",
-    "diagbench.validation.explain",
-    "diagbench.validation.fit",
-    "diagbench.validation.report",
-    "vehicle_models.effects",
-    "vehicle_models.params",
-}
+PENDING: set[str] = set()
 
 PARAMETER_SECTIONS = ("Parameters", "Other Parameters")
 CLASS_SECTIONS = PARAMETER_SECTIONS + ("Attributes",)

@@ -5,7 +5,7 @@ import yaml
 
 from diagbench.residuals import SENSORS, ThresholdEvaluator
 from diagbench.scenario import load_scenario
-from diagbench.simulate import simulate
+from diagbench.batch import simulate
 from observers.bank import ObserverBank
 from vehicle_models.params import G, shipped_vehicles
 

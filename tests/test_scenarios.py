@@ -7,7 +7,7 @@ import pytest
 
 from diagbench.report import summary_dict
 from diagbench.scenario import load_scenario
-from diagbench.simulate import simulate
+from diagbench.batch import simulate
 
 SCEN = Path(__file__).resolve().parents[1] / "fault_scenarios"
 ECU_DT = 0.01

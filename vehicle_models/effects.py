@@ -62,7 +62,23 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One effect parameter: dimension, default, search bounds and start value (SI)."""
+    """One effect parameter: dimension, default, search bounds and start value (SI).
+
+    Parameters
+    ----------
+    dimension : str
+        Unit dimension of the value, a key of :data:`diagbench.units.DIMENSIONS`
+        (a vehicle file may give the value with any unit of this dimension).
+    default : float
+        Value when the vehicle file does not give one [SI].
+    lower, upper : float
+        Search bounds of ``fit`` and ``explain`` [SI] (not checked when the
+        value is read from a vehicle file).
+    initial : float
+        Start value of the search in ``explain`` [SI].
+    doc : str
+        One line with the meaning and the SI unit (README table).
+    """
 
     dimension: str
     default: float
@@ -73,7 +89,44 @@ class ParamSpec:
 
 
 class Effect:
-    """Base class of all effects (no-op hooks)."""
+    """Base class of all effects (no-op hooks).
+
+    A subclass sets the class attributes below, overrides the hooks it needs
+    and is decorated with :func:`register`.  The hooks are called by
+    :class:`EffectChain`; the defaults do nothing.
+
+    Parameters
+    ----------
+    **values : float
+        Parameter name -> value in SI; a parameter not given takes its
+        :attr:`ParamSpec.default`, a name not in :attr:`params` is ignored
+        (:func:`make_effect` checks names and parses units).
+
+    Attributes
+    ----------
+    name : str
+        Registry key, as written in a vehicle file's ``effects:`` (class attribute).
+    params : dict of str to ParamSpec
+        The parameter schema (class attribute).
+    doc : str
+        What the effect models, in one or two sentences (class attribute).
+    category : str
+        ``physics`` (missing dynamics), ``sensor`` (measurement chain) or
+        ``parameter`` (a wrong value, not physics).
+    observers : str
+        How the effect reaches the observers (README table).
+    linear : bool
+        The effect can be expressed in the observers' linear state space.
+    nonlinear : bool
+        The effect needs the nonlinear plant.
+    refit_params : tuple of str
+        For a ``parameter`` effect: the vehicle parameters to fit instead.
+    explain_fixed : dict of str to float
+        Parameters ``explain`` holds at these values (what a log cannot tell
+        apart from another effect).
+    values : dict of str to float
+        This instance's parameter values [SI], one per key of :attr:`params`.
+    """
 
     name: ClassVar[str] = ""
     params: ClassVar[dict[str, ParamSpec]] = {}
@@ -95,6 +148,12 @@ class Effect:
         self.values = {k: float(values.get(k, spec.default)) for k, spec in self.params.items()}
 
     def to_dict(self) -> dict:
+        """The parameter values as a new ``{param: SI value}`` dict.
+
+        Returns
+        -------
+        dict of str to float
+        """
         return dict(self.values)
 
     def __repr__(self) -> str:
@@ -102,30 +161,97 @@ class Effect:
 
     # hooks -----------------------------------------------------------------
     def vehicle(self, v):
+        """The vehicle parameters with this effect's parameter changes applied.
+
+        Used by the plant and the observer model alike.
+
+        Parameters
+        ----------
+        v : VehicleParams
+            The vehicle (not modified).
+
+        Returns
+        -------
+        VehicleParams
+            ``v`` itself (default) or a changed copy (``dataclasses.replace``).
+        """
         return v
 
     def input_delay(self) -> float:
+        """Pure dead time of the steer input [s].
+
+        Effects' delays add up.  Positive: the tyres see the steer late
+        (an exact shift in simulations, a first-order Padé state in the
+        observers); negative: the logged steer lags the vehicle (a logging
+        artefact: simulated by a shift on logs only, dropped by the observers).
+
+        Returns
+        -------
+        float
+            Dead time [s]; 0 (default) for none.
+        """
         return 0.0
 
     def input_lag(self) -> float:
+        """Time constant of a first-order lag in series with the steer input [s].
+
+        Returns
+        -------
+        float
+            Time constant [s]; 0 (default) or <= 1e-6 s for none.
+        """
         return 0.0
 
     def relaxation_length(self) -> float:
+        """Tyre relaxation length ``sigma`` [m] (slip lag time constant ``sigma / v_x``).
+
+        Effects' lengths add up.
+
+        Returns
+        -------
+        float
+            Relaxation length [m]; 0 (default) for none.
+        """
         return 0.0
 
     def output_terms(self, model: "AugmentedModel") -> None:
+        """Linear form of the measurement-chain change: edit the output rows in place.
+
+        Called after the body and the steer-input states are built, before
+        the sensor-latency Padé states are appended.
+
+        Parameters
+        ----------
+        model : AugmentedModel
+            Change ``model.C``, ``model.D`` (output rows ``ay, yaw_rate,
+            roll_rate``, batched over speed) or ``model.offset`` [SI] in place.
+        """
         return None
 
     def nonlinear_output(self, sig: dict) -> None:
         """Measurement-chain part of the effect on simulated signals.
 
         ``sig`` holds ``ay, yaw_rate, roll_rate, roll, yaw_acc, roll_acc`` arrays
-        (SI, CG signals); modify in place.
+        (SI, CG signals); modify the dict in place.
+
+        Parameters
+        ----------
+        sig : dict of str to ndarray
+            Signals [m/s^2, rad/s, rad, rad/s^2], time on the last axis.
+            Replace entries of the dict (``sig["ay"] = sig["ay"] + ...``); do not
+            change the arrays in place, which may be the caller's.
         """
         return None
 
     def output_delays(self) -> dict:
-        """Sensor -> latency [s] (positive: the sensor reports late)."""
+        """Sensor -> latency [s] (positive: the sensor reports late).
+
+        Returns
+        -------
+        dict of str to float
+            Latency [s] per sensor name of :data:`~diagbench.signals.SENSORS`
+            (only sensors with one; default empty).  Effects' latencies add up.
+        """
         return {}
 
 
@@ -133,7 +259,23 @@ EFFECTS: dict[str, type[Effect]] = {}
 
 
 def register(cls: type[Effect]) -> type[Effect]:
-    """Class decorator: add an effect to the registry under ``cls.name``."""
+    """Class decorator: add an effect to the registry under ``cls.name``.
+
+    Parameters
+    ----------
+    cls : type of Effect
+        The effect class; its ``name`` must be non-empty and not registered yet.
+
+    Returns
+    -------
+    type of Effect
+        ``cls`` itself.  The order of registration is the catalogue order.
+
+    Raises
+    ------
+    ValueError
+        For an empty or already registered name.
+    """
     if not cls.name or cls.name in EFFECTS:
         raise ValueError(f"effect name {cls.name!r} empty or already registered")
     EFFECTS[cls.name] = cls
@@ -141,7 +283,30 @@ def register(cls: type[Effect]) -> type[Effect]:
 
 
 def make_effect(name: str, values: Mapping | None = None, where: str = "effects") -> Effect:
-    """Build an effect from its name and a mapping of (possibly unit-carrying) values."""
+    """Build an effect from its name and a mapping of (possibly unit-carrying) values.
+
+    Parameters
+    ----------
+    name : str
+        Registered effect name (a key of :data:`EFFECTS`).
+    values : mapping, optional
+        Parameter -> value: a number in SI or a string with a unit of the
+        parameter's dimension (``"80 ms"``); missing parameters take their
+        defaults.  None: all defaults.
+    where : str
+        Location for error messages.
+
+    Returns
+    -------
+    Effect
+        Values in SI.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown effect or parameter, a non-mapping ``values`` or a bad
+        unit.
+    """
     if name not in EFFECTS:
         raise ConfigError(f"{where}: unknown effect '{name}'{closest(name, EFFECTS)}; known: {sorted(EFFECTS)}")
     cls = EFFECTS[name]
@@ -160,12 +325,41 @@ def make_effect(name: str, values: Mapping | None = None, where: str = "effects"
 
 
 def validate_effects(data: Mapping, where: str = "effects") -> dict:
-    """Validate a vehicle file's ``effects:`` mapping; return ``name -> {param: SI value}``."""
+    """Validate a vehicle file's ``effects:`` mapping; return ``name -> {param: SI value}``.
+
+    Parameters
+    ----------
+    data : mapping
+        Effect name -> mapping of its parameters (or None / ``{}`` for the defaults).
+    where : str
+        Location for error messages.
+
+    Returns
+    -------
+    dict of str to dict of str to float
+        Effect name -> every parameter's SI value (defaults filled in).
+
+    Raises
+    ------
+    ConfigError
+        See :func:`make_effect`.
+    """
     return {name: make_effect(name, vals, where).to_dict() for name, vals in data.items()}
 
 
 def effects_of(mapping: Mapping) -> list[Effect]:
-    """Effect objects from a validated ``name -> params`` mapping, in catalogue order."""
+    """Effect objects from a validated ``name -> params`` mapping, in catalogue order.
+
+    Parameters
+    ----------
+    mapping : mapping
+        Effect name -> ``{param: value}`` (as :func:`validate_effects` returns).
+
+    Returns
+    -------
+    list of Effect
+        Ordered as :data:`EFFECTS`, whatever the order of ``mapping``.
+    """
     order = list(EFFECTS)
     return [make_effect(n, mapping[n]) for n in sorted(mapping, key=order.index)]
 
@@ -173,6 +367,17 @@ def effects_of(mapping: Mapping) -> list[Effect]:
 # --------------------------------------------------------------------------- catalogue
 @register
 class SteeringDeadTime(Effect):
+    """Pure delay between the measured steer and the tyres: ``delta_tyre(t) = delta(t - dead_time)``.
+
+    Actuator, compliance or logger/bus latency.  A negative value means the
+    logged steer lags the vehicle (the logger's latency, not physics).
+
+    Parameters
+    ----------
+    dead_time : float
+        Delay of the steer input [s], in [-0.3, 0.3] for the search.
+    """
+
     name = "steering_dead_time"
     params = {"dead_time": ParamSpec("time", 0.05, -0.3, 0.3, 0.02, "pure delay of the steer input [s]")}
     doc = ("A pure delay between the measured steer and the tyres (actuator, compliance, or logger/bus latency). "
@@ -186,6 +391,16 @@ class SteeringDeadTime(Effect):
 
 @register
 class SteeringLag(Effect):
+    """First-order lag between steer and road-wheel angle: ``tau delta_tyre' = delta - delta_tyre``.
+
+    Steering compliance or actuator bandwidth.
+
+    Parameters
+    ----------
+    time_constant : float
+        Lag time constant ``tau`` [s].
+    """
+
     name = "steering_lag"
     params = {"time_constant": ParamSpec("time", 0.05, 0.001, 0.5, 0.03, "first-order lag of the steer input [s]")}
     doc = "First-order lag between steer and road-wheel angle (steering compliance, actuator bandwidth)."
@@ -197,6 +412,19 @@ class SteeringLag(Effect):
 
 @register
 class TireSaturation(Effect):
+    """Nonlinear, load-sensitive Magic Formula tyres limited by friction.
+
+    Replaces the linear cornering stiffness in the plant (nonlinear plant,
+    :class:`~vehicle_models.params.TyreParams`); the observers keep the linear
+    tyres.
+
+    Parameters
+    ----------
+    friction : float
+        Tyre-road friction coefficient ``mu`` [-]; replaces the vehicle's
+        ``friction``.
+    """
+
     name = "tire_saturation"
     params = {"friction": ParamSpec("dimensionless", 1.0, 0.2, 1.5, 0.9, "tyre-road friction coefficient")}
     doc = "Nonlinear, load-sensitive Magic Formula tyres limited by friction, instead of linear cornering stiffness."
@@ -210,6 +438,17 @@ class TireSaturation(Effect):
 
 @register
 class TireRelaxation(Effect):
+    """Tyre lateral force builds up over a rolling distance.
+
+    The slip angles lag: ``(sigma / v_x) a' = alpha - a`` per axle, with time
+    constant ``sigma / v_x``.
+
+    Parameters
+    ----------
+    relaxation_length : float
+        Relaxation length ``sigma`` [m].
+    """
+
     name = "tire_relaxation"
     params = {"relaxation_length": ParamSpec("length", 0.5, 0.01, 3.0, 0.3, "tyre relaxation length [m]")}
     doc = "Tyre lateral force builds up over a rolling distance: slip angles lag with time constant sigma / v_x."
@@ -221,6 +460,16 @@ class TireRelaxation(Effect):
 
 @register
 class AccelLeverArm(Effect):
+    """The accelerometer sits ``x`` ahead of the CG: ``a_y,meas = a_y + x r'``.
+
+    ``r'`` is the yaw acceleration [rad/s^2].
+
+    Parameters
+    ----------
+    x : float
+        Accelerometer position ahead of the CG (ISO x, forward) [m].
+    """
+
     name = "accel_lever_arm"
     params = {"x": ParamSpec("length", 0.0, -3.0, 3.0, 0.1, "accelerometer position ahead of the CG [m]")}
     doc = "The accelerometer sits x metres ahead of the CG: a_y,meas = a_y + x * yaw acceleration."
@@ -238,6 +487,13 @@ class AccelLeverArm(Effect):
 
 @register
 class RollGravity(Effect):
+    """The accelerometer rolls with the body and also reads gravity: ``a_y,meas = a_y + g sin(phi)``.
+
+    ``phi`` is the body roll angle [rad] (ISO, right side down positive).
+    The observers use the small-angle form ``g phi``.  The effect has no
+    parameters.
+    """
+
     name = "roll_gravity"
     params = {}
     doc = "The accelerometer rolls with the body and also reads g sin(roll)."
@@ -253,6 +509,17 @@ class RollGravity(Effect):
 
 @register
 class AccelHeight(Effect):
+    """The accelerometer sits ``z`` above the roll axis: ``a_y,meas = a_y - z phi''``.
+
+    ``phi''`` is the roll acceleration [rad/s^2]; a point above the axis moves
+    right (-y) when the body rolls right side down.
+
+    Parameters
+    ----------
+    z : float
+        Accelerometer height above the roll axis (ISO z, up) [m].
+    """
+
     name = "accel_height"
     params = {"z": ParamSpec("length", 0.0, -1.0, 1.5, 0.3, "accelerometer height above the roll axis [m]")}
     doc = ("The accelerometer sits z metres above the roll axis: a_y,meas = a_y - z * roll acceleration "
@@ -271,6 +538,16 @@ class AccelHeight(Effect):
 
 @register
 class SensorBias(Effect):
+    """Constant offsets of the three sensors: measured = true + bias.
+
+    Parameters
+    ----------
+    ay : float
+        Lateral accelerometer offset [m/s^2].
+    yaw_rate, roll_rate : float
+        Yaw-rate and roll-rate gyro offsets [rad/s].
+    """
+
     name = "sensor_bias"
     params = {
         "ay": ParamSpec("acceleration", 0.0, -2.0, 2.0, 0.0, "a_y sensor offset [m/s^2]"),
@@ -291,6 +568,18 @@ class SensorBias(Effect):
 
 @register
 class SensorDelay(Effect):
+    """Per-sensor latency: ``y_meas(t) = y(t - latency)``.
+
+    A positive value means the sensor reports late (bus, filtering, logger);
+    only differences between the channels and the steer are visible in a log,
+    so ``explain`` holds ``yaw_rate`` at 0 (:attr:`Effect.explain_fixed`).
+
+    Parameters
+    ----------
+    ay, yaw_rate, roll_rate : float
+        Latency of each sensor [s].
+    """
+
     name = "sensor_delay"
     params = {
         "ay": ParamSpec("time", 0.0, -0.2, 0.2, 0.0, "a_y sensor latency [s]"),
@@ -311,6 +600,18 @@ class SensorDelay(Effect):
 
 @register
 class SteeringCompliance(Effect):
+    """Steering-system elasticity: the road wheels lose ``compliance * F_yf`` of the steer angle.
+
+    The effective front cornering stiffness is ``C_af / (1 + compliance C_af)``,
+    why a fitted front stiffness comes out low on real cars.  Added to the
+    vehicle's :attr:`~vehicle_models.params.SteeringParams.compliance`.
+
+    Parameters
+    ----------
+    compliance : float
+        Road-wheel angle lost per front axle lateral force [rad/N], >= 0.
+    """
+
     name = "steering_compliance"
     params = {"compliance": ParamSpec("compliance", 2e-6, 0.0, 2e-5, 2e-6,
                                       "road-wheel angle lost per front lateral force [rad/N]")}
@@ -326,6 +627,17 @@ class SteeringCompliance(Effect):
 
 @register
 class CorneringStiffnessScale(Effect):
+    """Both cornering stiffnesses scaled by one factor: ``C_af, C_ar -> scale C_af, scale C_ar``.
+
+    A wrong parameter rather than missing physics (category ``parameter``:
+    use ``diagbench fit`` on the stiffnesses instead).
+
+    Parameters
+    ----------
+    scale : float
+        Factor on both axle cornering stiffnesses [-].
+    """
+
     name = "cornering_stiffness_scale"
     params = {"scale": ParamSpec("dimensionless", 1.0, 0.3, 3.0, 1.0, "factor on both cornering stiffnesses")}
     doc = ("Both cornering stiffnesses scaled by one factor: a wrong parameter rather than missing physics "
@@ -399,7 +711,18 @@ class SteerPath:
         self._prev = None
 
     def step(self, steer) -> np.ndarray:
-        """Push the actuator's steer (n,) of this step; return the steer at the tyres (n,)."""
+        """Push the actuator's steer (n,) of this step; return the steer at the tyres (n,).
+
+        Parameters
+        ----------
+        steer : (n,) array
+            Road-wheel angle commanded at this step [rad].
+
+        Returns
+        -------
+        (n,) array
+            Road-wheel angle at the tyres [rad].
+        """
         d = self.dead_time.step(steer)
         if not self.lags:
             return d

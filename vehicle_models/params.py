@@ -81,7 +81,27 @@ class TyreParams:
     """Simplified Magic Formula, per wheel, load sensitive.
 
     ``Fy = D sin(C atan(B a - E (B a - atan(B a))))`` with ``D = mu(Fz) Fz``
-    and ``B C D`` the wheel's cornering stiffness at its load.
+    and ``B C D`` the wheel's cornering stiffness at its load.  The load
+    sensitivities act through ``1 - eps (Fz/Fz0 - 1)`` with ``Fz0`` the
+    wheel's static load (:mod:`vehicle_models.tyres`).  The linear model does
+    not use them (the nonlinear plant of ``tire_saturation`` does); the
+    friction coefficient itself is :attr:`VehicleParams.friction`.
+
+    Parameters
+    ----------
+    shape : float
+        Magic Formula shape factor ``C`` [-], in [1, 1.99].
+    curvature : float
+        Magic Formula curvature factor ``E`` [-], in [-5, 0.99].
+    stiffness_load_sensitivity : float
+        ``eps_c`` [-]: relative drop of the wheel cornering stiffness per unit
+        relative load change, in [0, 0.9].
+    friction_load_sensitivity : float
+        ``eps_mu`` [-]: relative drop of the friction coefficient per unit
+        relative load change, in [0, 0.9].
+    roll_stiffness_front_share : float
+        Front axle's share of the total roll stiffness [-], in [0, 1]; splits
+        the lateral load transfer between the axles.
     """
 
     shape: float = 1.3
@@ -150,7 +170,25 @@ STEERING_FIELDS = {
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """One inertial sensor: white noise, constant bias, quantization, range."""
+    """One inertial sensor: white noise, constant bias, quantization, range.
+
+    Values are in the sensor's SI unit: [m/s^2] for ``ay``, [rad/s] for
+    ``yaw_rate`` and ``roll_rate``.  Applied in the order true -> + bias ->
+    + white noise -> clip to +-range -> round to resolution
+    (:mod:`diagbench.sensors`).
+
+    Parameters
+    ----------
+    noise_std : float
+        Standard deviation of the white noise per ECU sample, >= 0.
+    bias : float
+        Constant offset added to the true signal (measured = true + bias).
+    resolution : float
+        Quantization step, >= 0 (0: no quantization).
+    range : float
+        Measurement range, > 0: the output is clipped to ``[-range, range]``
+        (``inf``: no clipping).
+    """
 
     noise_std: float = 0.0
     bias: float = 0.0
@@ -175,12 +213,76 @@ SENSOR_FIELDS = {
 
 
 def default_sensors() -> dict[str, SensorSpec]:
+    """The default :class:`SensorSpec` of every sensor (the defaults of :data:`SENSOR_FIELDS`)."""
     return {k: SensorSpec(**read_mapping({}, f, "")) for k, f in SENSOR_FIELDS.items()}
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """All vehicle parameters in SI (see :data:`VEHICLE_FIELDS`)."""
+    """All vehicle parameters in SI (see :data:`VEHICLE_FIELDS`).
+
+    Axes and signs are ISO 8855 (module docstring).  Constructing the class
+    directly does not check the parameters; :func:`vehicle_from_dict`,
+    :func:`load_vehicle` and :meth:`replace` check them (bounds, and that the
+    body is statically stable and the 3-DOF mass matrix positive definite).
+
+    Parameters
+    ----------
+    name : str
+        Vehicle name (non-empty).
+    mass : float
+        Total vehicle mass ``M`` [kg].
+    sprung_mass : float
+        Sprung mass ``M_s`` [kg], <= ``mass``.
+    roll_arm : float
+        ``h_s``: height of the sprung-mass CG above the roll axis [m], <= ``cg_height``.
+    cg_height : float
+        CG height above the ground [m].
+    lf, lr : float
+        Distance from the CG to the front / rear axle [m].
+    track : float
+        Track width [m].
+    izz : float
+        Total yaw moment of inertia ``I_zz`` [kg m^2].
+    ixx : float
+        Sprung-mass roll moment of inertia about the roll axis [kg m^2].
+    ixz : float
+        Sprung-mass roll-yaw product of inertia ``∫ x z dm`` in ISO axes [kg m^2];
+        ``ixz**2 < ixx * izz``.
+    cornering_stiffness_front, cornering_stiffness_rear : float
+        Axle cornering stiffness ``C_af``, ``C_ar`` (both wheels) [N/rad].
+    roll_stiffness : float
+        Total suspension roll stiffness ``k_s`` [N m/rad]; must exceed
+        ``sprung_mass * roll_arm * g``.
+    roll_damping : float
+        Total suspension roll damping ``c_s`` [N m s/rad], >= 0.
+    camber_thrust_front : float
+        Front axle camber stiffness ``C_gf`` [N/rad], >= 0.
+    camber_per_roll_front : float
+        ``dγf/dφ``: front camber change per body roll [rad/rad] (sign: module docstring).
+    roll_steer_rear : float
+        ``dδr/dφ``: rear road-wheel steer per body roll [rad/rad]; positive is
+        roll understeer (module docstring).
+    friction : float
+        Tyre-road friction coefficient ``mu`` [-], in (0, 2].
+    width : float or None
+        Body width [m] (cone layout), >= ``track``; None: ``track + 0.25`` m
+        (see :attr:`body_width`).
+    description : str
+        Free text.
+    tyres : TyreParams
+        Nonlinear tyre parameters.
+    steering : SteeringParams
+        Steering actuator.
+    sensors : mapping of str to SensorSpec
+        Sensor name (``ay``, ``yaw_rate``, ``roll_rate``) -> its specification.
+    effects : mapping of str to mapping of str to float
+        The model effects: effect name -> ``{parameter: SI value}``, validated by
+        :func:`vehicle_models.effects.validate_effects`.
+    source : str
+        Where the parameters come from (file path or ``where`` of
+        :func:`vehicle_from_dict`), for error messages.
+    """
 
     name: str
     mass: float
@@ -211,10 +313,12 @@ class VehicleParams:
 
     @property
     def wheelbase(self) -> float:
+        """Wheelbase ``L = lf + lr`` [m]."""
         return self.lf + self.lr
 
     @property
     def body_width(self) -> float:
+        """Body width [m]: ``width``, or ``track + 0.25`` m when not given."""
         return self.width if self.width is not None else self.track + 0.25
 
     @property
@@ -224,13 +328,35 @@ class VehicleParams:
         return self.mass / L * (self.lr / self.cornering_stiffness_front - self.lf / self.cornering_stiffness_rear)
 
     def replace(self, **changes) -> "VehicleParams":
-        """A copy with some fields changed (``dataclasses.replace``), re-validated."""
+        """A copy with some fields changed (``dataclasses.replace``), re-validated.
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value (SI; no units are parsed here).
+
+        Returns
+        -------
+        VehicleParams
+
+        Raises
+        ------
+        ConfigError
+            If the changed parameters are inconsistent (see the class docstring).
+        """
         new = dataclasses.replace(self, **changes)
         _check_consistency(new, new.source or new.name)
         return new
 
     def to_dict(self) -> dict:
-        """Plain SI mapping that :func:`vehicle_from_dict` reads back."""
+        """Plain SI mapping that :func:`vehicle_from_dict` reads back.
+
+        Returns
+        -------
+        dict
+            The vehicle-file structure with float values (``source`` is not
+            included; infinite sensor ranges and an unset steering ratio are left out).
+        """
         out: dict[str, Any] = {"name": self.name}
         if self.description:
             out["description"] = self.description
@@ -296,7 +422,29 @@ SECTIONS = ("tyres", "steering", "sensors", "effects")
 
 
 def vehicle_from_dict(data: Mapping, where: str = "vehicle") -> VehicleParams:
-    """Build :class:`VehicleParams` from a mapping (strictly validated)."""
+    """Build :class:`VehicleParams` from a mapping (strictly validated).
+
+    Parameters
+    ----------
+    data : mapping
+        The vehicle-file structure: the keys of :data:`VEHICLE_FIELDS`, ``name``,
+        optional ``width`` and ``description``, and the sections ``tyres``,
+        ``steering``, ``sensors`` and ``effects``.  Values may carry units
+        (``"1500 kg"``); plain numbers are SI.
+    where : str
+        Location for error messages (a file path); also stored as ``source``.
+
+    Returns
+    -------
+    VehicleParams
+        In SI.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown or missing key, a bad unit, a value out of bounds, an
+        invalid effect, or inconsistent parameters.
+    """
     valid = list(VEHICLE_FIELDS) + list(_OPTIONAL_TOP) + list(SECTIONS)
     check_keys(data, valid, where)
     if "name" not in data or not isinstance(data["name"], str) or not data["name"].strip():
@@ -319,12 +467,40 @@ def vehicle_from_dict(data: Mapping, where: str = "vehicle") -> VehicleParams:
 
 
 def shipped_vehicles() -> dict[str, Path]:
-    """Names and paths of the vehicle files shipped with diagbench."""
+    """Names and paths of the vehicle files shipped with diagbench.
+
+    Returns
+    -------
+    dict of str to Path
+        File stem (e.g. ``"sedan"``) -> path of the YAML file, sorted by path.
+    """
     return {p.stem: p for p in sorted(VEHICLE_DIR.glob("*.yaml"))}
 
 
 def resolve_vehicle_path(ref: str, base: Path | None = None) -> Path:
-    """A vehicle reference is a path (relative to ``base``) or a shipped name."""
+    """A vehicle reference is a path (relative to ``base``) or a shipped name.
+
+    Tried in order: ``base / ref`` (for a relative ``ref``), ``ref`` itself
+    (relative to the working directory), then a shipped vehicle named ``ref``.
+
+    Parameters
+    ----------
+    ref : str
+        File path or name of a shipped vehicle (:func:`shipped_vehicles`).
+    base : Path, optional
+        Folder relative paths are resolved against first (e.g. the scenario
+        file's folder).
+
+    Returns
+    -------
+    Path
+        An existing vehicle file.
+
+    Raises
+    ------
+    ConfigError
+        If no file is found (the message lists the shipped vehicles).
+    """
     p = Path(ref)
     if base is not None and not p.is_absolute():
         cand = base / p
@@ -343,7 +519,26 @@ def resolve_vehicle_path(ref: str, base: Path | None = None) -> Path:
 
 
 def load_vehicle(path_or_name: str | Path, base: Path | None = None) -> VehicleParams:
-    """Load and validate a vehicle YAML file (or a shipped vehicle by name)."""
+    """Load and validate a vehicle YAML file (or a shipped vehicle by name).
+
+    Parameters
+    ----------
+    path_or_name : str or Path
+        File path or shipped vehicle name (see :func:`resolve_vehicle_path`).
+    base : Path, optional
+        Folder a relative path is resolved against first.
+
+    Returns
+    -------
+    VehicleParams
+        In SI, with ``source`` the file's path.
+
+    Raises
+    ------
+    ConfigError
+        If the file is not found, is not valid YAML, or fails validation
+        (:func:`vehicle_from_dict`).
+    """
     path = resolve_vehicle_path(str(path_or_name), base)
     data = load_yaml(path, "vehicle file")
     return vehicle_from_dict(data, str(path))

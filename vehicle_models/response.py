@@ -215,12 +215,11 @@ def _vehicle_signals(cases, t, steer, speed, y):
         sub = [cases[i] for i in todo]
         x0s = None if y0 is None else [initial_state(v, chain, steer[0], speed[0], y0) for v, chain in sub]
         nonlinear = [chain.nonlinear for _, chain in sub]
-        if all(nonlinear):
-            out = _nonlinear_cg(sub, t, steer, speed, x0s)
-        elif not any(nonlinear):
-            out = _linear_cg(sub, t, steer, speed, x0s)
-        else:
+        if any(nonlinear) and not all(nonlinear):
             raise ConfigError("variants of one batch must all be linear or all nonlinear")
+        # a variant far from the data may diverge (a search tries such values): it gives inf/NaN, judged so
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = (_nonlinear_cg if all(nonlinear) else _linear_cg)(sub, t, steer, speed, x0s)
         for i, o in zip(todo, out):
             got[keys[i]] = o
             _CACHE[keys[i]] = o

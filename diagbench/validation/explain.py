@@ -54,7 +54,23 @@ TIE_SHARE = 0.1
 
 
 def noise_floor(y: np.ndarray) -> dict:
-    """Estimated NRMSE that white measurement noise alone gives, per output column of ``y`` (T, 3)."""
+    """Estimated NRMSE that white measurement noise alone gives, per output column of ``y`` (T, 3).
+
+    ``sigma = std(diff(y, 2)) / sqrt(6)`` (white noise of variance ``sigma^2``
+    has second differences of variance ``6 sigma^2``) over ``std(y)``, on the
+    finite samples of each column.
+
+    Parameters
+    ----------
+    y : (T, 3) array
+        Measured ``ay, yaw_rate, roll_rate`` (SI; NaN for missing samples).
+
+    Returns
+    -------
+    dict of str to float
+        Signal name -> noise-floor NRMSE [-]; NaN for a signal without spread,
+        0 with fewer than 4 finite samples.
+    """
     out = {}
     for i, k in enumerate(OUT):
         a = y[:, i][np.isfinite(y[:, i])]
@@ -349,14 +365,17 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
     """Repeat :func:`explain_signals`, adding each verdict to the model; re-fit all additions jointly at the end.
 
     A physics or sensor verdict is added as an effect with its fitted
-    parameters (re-fitted with every later candidate); a parameter verdict
-    re-fits the vehicle parameters it points at.  After the last step, all
-    added effect parameters (and ``fit``) are re-fitted jointly on the whole
-    record (:attr:`ExplainResult.final`).
+    parameters (held while the next candidates are fitted, which keeps each
+    step at the speed of one); a parameter verdict re-fits the vehicle
+    parameters it points at.  After the last step, all added effect
+    parameters (and ``fit``) are re-fitted jointly on the whole record
+    (:attr:`ExplainResult.final`), so an effect that absorbed part of a later
+    one is corrected there.
 
     Parameters
     ----------
     vehicle : VehicleParams
+        Its ``effects`` are the baseline model.
     t, steer, speed, y : arrays
         As for :func:`explain_signals`.
     steps : int
@@ -375,13 +394,11 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
     """
     results, v = [], vehicle
     for step in range(int(steps)):
-        added = [f"{e}.{p}" for e in v.effects if e not in vehicle.effects for p in EFFECTS[e].params]
-
         def prog(done, total, label, _s=step):
             if progress:
                 progress(done, total, f"step {_s + 1}: {label}")
 
-        r = explain_signals(v, t, steer, speed, y, refit=added, fit=fit, progress=prog, **kw)
+        r = explain_signals(v, t, steer, speed, y, fit=fit, progress=prog, **kw)
         results.append(r)
         if r.verdict is None:
             break

@@ -42,11 +42,36 @@ FITTABLE = {
 class Parameterisation:
     """Map a parameter vector to (vehicle, effects) variants.
 
+    Search bounds: an effect parameter uses its :class:`~vehicle_models.effects.ParamSpec`
+    bounds; a vehicle key the relative bounds of :data:`FITTABLE` around the
+    vehicle's value, or (``None`` there) +-3 spans around it, with span
+    ``max(|value|, 1)`` for the roll-camber / roll-steer derivatives and
+    ``max(|value|, 1000)`` otherwise.
+
     Parameters
     ----------
     vehicle : VehicleParams
-    effects : dict name -> params (the model's effects; those named in ``names`` are varied)
+        The model's vehicle; the start values of its keys.
+    effects : dict name -> params
+        The model's effects (``{param: SI value}``); those named in ``names`` are varied.
     names : list of str
+        Parameters to vary: keys of :data:`FITTABLE` or ``effect.param`` of an
+        effect in ``effects``, each once.
+
+    Attributes
+    ----------
+    x0 : (p,) ndarray
+        Start values [SI].
+    lower, upper : (p,) ndarray
+        Search bounds [SI].
+    scale : (p,) ndarray
+        Typical magnitude of each parameter [SI]; the search runs on ``x / scale``.
+
+    Raises
+    ------
+    ArgumentError
+        For no, duplicate, unknown or non-fittable names, or an effect the
+        model does not have (argument ``names``).
     """
 
     def __init__(self, vehicle, effects: dict, names):
@@ -113,6 +138,24 @@ class Parameterisation:
         return [n for n, h in zip(self.names, hit) if h]
 
     def variant(self, x):
+        """The model at parameter values ``x``.
+
+        Vehicle values are set with :func:`dataclasses.replace` (not re-validated).
+
+        Parameters
+        ----------
+        x : sequence of float
+            One value per name [SI].
+
+        Returns
+        -------
+        vehicle : VehicleParams
+            With the vehicle keys changed (its ``effects`` are left as they were).
+        effects : list of Effect
+            The effect objects, with the effect parameters changed.
+        params : dict
+            The same effects as ``name -> {param: SI value}``.
+        """
         v_changes, effs = {}, {k: dict(p) for k, p in self.effects.items()}
         for n, val in zip(self.names, x):
             if "." in n:
@@ -126,7 +169,44 @@ class Parameterisation:
 
 @dataclass
 class FitResult:
-    """Outcome of :func:`fit_parameters` (learned values end with ``_`` as in scikit-learn)."""
+    """Outcome of :func:`fit_parameters` (learned values end with ``_`` as in scikit-learn).
+
+    All arrays are ordered as ``names``; values are in SI.
+
+    Parameters
+    ----------
+    names : list of str
+        The fitted parameters (vehicle keys or ``effect.param``).
+    initial : (p,) ndarray
+        Start values of the search (clipped into the bounds).
+    values_ : (p,) ndarray
+        Fitted values.
+    std_errors_ : (p,) ndarray
+        Gauss-Newton standard errors (white-error assumption: a lower bound);
+        NaN if the Jacobian is singular.
+    correlation_ : (p, p) ndarray
+        Correlation matrix of the estimates [-].
+    nrmse_before, nrmse_after : dict of str to float
+        NRMSE of ``ay, yaw_rate, roll_rate`` at the start / fitted values, on
+        the samples of the cost [-].
+    vehicle_ : VehicleParams
+        The vehicle with the fitted vehicle keys (not re-validated); its
+        ``effects`` are the input vehicle's (the fitted ones are ``effects_``).
+    effects_ : dict
+        Effect name -> ``{param: SI value}`` with the fitted effect parameters.
+    n_evaluations : int
+        Number of model simulations, Jacobian variants included.
+    warnings : list of str
+        Singular or ill-conditioned problem, strongly correlated pairs
+        (|correlation| > 0.9), parameters on a bound.
+    success : bool
+        ``least_squares`` reports convergence.
+    message : str
+        ``least_squares``' termination message.
+    at_bound : list of str
+        Names whose value ended within 0.5 % of the search range from a bound
+        (:meth:`Parameterisation.at_bound`).
+    """
 
     names: list
     initial: np.ndarray
@@ -144,6 +224,17 @@ class FitResult:
     at_bound: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """Plain-type summary (JSON): per-parameter values, correlation, NRMSE, diagnostics.
+
+        Returns
+        -------
+        dict
+            ``parameters`` (``initial, value, std_error, relative_std_error``
+            per name), ``correlation``, ``nrmse_before``, ``nrmse_after``, their
+            means ``overall_nrmse_before/after``, ``n_evaluations``, ``success``,
+            ``message``, ``warnings``, ``at_bound``; non-finite numbers become None.
+        """
+
         def f(x):
             return None if x is None or not np.isfinite(x) else float(x)
 
@@ -168,7 +259,23 @@ class FitResult:
 
 
 def nrmse_per_signal(y, yhat, mask=None) -> dict:
-    """NRMSE of each output column on the samples in ``mask``."""
+    """NRMSE of each output column on the samples in ``mask``.
+
+    ``NRMSE = ||y - yhat|| / ||y - mean(y)||`` over the samples where both are
+    finite.
+
+    Parameters
+    ----------
+    y, yhat : (T, 3) array
+        Measured and modelled ``ay, yaw_rate, roll_rate``.
+    mask : (T,) bool array, optional
+        Samples to use (default all).
+
+    Returns
+    -------
+    dict of str to float
+        Signal name -> NRMSE [-] (NaN for a signal without spread).
+    """
     out = {}
     for i, k in enumerate(OUT):
         a, b = y[:, i], yhat[:, i]
@@ -262,6 +369,7 @@ def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None,
     Parameters
     ----------
     vehicle : VehicleParams
+        The model's vehicle (start values of its keys).
     effects : dict
         Name -> params of the model's effects.
     names : list of str

@@ -22,7 +22,7 @@ from vehicle_models.actuators import SteeringActuator
 from vehicle_models.effects import EffectChain
 from vehicle_models.integrate import run_plant
 from vehicle_models.plant import LinearPlant, NonlinearPlant
-from vehicle_models.response import simulate_models
+from vehicle_models.response import CG_SIGNALS, simulate_models
 from observers.bank import ObserverBank
 
 from .driver import PathFollower
@@ -143,7 +143,8 @@ class BatchResult:
         list of dict, or pandas.DataFrame if pandas is installed
             Keys: ``run, scenario, maneuver, speed`` [m/s], ``seed`` (of the
             batch; run ``i`` draws from its ``i``-th spawned generator),
-            ``faults`` (text), ``threshold_ay, threshold_yaw_rate,
+            ``faults`` (text, SI), ``fault_sensor, fault_kind, fault_magnitude,
+            fault_start`` (the first fault; None without), ``threshold_ay, threshold_yaw_rate,
             threshold_roll_rate`` (SI), ``n_alarms, first_alarm_time,
             detection_delay`` [s], ``isolated_sensor, isolation_correct,
             false_alarm, max_lateral_accel`` [m/s^2] and ``peak_margin_<residual>``
@@ -151,11 +152,15 @@ class BatchResult:
         """
         sc = self.scenario
         margins = self.residuals.margin()
-        faults = "; ".join(f.describe() if hasattr(f, "describe") else repr(f) for f in self.faults) or "none"
+        faults = "; ".join(_fault_text(f) for f in self.faults) or "none"
+        first = self.faults[0] if self.faults else None
         rows = []
         for i, m in enumerate(self.metrics):
             row = {"run": i, "scenario": sc.name, "maneuver": sc.maneuver.kind,
-                   "speed": float(self.speed[i, 0]), "seed": sc.seed, "faults": faults}
+                   "speed": float(self.speed[i, 0]), "seed": sc.seed, "faults": faults,
+                   "fault_sensor": first.sensor if first else None, "fault_kind": first.kind if first else None,
+                   "fault_magnitude": first.magnitude if first else None,
+                   "fault_start": first.start if first else None}
             row.update({f"threshold_{s}": float(sc.diagnosis.thresholds[s]) for s in SENSORS})
             row.update({"n_alarms": len(m["alarms"]), "first_alarm_time": m["first_alarm_time"],
                         "detection_delay": m["detection_delay"], "isolated_sensor": m["isolated_sensor"],
@@ -271,7 +276,7 @@ def simulate_plant(scenario, n_runs: int = 1, record_every: int | None = None, m
 
     rec_idx = np.arange(0, n_steps + 1, ratio)
     t_rec, rec = run_plant(plant, t_plant, speed, steer_at_tyres, x0=x, record=rec_idx,
-                           signals=TRUE_SIGNALS + ("X", "Y", "yaw", "yaw_acc"))
+                           signals=TRUE_SIGNALS + ("X", "Y", "yaw", "yaw_acc", "roll_acc"))
     rec["steer"] = steer_plant[:, rec_idx]
     rec["speed"] = np.broadcast_to(speed[rec_idx], (n_runs, rec_idx.size)).copy()
     return t_rec, rec, steer_plant, speed
@@ -309,23 +314,30 @@ def replay_linear(scenario, steer_plant: np.ndarray, speed_plant: np.ndarray, re
     return rec
 
 
-def sensor_frame_signals(vehicle, rec: dict) -> dict:
+def sensor_frame_signals(vehicle, rec: dict, dt: float | None = None) -> dict:
     """What the sensors see: the CG signals plus the vehicle's measurement-chain effects.
 
     Parameters
     ----------
     vehicle : VehicleParams
     rec : dict
-        Recorded ``ay, yaw_rate, roll_rate, roll, yaw_acc`` (n, R).
+        Recorded ``ay, yaw_rate, roll_rate, roll, yaw_acc, roll_acc`` (n, R).
+    dt : float, optional
+        Recording step [s] (needed for sensor latencies, ``sensor_delay``).
 
     Returns
     -------
     dict
         ``ay, yaw_rate, roll_rate`` -> (n, R) (the true CG signals without such effects).
     """
-    sig = EffectChain.of(vehicle).sensor_signals({k: rec[k] for k in ("ay", "yaw_rate", "roll_rate", "roll",
-                                                                      "yaw_acc")})
+    sig = EffectChain.of(vehicle).sensor_signals({k: rec[k] for k in CG_SIGNALS}, dt=dt, causal=True)
     return {s: sig[s] for s in SENSORS}
+
+
+def _fault_text(f) -> str:
+    mag = "" if f.magnitude is None else f" {f.magnitude:.4g}"
+    end = "" if f.end is None else f" to {f.end:g} s"
+    return f"{f.kind}{mag} on {f.sensor} from {f.start:g} s{end}"
 
 
 def _evaluator(scenario):
@@ -365,7 +377,8 @@ def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResul
     rngs = run_generators(scenario.seed, n_runs)
     sensors = SensorBank(scenario.vehicle.sensors)
     faults = list(scenario.faults)
-    measured = sensors.measure(sensor_frame_signals(scenario.vehicle, rec), rngs, faults=faults, t=t)
+    measured = sensors.measure(sensor_frame_signals(scenario.vehicle, rec, 1.0 / scenario.diagnosis.ecu_rate), rngs,
+                               faults=faults, t=t)
     active = np.broadcast_to(fault_active_mask(faults, t), (n_runs, t.size))
     speed_lo = float(np.min(rec["speed"]))
     speed_hi = float(np.max(rec["speed"]))
