@@ -40,7 +40,7 @@ two states :data:`RELAXATION_STATES` are appended after the seven above; the
 tyres see the lagged slips ``a_f, a_r`` (Magic Formula of the lagged slip)
 with ``a' = (v_x / sigma)(alpha - a)``, ``alpha`` the kinematic slip above
 (camber slip included).  Linearised, this is
-``vehicle_models.effects._relaxed_body`` (tested).  A run with
+the relaxed form of :func:`vehicle_models.linear.body_matrices` (tested).  A run with
 ``sigma <= MIN_RELAXATION`` has no lag: its tyres see the kinematic slip and
 its two lag states have zero derivative (they are ignored).
 The model divides by ``v_x``; keep the speed above

@@ -1,0 +1,354 @@
+"""The effect chain: what a vehicle's effects do at each stage of the pipeline.
+
+:class:`EffectChain` answers for the steer path (:class:`SteerPath`), the
+plant, the sensors and the observer model (:class:`AugmentedModel`,
+:func:`augmented_matrices`).  Importing this module registers the whole
+catalogue (:mod:`vehicle_models.effect_catalogue`), so that
+:meth:`EffectChain.of` and :func:`effects_of` know every effect.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from diagbench.errors import ConfigError
+from diagbench.signals import SENSORS
+from . import effect_catalogue  # noqa: F401 - registers the catalogue in EFFECTS
+from .effect_registry import Effect, effects_of  # noqa: F401 - Effect: for the docs
+from .linear import body_matrices, output_rows
+from .lti import DeadTime, FirstOrderLag, append_input_filter, append_output_filter, pade_filter
+
+__all__ = ["AugmentedModel", "SteerPath", "EffectChain", "augmented_matrices"]
+
+
+@dataclass
+class AugmentedModel:
+    """The linear model with effects: ``x' = A x + B delta``, ``y = C x + D delta + offset``.
+
+    Parameters
+    ----------
+    A, B, C, D : arrays (..., n, n), (..., n, 1), (..., 3, n), (..., 3, 1)
+        Batched over speed; outputs ``ay, yaw_rate, roll_rate``.
+    offset : (3,) array
+        Constant output offset (known sensor offsets).
+    states : tuple of str
+        The ``n`` state names.
+    delay : float
+        Steer dead time [s] left for an exact shift of the input (``pade=False``), else 0.
+    output_delay : (3,) array
+        Sensor latencies [s] left for an exact shift of the outputs (``pade=False``), else 0.
+    output_states : dict
+        Sensor -> index of the Padé state on its output row (``pade=True``): the
+        observers of the *other* sensors cannot observe it and leave it at its pole.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    offset: np.ndarray
+    states: tuple
+    delay: float = 0.0
+    output_delay: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    output_states: dict = field(default_factory=dict)
+
+
+class SteerPath:
+    """The steer between the actuator and the tyres, streamed per plant step: dead time, then lags.
+
+    Before the dead time has passed the first value is held (no invented
+    step).  Each lag is :class:`~vehicle_models.lti.FirstOrderLag` driven by
+    the value upstream of it at the previous step, so that the stream equals
+    :meth:`EffectChain.steer_series` sample for sample.
+
+    Parameters
+    ----------
+    delay : float
+        Dead time [s] (>= 0).
+    lags : sequence of float
+        Time constants [s], in order from the actuator to the tyres.
+    dt : float
+        Plant step [s].
+    n : int
+        Batch size.
+    """
+
+    def __init__(self, delay: float, lags, dt: float, n: int):
+        self.dead_time = DeadTime(delay, dt, n)
+        self.lags = [FirstOrderLag(tau, dt, n) for tau in lags]
+        self._prev = None
+
+    def step(self, steer) -> np.ndarray:
+        """Push the actuator's steer (n,) of this step; return the steer at the tyres (n,).
+
+        Parameters
+        ----------
+        steer : (n,) array
+            Road-wheel angle commanded at this step [rad].
+
+        Returns
+        -------
+        (n,) array
+            Road-wheel angle at the tyres [rad].
+        """
+        d = self.dead_time.step(steer)
+        if not self.lags:
+            return d
+        if self._prev is None:
+            for lag in self.lags:
+                lag.reset(d)
+            self._prev = d
+        inp = self._prev
+        for lag in self.lags:
+            old = lag.value.copy()
+            lag.step(inp)
+            inp = old
+        self._prev = d
+        return self.lags[-1].value.copy()
+
+
+class EffectChain:
+    """A vehicle's effects and what they do to each stage of the pipeline.
+
+    Parameters
+    ----------
+    effects : sequence of Effect
+        In catalogue order (as :func:`effects_of` returns them).
+
+    Examples
+    --------
+    >>> chain = EffectChain(effects_of({"steering_dead_time": {"dead_time": 0.05}}))
+    >>> chain.steer_delay, chain.nonlinear
+    (0.05, False)
+    """
+
+    def __init__(self, effects=()):
+        self.effects = list(effects)
+
+    @classmethod
+    def of(cls, vehicle) -> "EffectChain":
+        """The chain of a vehicle's own ``effects:`` (a VehicleParams or a validated mapping).
+
+        Parameters
+        ----------
+        vehicle : VehicleParams or mapping name -> params
+
+        Returns
+        -------
+        EffectChain
+        """
+        mapping = vehicle if isinstance(vehicle, Mapping) else vehicle.effects
+        return cls(effects_of(mapping))
+
+    def __iter__(self):
+        return iter(self.effects)
+
+    def __len__(self) -> int:
+        return len(self.effects)
+
+    def __repr__(self) -> str:
+        return f"EffectChain([{', '.join(map(repr, self.effects))}])"
+
+    # -- selections
+    def vehicle_part(self) -> "EffectChain":
+        """The effects of the vehicle itself (without the measurement chain)."""
+        return EffectChain([e for e in self.effects if e.category != "sensor"])
+
+    def linear_part(self) -> "EffectChain":
+        """The effects the linear observer model can express (without ``tire_saturation``)."""
+        return EffectChain([e for e in self.effects if not e.nonlinear])
+
+    # -- the vehicle and the plant
+    def vehicle(self, v):
+        """The vehicle parameters with the parameter-changing effects applied.
+
+        Parameters
+        ----------
+        v : VehicleParams
+
+        Returns
+        -------
+        VehicleParams
+        """
+        for e in self.effects:
+            v = e.vehicle(v)
+        return v
+
+    @property
+    def nonlinear(self) -> bool:
+        """True if an effect needs the nonlinear plant."""
+        return any(e.nonlinear for e in self.effects)
+
+    @property
+    def relaxation_length(self) -> float:
+        """Tyre relaxation length [m] (0: none)."""
+        return float(sum(e.relaxation_length() for e in self.effects))
+
+    # -- the steer path
+    @property
+    def steer_delay(self) -> float:
+        """Dead time of the steer input [s] (negative: the logged steer lags the vehicle)."""
+        return float(sum(e.input_delay() for e in self.effects))
+
+    @property
+    def steer_lags(self) -> tuple:
+        """Time constants [s] of the first-order lags in the steer path (those > 1 us)."""
+        return tuple(e.input_lag() for e in self.effects if e.input_lag() > 1e-6)
+
+    def steer_stream(self, dt: float, n: int) -> SteerPath:
+        """A streamed steer path for a plant loop.
+
+        Parameters
+        ----------
+        dt : float
+            Plant step [s].
+        n : int
+            Batch size.
+
+        Returns
+        -------
+        SteerPath
+
+        Raises
+        ------
+        ConfigError
+            For a negative dead time (a logging latency of a measurement, not the vehicle).
+        """
+        if self.steer_delay < 0:
+            raise ConfigError("effects.steering_dead_time: a negative dead time describes logging latency of a "
+                              "measurement, not the vehicle; it cannot be simulated in a scenario")
+        return SteerPath(self.steer_delay, self.steer_lags, dt, n)
+
+    def steer_series(self, steer, dt: float) -> np.ndarray:
+        """The steer at the tyres for a whole uniformly sampled steer series (negative dead time allowed).
+
+        Parameters
+        ----------
+        steer : (T,) array
+            Road-wheel angle [rad].
+        dt : float
+            Sample step [s].
+
+        Returns
+        -------
+        (T,) array
+        """
+        s = DeadTime.shift(steer, self.steer_delay, dt)
+        for tau in self.steer_lags:
+            s = FirstOrderLag.series(s, tau, dt)
+        return s
+
+    # -- the sensors
+    @property
+    def sensor_delays(self) -> dict:
+        """Sensor -> latency [s] of the measurement chain (only sensors with one)."""
+        out: dict = {}
+        for e in self.effects:
+            for k, v in e.output_delays().items():
+                out[k] = out.get(k, 0.0) + float(v)
+        return {k: v for k, v in out.items() if abs(v) > 1e-9}
+
+    def sensor_signals(self, sig: Mapping, dt: float | None = None, causal: bool = False) -> dict:
+        """What the sensors see: the CG signals changed by the measurement-chain effects.
+
+        Parameters
+        ----------
+        sig : mapping
+            ``ay, yaw_rate, roll_rate, roll, yaw_acc, roll_acc`` arrays (SI), time
+            on the last axis; not modified.
+        dt : float, optional
+            Sample step [s]; needed when a sensor has a latency.
+        causal : bool
+            Refuse negative latencies (a scenario run cannot report before the event).
+
+        Returns
+        -------
+        dict
+            A new mapping with the same keys.
+
+        Raises
+        ------
+        ConfigError
+            For a latency without ``dt``, or a negative one when ``causal``.
+        """
+        out = dict(sig)
+        for e in self.effects:
+            e.nonlinear_output(out)
+        for k, delay in self.sensor_delays.items():
+            if dt is None:
+                raise ConfigError("effects.sensor_delay: the sample step is needed to delay a sensor")
+            if causal and delay < 0:
+                raise ConfigError(f"effects.sensor_delay.{k}: a negative latency ({delay:g} s) describes a logging "
+                                  "artefact of a measurement; it cannot be simulated in a scenario")
+            out[k] = DeadTime.shift(out[k], delay, dt)
+        return out
+
+    # -- the observer model
+    def observer_model(self, v, vx, pade: bool = True) -> AugmentedModel:
+        """The linear model with the linear effects, batched over speed(s) ``vx``.
+
+        Parameters
+        ----------
+        v : VehicleParams
+            The vehicle (the chain's parameter effects are applied here).
+        vx : float or array
+            Speed(s) [m/s].
+        pade : bool
+            Represent a positive steering dead time by a first-order Padé state
+            (observers; a negative one, a logging artefact, is dropped);
+            otherwise the delay is returned in ``.delay`` for an exact shift.
+
+        Returns
+        -------
+        AugmentedModel
+        """
+        v = self.vehicle(v)
+        vx = np.asarray(vx, float)
+        A, B, states = body_matrices(v, vx, self.relaxation_length)
+        C, D = output_rows(A, B, vx)
+        # input dynamics, closest to the body first: lag, then dead time (actuator order: dead time -> lag)
+        filters = [(f"{e.name}_state", (-1.0 / e.input_lag(), 1.0 / e.input_lag(), 1.0, 0.0))
+                   for e in self.effects if e.input_lag() > 1e-6]
+        delay = self.steer_delay
+        if pade:
+            if delay > 1e-6:
+                filters.append(("steer_pade_state", pade_filter(delay)))
+            delay = 0.0
+        for name, flt in filters:
+            A, B, C, D = append_input_filter(A, B, C, D, flt)
+            states = states + (name,)
+        m = AugmentedModel(A=A, B=B, C=C, D=D, offset=np.zeros(3), states=states, delay=float(delay))
+        for e in self.effects:
+            e.output_terms(m)
+        lat = self.sensor_delays
+        if not pade:
+            m.output_delay = np.array([lat.get(s, 0.0) for s in SENSORS])
+            return m
+        for s in SENSORS:
+            if lat.get(s, 0.0) > 1e-6:  # a negative latency (a logging artefact) is not passed on
+                m.A, m.B, m.C, m.D = append_output_filter(m.A, m.B, m.C, m.D, SENSORS.index(s),
+                                                          pade_filter(lat[s]))
+                m.output_states[s] = m.A.shape[-1] - 1
+                m.states = m.states + (f"{s}_delay_pade_state",)
+        return m
+
+
+def augmented_matrices(v, vx, effects=(), pade: bool = False) -> AugmentedModel:
+    """``EffectChain(effects).observer_model(v, vx, pade)`` (non-linear effects are skipped).
+
+    Parameters
+    ----------
+    v : VehicleParams
+    vx : float or array
+        Speed(s) [m/s].
+    effects : sequence of Effect
+    pade : bool
+        See :meth:`EffectChain.observer_model`.
+
+    Returns
+    -------
+    AugmentedModel
+    """
+    return EffectChain(effects).observer_model(v, vx, pade)
