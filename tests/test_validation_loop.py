@@ -139,3 +139,18 @@ def test_fit_standard_errors_match_the_monte_carlo_spread(sedan):
     reported = np.mean(ses, axis=0)
     # 10 samples: the spread itself is uncertain by ~25 %
     assert np.all(reported > 0.6 * spread) and np.all(reported < 1.6 * spread), (reported, spread)
+
+
+def test_a_parameter_verdict_refits_the_parameters_instead_of_adding_a_pseudo_effect(sedan):
+    """explain --steps: cornering_stiffness_scale is a wrong value, so the stiffnesses are re-fitted into the vehicle."""
+    wrong = dataclasses.replace(sedan, cornering_stiffness_front=1.25 * sedan.cornering_stiffness_front,
+                                cornering_stiffness_rear=1.25 * sedan.cornering_stiffness_rear)
+    d = make_measurement(sedan, {}, duration=DUR, seed=5)
+    r = explain_steps(wrong, d.t, d.steer, d.speed, d.y, steps=2,
+                      candidates=["cornering_stiffness_scale", "steering_dead_time"])
+    assert r.steps[0].verdict == "cornering_stiffness_scale" and r.steps[0].refitted
+    final = r.final_vehicle()
+    assert "cornering_stiffness_scale" not in final.effects
+    for k in ("cornering_stiffness_front", "cornering_stiffness_rear"):
+        assert getattr(final, k) == pytest.approx(getattr(sedan, k), rel=0.05), k
+    assert r.error_history()[1]["model"].startswith("fit cornering_stiffness_front")
