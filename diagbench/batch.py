@@ -33,7 +33,7 @@ from .residuals import ResidualResult, make_evaluator
 from .signals import SENSORS
 from .sensors import SensorBank, run_generators
 
-__all__ = ["BatchResult", "simulate", "simulate_plant", "TRUE_SIGNALS"]
+__all__ = ["BatchResult", "simulate", "simulate_plant", "preflight", "TRUE_SIGNALS"]
 
 #: plant signals recorded at the ECU rate (all SI)
 TRUE_SIGNALS = ("ay", "yaw_rate", "roll_rate", "roll", "vy", "beta", "slip_front", "slip_rear",
@@ -350,6 +350,49 @@ def _metrics(t, res: ResidualResult, faults, active, true) -> list:
                         float(np.max(np.abs(true["ay"][i])))) for i in range(res.decision.shape[0])]
 
 
+def preflight(scenario) -> ObserverBank:
+    """Everything :func:`simulate` would refuse, checked without simulating (``diagbench check``).
+
+    The steer-path and sensor effects must be causal, the plant model must
+    carry the effects, the speed must stay above the model's minimum, and the
+    observer bank is designed over exactly the speed range the manoeuvre will
+    reach (observability at every grid speed, stable interpolation between).
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    ObserverBank
+        The bank the run will use.
+
+    Raises
+    ------
+    ConfigError, ObservabilityError
+        What the run would raise, before any simulation.
+    """
+    from vehicle_models.linear import MIN_SPEED
+
+    v = scenario.vehicle
+    chain = EffectChain.of(v)
+    dt = 1.0 / scenario.plant_rate
+    chain.steer_stream(dt, 1)  # a negative dead time is refused here
+    for k, d in chain.sensor_delays.items():
+        if d < 0:
+            raise ConfigError(f"effects.sensor_delay.{k}: a negative latency ({d:g} s) describes a logging artefact "
+                              "of a measurement; it cannot be simulated in a scenario")
+    _make_plant(scenario.plant_model, chain.vehicle(v), chain)
+    t = np.arange(int(round(scenario.duration * scenario.diagnosis.ecu_rate)) + 1) / scenario.diagnosis.ecu_rate
+    speed = np.broadcast_to(np.asarray(scenario.maneuver.speed(t), dtype=float), t.shape)
+    lo, hi = float(np.min(speed)), float(np.max(speed))
+    if lo < MIN_SPEED:
+        i = int(np.argmax(speed < MIN_SPEED))
+        raise ConfigError(f"{scenario.source}: the speed falls to {lo:.2f} m/s (below {MIN_SPEED:g} m/s from "
+                          f"t = {t[i]:.1f} s): the model is not defined near standstill; shorten the duration")
+    return ObserverBank(v, scenario.diagnosis.poles, 1.0 / scenario.diagnosis.ecu_rate, speed_range=(lo, hi))
+
+
 def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResult:
     """Run ``n_runs`` independent runs of ``scenario`` (seeded per run).
 
@@ -371,6 +414,7 @@ def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResul
     ConfigError, ObservabilityError
         If the scenario cannot be simulated (e.g. an observer unobservable at a speed it reaches).
     """
+    bank = preflight(scenario)  # refuse before simulating what the run would refuse after it
     ratio = int(round(scenario.plant_rate / scenario.diagnosis.ecu_rate))
     t, rec, steer_plant, speed_plant = simulate_plant(scenario, n_runs, ratio)
     true = {k: rec[k] for k in TRUE_SIGNALS}
@@ -380,10 +424,6 @@ def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResul
     measured = sensors.measure(sensor_frame_signals(scenario.vehicle, rec, 1.0 / scenario.diagnosis.ecu_rate), rngs,
                                faults=faults, t=t)
     active = np.broadcast_to(fault_active_mask(faults, t), (n_runs, t.size))
-    speed_lo = float(np.min(rec["speed"]))
-    speed_hi = float(np.max(rec["speed"]))
-    bank = ObserverBank(scenario.vehicle, scenario.diagnosis.poles, 1.0 / scenario.diagnosis.ecu_rate,
-                        speed_range=(speed_lo, speed_hi))
     y = np.stack([measured[s] for s in SENSORS], axis=-1)
     est = bank.run(y, rec["steer"], rec["speed"])
     res = _evaluator(scenario).evaluate(y, est)

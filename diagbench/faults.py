@@ -91,6 +91,8 @@ class Fault:
     #: REQUIRED, or the default magnitude
     magnitude_default: ClassVar[Any] = REQUIRED
     magnitude_min: ClassVar[float | None] = None
+    #: the magnitude that changes nothing (a fault of that size is refused), or None
+    null_magnitude: ClassVar[float | None] = None
     magnitude_doc: ClassVar[str] = ""
 
     def __post_init__(self):
@@ -102,6 +104,9 @@ class Fault:
             raise ConfigError(f"fault: end ({self.end:g} s) must be after start ({self.start:g} s)")
         if self.magnitude is None and self.magnitude_default is REQUIRED:
             raise ConfigError(f"fault: a {self.kind} fault needs a magnitude ({self.magnitude_doc})")
+        if self.null_magnitude is not None and self.magnitude is not None and self.magnitude == self.null_magnitude:
+            raise ConfigError(f"fault: a {self.kind} fault on {self.sensor} of magnitude {self.magnitude:g} changes "
+                              f"nothing (no fault to detect); give a {self.magnitude_doc}, or remove the fault")
 
     # ----------------------------------------------------------------- schema
     @classmethod
@@ -257,6 +262,7 @@ class BiasFault(Fault):
     """Step offset: ``y + m``."""
 
     kind: ClassVar[str] = "bias"
+    null_magnitude: ClassVar[float | None] = 0.0
     magnitude_doc: ClassVar[str] = "offset in the sensor's unit, e.g. '12 deg/s'"
 
     def _effect(self, t, out, mask, rngs):
@@ -269,6 +275,7 @@ class DriftFault(Fault):
     """Ramp: ``y + m (t - start)``, ``m`` a rate (e.g. ``"0.5 deg/s/s"``, ``"0.2 m/s^3"``)."""
 
     kind: ClassVar[str] = "drift"
+    null_magnitude: ClassVar[float | None] = 0.0
     magnitude_unit: ClassVar[str] = "rate"
     magnitude_doc: ClassVar[str] = "drift rate in the sensor's unit per second, e.g. '0.5 deg/s/s'"
 
@@ -299,6 +306,7 @@ class ScaleFault(Fault):
     """Gain error: ``y * m`` (``m`` dimensionless, e.g. ``1.3`` or ``"130 %"``)."""
 
     kind: ClassVar[str] = "scale"
+    null_magnitude: ClassVar[float | None] = 1.0
     magnitude_unit: ClassVar[str] = "dimensionless"
     magnitude_doc: ClassVar[str] = "dimensionless gain, e.g. 1.3"
 
@@ -316,6 +324,7 @@ class NoiseFault(Fault):
     """
 
     kind: ClassVar[str] = "noise"
+    null_magnitude: ClassVar[float | None] = 0.0
     magnitude_min: ClassVar[float | None] = 0.0
     magnitude_doc: ClassVar[str] = "standard deviation in the sensor's unit, e.g. '0.5 deg/s'"
 

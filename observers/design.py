@@ -364,6 +364,16 @@ def check_poles(poles, n: int, where: str = "poles", dt: float | None = None) ->
     for s in p[np.abs(p.imag) > 1e-12 * scale]:
         if not np.any(np.abs(p - np.conj(s)) <= 1e-8 * scale):
             raise ConfigError(f"{where}: complex poles must come in conjugate pairs; {s:.4g} has no partner")
+    if dt is not None:
+        z = np.exp(p * dt)
+        zs = max(1e-300, float(np.max(np.abs(z))))
+        for i in range(n):
+            for j in range(i + 1, n):
+                if abs(z[i] - z[j]) <= 1e-6 * max(zs, 1e-3):
+                    raise ConfigError(
+                        f"{where}: poles {p[i]:.4g} and {p[j]:.4g} are too fast for dt = {dt:g} s: their discrete "
+                        f"images exp(p dt) coincide ({abs(z[i]):.3g}); keep |Re p| dt below about 10 "
+                        f"(|Re p| < {10 / dt:.3g} 1/s)")
     if dt is not None and np.any(np.abs(p.imag) * dt >= np.pi):
         raise ConfigError(
             f"{where}: |Im p| must be below pi/dt = {np.pi / dt:.4g} rad/s at dt = {dt:g} s (exp(p dt) aliases)"
@@ -448,7 +458,10 @@ def observer_poles(poles, states: Sequence[str], where: str = "poles", dt: float
 
 def _place(A: np.ndarray, C: np.ndarray, targets: np.ndarray, name: str) -> np.ndarray:
     """Dual placement ``eig(A - L C) = targets``; checks the result."""
-    res = place_poles(A.T, C.T, targets)
+    try:
+        res = place_poles(A.T, C.T, targets)
+    except ValueError as err:
+        raise ObservabilityError(f"observer '{name}': pole placement failed ({err}); choose other poles") from None
     L = res.gain_matrix.T
     got = np.sort_complex(np.linalg.eigvals(A - L @ C))
     want = np.sort_complex(targets)

@@ -49,13 +49,13 @@ VEHICLE_DIR = Path(__file__).parent / "vehicles"
 SENSOR_NAMES = SENSORS
 
 VEHICLE_FIELDS: dict[str, Field] = {
-    "mass": Field("mass", positive=True, doc="total vehicle mass M [kg]"),
+    "mass": Field("mass", positive=True, maximum=60000.0, doc="total vehicle mass M [kg]"),
     "sprung_mass": Field("mass", positive=True, doc="sprung mass M_s [kg]"),
     "roll_arm": Field("length", minimum=0.0, doc="h_s: sprung-mass CG above the roll axis [m]"),
-    "cg_height": Field("length", positive=True, doc="CG height above ground [m]"),
-    "lf": Field("length", positive=True, doc="CG to front axle [m]"),
-    "lr": Field("length", positive=True, doc="CG to rear axle [m]"),
-    "track": Field("length", positive=True, doc="track width [m]"),
+    "cg_height": Field("length", positive=True, maximum=3.0, doc="CG height above ground [m]"),
+    "lf": Field("length", positive=True, maximum=6.0, doc="CG to front axle [m]"),
+    "lr": Field("length", positive=True, maximum=6.0, doc="CG to rear axle [m]"),
+    "track": Field("length", positive=True, maximum=3.5, doc="track width [m]"),
     "izz": Field("inertia", positive=True, doc="total yaw inertia I_zz [kg m^2]"),
     "ixx": Field("inertia", positive=True, doc="sprung-mass roll inertia about the roll axis [kg m^2]"),
     "ixz": Field("inertia", doc="sprung-mass roll-yaw product of inertia (ISO axes) [kg m^2]"),

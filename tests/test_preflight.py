@@ -1,0 +1,51 @@
+"""`check` means `run` will work: preflight refuses, before any simulation, what the run would refuse."""
+from pathlib import Path
+
+import pytest
+
+import diagbench as db
+from diagbench.batch import preflight
+from diagbench.errors import ConfigError, DiagbenchError
+from vehicle_models.params import load_vehicle, vehicle_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+DLC85 = db.load_scenario(ROOT / "fault_scenarios" / "paper_dlc_85kmh.yaml")
+
+
+def test_a_good_scenario_passes_and_its_bank_covers_the_run():
+    bank = preflight(DLC85)
+    lo, hi = bank.speed_range
+    speed = DLC85.maneuver.speed(0.0)
+    assert lo <= speed <= hi and hi == pytest.approx(85 / 3.6)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"poles": {"ay": [-1e5, -2e5, -3e5, -4e5]}}, "too fast for dt"),
+    ({"speed": "10 m/s"}, "observer"),  # the a_y pair is nearly unobservable near 5-8 m/s
+    ({"duration": "120 s"}, "observer|speed"),  # the coast-down reaches the speeds the bank refuses
+])
+def test_what_run_would_refuse_is_refused_up_front(change, match):
+    sc = DLC85.replace(**change)
+    with pytest.raises(DiagbenchError, match=match):
+        preflight(sc)
+
+
+def test_values_that_are_not_a_car_and_faults_that_change_nothing():
+    d = load_vehicle("sedan").to_dict()
+    d["lf"] = 120  # 120 cm written as metres
+    with pytest.raises(ConfigError, match=r"lf: must be <= 6"):
+        vehicle_from_dict(d, "car.yaml")
+    for fault in ({"sensor": "yaw_rate", "kind": "bias", "start": 1.0, "magnitude": 0.0},
+                  {"sensor": "ay", "kind": "scale", "start": 1.0, "magnitude": 1.0}):
+        with pytest.raises(ConfigError, match="changes nothing"):
+            DLC85.replace(faults=[fault])
+
+
+def test_simulate_refuses_before_it_simulates(monkeypatch):
+    import diagbench.batch as batch
+
+    called = []
+    monkeypatch.setattr(batch, "simulate_plant", lambda *a, **k: called.append(1))
+    with pytest.raises(DiagbenchError):
+        batch.simulate(DLC85.replace(speed="10 m/s"))
+    assert not called
