@@ -74,7 +74,7 @@ class BatchResult:
     Examples
     --------
     >>> import diagbench as db                                     # doctest: +SKIP
-    >>> res = db.simulate(db.load_scenario("fault_scenarios/dlc_100kmh_no_fault.yaml"), n_runs=20)  # doctest: +SKIP
+    >>> res = db.simulate(db.load_scenario("fault_scenarios/paper_dlc_100kmh.yaml"), n_runs=20)  # doctest: +SKIP
     >>> strict = res.reevaluate(thresholds={"yaw_rate": "6 deg/s"})  # doctest: +SKIP
     >>> sum(row["false_alarm"] for row in strict.table())           # doctest: +SKIP
     """

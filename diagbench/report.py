@@ -20,18 +20,26 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator  # noqa: E402
 
-from .residuals import SENSORS  # noqa: E402
+from .residuals import DECISIONS, SENSORS  # noqa: E402
 from .validity import validity_report  # noqa: E402
 
 __all__ = ["summary_dict", "write_run_outputs", "sensors_plot", "signatures_plot", "plant_vs_linear_plot",
-           "residual_margin_plot", "trajectory_plot", "atomic_output_dir"]
+           "residual_margin_plot", "trajectory_plot", "atomic_output_dir", "check_output"]
 
 LABEL = {"ay": "a_y [m/s²]", "yaw_rate": "yaw rate [deg/s]", "roll_rate": "roll rate [deg/s]"}
 SCALE = {"ay": 1.0, "yaw_rate": 180 / np.pi, "roll_rate": 180 / np.pi}
 OBS = {"ay": "a_y-based", "yaw_rate": "yaw-rate-based", "roll_rate": "roll-rate-based"}
 # matplotlib writes its version and a date into PNG metadata by default; drop them for reproducible files
 PNG_META = {"Software": None}
+FAULT_LABEL = "fault active"
+FAULT_STYLE = dict(color="tab:red", alpha=0.08, lw=0)
+#: the margin plot's y range starts here (log axis); smaller margins are drawn on the bottom edge
+MARGIN_FLOOR = 0.05
+#: legend placed right of the axes, never over the traces
+OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=7)
 
 
 def summary_dict(result, i: int = 0) -> dict:
@@ -79,9 +87,10 @@ def _fault_free_peaks(result, i):
 
 
 def _shade_faults(ax, result):
-    for f in result.faults:
+    """Shade every fault window; the first span carries the legend entry ``fault active``."""
+    for n, f in enumerate(result.faults):
         end = f.end if f.end is not None else result.t[-1]
-        ax.axvspan(f.start, end, color="tab:red", alpha=0.08, lw=0)
+        ax.axvspan(f.start, end, label=FAULT_LABEL if n == 0 else "_nolegend_", **FAULT_STYLE)
 
 
 def sensors_plot(result, i: int = 0, axes=None):
@@ -102,7 +111,7 @@ def sensors_plot(result, i: int = 0, axes=None):
         The axes drawn on.
     """
     if axes is None:
-        _, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+        _, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
     t = result.t
     for j, s in enumerate(SENSORS):
         ax = axes[j]
@@ -113,7 +122,7 @@ def sensors_plot(result, i: int = 0, axes=None):
                 ax.plot(t, result.estimates[i, :, a, j] * SCALE[s], next(styles), lw=1.3, label=f"{OBS[obs]} observer")
         _shade_faults(ax, result)
         ax.set_ylabel(LABEL[s])
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(**OUTSIDE)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     axes[0].set_title("Sensors (solid) and observer estimates")
@@ -137,10 +146,8 @@ def signatures_plot(result, i: int = 0, axes=None):
     sequence of matplotlib Axes
         The axes drawn on.
     """
-    from .residuals import DECISIONS
-
     if axes is None:
-        _, axes = plt.subplots(4, 1, figsize=(8, 7), sharex=True)
+        _, axes = plt.subplots(4, 1, figsize=(9, 7), sharex=True)
     t = result.t
     for ax, (s, lab) in zip(axes, (("yaw_rate", "Y1+Y2"), ("roll_rate", "R1+R2"), ("ay", "L1+L2"))):
         ax.step(t, result.residuals.sums[s][i], where="post", lw=1.2)
@@ -156,6 +163,8 @@ def signatures_plot(result, i: int = 0, axes=None):
     ax.set_ylabel("decision")
     _shade_faults(ax, result)
     ax.grid(alpha=0.3)
+    if result.faults:
+        axes[0].legend(handles=[Patch(label=FAULT_LABEL, **FAULT_STYLE)], **OUTSIDE)
     axes[-1].set_xlabel("time [s]")
     axes[0].set_title("Residual signatures")
     return axes
@@ -179,14 +188,14 @@ def plant_vs_linear_plot(result, i: int = 0, axes=None):
         The axes drawn on.
     """
     if axes is None:
-        _, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+        _, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
     t = result.t
     for ax, s in zip(axes, SENSORS):
         ax.plot(t, result.true[s][i] * SCALE[s], "k-", lw=1.0, label="plant (nonlinear)")
         if result.linear is not None:
             ax.plot(t, result.linear[s][i] * SCALE[s], ":", color="tab:blue", lw=1.5, label="linear 3-DOF model")
         ax.set_ylabel(LABEL[s])
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(**OUTSIDE)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     axes[0].set_title("Plant and linear 3-DOF model, same steer input")
@@ -194,7 +203,11 @@ def plant_vs_linear_plot(result, i: int = 0, axes=None):
 
 
 def residual_margin_plot(result, i: int = 0, ax=None):
-    """Every residual divided by its threshold (1 = threshold), symlog scale.
+    """Every residual divided by its threshold (1 = threshold), log scale with plain ticks.
+
+    Ticks at 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, ... are labelled as plain
+    numbers; margins below 0.05 are drawn on the bottom edge.  The legend
+    (residuals, the threshold line, the fault window) sits right of the axes.
 
     Parameters
     ----------
@@ -211,15 +224,27 @@ def residual_margin_plot(result, i: int = 0, ax=None):
         The axes drawn on.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(8, 3.5))
+        _, ax = plt.subplots(figsize=(9, 3.5))
+    peak = 1.0
     for k, v in result.residuals.margin().items():
-        ax.plot(result.t, v[i], lw=1.0, label=k)
-    ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        y = np.asarray(v[i], dtype=float)
+        finite = y[np.isfinite(y)]
+        if finite.size:
+            peak = max(peak, float(finite.max()))
+        ax.plot(result.t, np.maximum(y, MARGIN_FLOOR), lw=1.0, label=k)
+    ax.axhline(1.0, color="k", ls="--", lw=0.9, label="threshold = 1")
     _shade_faults(ax, result)
+    ax.set_yscale("log")
+    top = 10 ** np.ceil(np.log10(peak * 1.2) + 1e-9)
+    ax.set_ylim(MARGIN_FLOOR, max(top, 2.0))
+    ticks = [m * 10.0 ** e for e in range(-2, int(np.log10(top)) + 1) for m in (1, 2, 5)]
+    ax.yaxis.set_major_locator(FixedLocator([t for t in ticks if MARGIN_FLOOR <= t <= top * 1.001]))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+    ax.yaxis.set_minor_locator(NullLocator())
     ax.set_ylabel("residual / threshold")
     ax.set_xlabel("time [s]")
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.legend(ncol=6, fontsize=7, loc="upper left")
+    ax.set_title("Residuals relative to their thresholds (above 1 = residual bit set)")
+    ax.legend(**OUTSIDE)
     ax.grid(alpha=0.3)
     return ax
 
@@ -267,6 +292,14 @@ def _save(fig, path):
     plt.close(fig)
 
 
+def _named_decisions(signals: dict) -> dict:
+    """``signals`` with the ``decision`` column as names (:data:`~diagbench.residuals.DECISIONS`)."""
+    if "decision" in signals:
+        codes = np.asarray(signals["decision"]).astype(int)
+        signals = {**signals, "decision": [DECISIONS[c] for c in codes]}
+    return signals
+
+
 def _csv_text(signals: dict) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -278,33 +311,87 @@ def _csv_text(signals: dict) -> str:
     return buf.getvalue()
 
 
+def check_output(out, inputs=(), force: bool = False) -> Path:
+    """Validate an output folder before any work: new (or ``force``), writable, never holding an input.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder (``--out``).
+    inputs : iterable of str or Path
+        Every file the command reads (scenario, vehicle, data, mapping, baseline).
+    force : bool
+        Allow an existing non-empty folder: it is then replaced whole (``--force``).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ConfigError
+        An empty path, a file in the way, an existing non-empty folder without
+        ``force``, a folder that would hold (or replace) an input, or a place
+        that cannot be written.
+    """
+    from .errors import ConfigError
+
+    if out is None or not str(out).strip():
+        raise ConfigError("--out: give an output folder (an empty path would write into the working directory)")
+    out = Path(out)
+    for anc in [out, *out.parents]:
+        if anc.exists() and not anc.is_dir():
+            what = "a file of that name exists" if anc == out else f"'{anc}' is a file, not a folder"
+            raise ConfigError(f"{out}: --out must be a folder, but {what}")
+        if anc.exists():
+            try:  # a probe, not os.access: root passes access() on read-only mounts such as /proc
+                os.rmdir(tempfile.mkdtemp(prefix=".diagbench-probe-", dir=anc))
+            except OSError:
+                raise ConfigError(f"{out}: --out cannot be created: '{anc}' is not writable") from None
+            break
+    res = out.resolve()
+    for f in inputs:
+        if f is None:
+            continue
+        p = Path(f).resolve()
+        if p == res or res in p.parents:
+            raise ConfigError(f"{out}: --out holds the input {f}; the outputs would replace or remove it: "
+                              "choose another folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise ConfigError(f"{out}: --out exists and is not empty; choose a new folder, or --force to replace it "
+                          "whole")
+    return out
+
+
 class atomic_output_dir:
-    """Context manager: write into a staging folder, move files into ``out`` on success only.
+    """Context manager: write into a staging folder, put it in place of ``out`` on success only.
 
     ``with atomic_output_dir(out) as tmp:`` gives the staging folder, a new
-    hidden folder next to ``out``.  On success its files replace those of the
-    same name in ``out`` (created if needed); on an exception nothing in
-    ``out`` changes.  The staging folder is always removed.
+    hidden folder next to ``out``.  On success it becomes ``out``: a new
+    folder, or (``force``) the whole old folder is replaced, so no stale file
+    of an older run stays beside the new ones.  On an exception (Ctrl-C
+    included) nothing in ``out`` changes.  The staging folder never outlives
+    the call.
 
     Parameters
     ----------
     out : str or Path
         The output folder.
+    force : bool
+        Replace an existing non-empty folder (see :func:`check_output`).
 
     Raises
     ------
     ConfigError
-        On entry, when ``out`` exists and is not a folder.
+        On entry, as :func:`check_output`.
     """
 
-    def __init__(self, out: str | Path):
+    def __init__(self, out: str | Path, force: bool = False):
         self.out = Path(out)
+        self.force = bool(force)
 
     def __enter__(self) -> Path:
-        from .errors import ConfigError
-
-        if self.out.exists() and not self.out.is_dir():
-            raise ConfigError(f"{self.out}: --out must be a folder, but a file of that name exists")
+        check_output(self.out, force=self.force)
         self.out.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=".diagbench-", dir=self.out.parent))
         return self.tmp
@@ -313,12 +400,23 @@ class atomic_output_dir:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
+        old = None
         try:
-            self.out.mkdir(parents=True, exist_ok=True)
-            for p in sorted(self.tmp.iterdir()):
-                os.replace(p, self.out / p.name)
+            if self.out.exists():
+                old = Path(tempfile.mkdtemp(prefix=".diagbench-old-", dir=self.out.parent))
+                os.replace(self.out, old / "out")
+            mask = os.umask(0)
+            os.umask(mask)
+            os.chmod(self.tmp, 0o777 & ~mask)  # a folder as mkdir would make it, not mkdtemp's 0700
+            os.replace(self.tmp, self.out)
+        except BaseException:
+            if old is not None and not self.out.exists():
+                os.replace(old / "out", self.out)  # put the old folder back
+            raise
         finally:
             shutil.rmtree(self.tmp, ignore_errors=True)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
         return False
 
 
@@ -333,7 +431,7 @@ def _markdown(summary: dict, result, figs: dict) -> str:
         f"- vehicle: **{sc.vehicle.name}**; maneuver: **{man.get('kind')}** at {man.get('speed', 0) * 3.6:.1f} km/h; "
         f"duration {sc.duration:g} s; seed {sc.seed}",
         f"- plant: {sc.plant_model} at {sc.plant_rate:g} Hz; ECU {sc.diagnosis.ecu_rate:g} Hz; thresholds: "
-        + ", ".join(f"{s} {sc.diagnosis.thresholds[s] * SCALE[s]:.3g} {LABEL[s].split('[')[1][:-1]}" for s in SENSORS),
+        + ", ".join(f"{s} {_threshold_text(s, sc.diagnosis.thresholds[s])}" for s in SENSORS),
         "",
         "## Outcome",
         "",
@@ -377,15 +475,23 @@ def _markdown(summary: dict, result, figs: dict) -> str:
     lines += ["## Figures", ""]
     for title, name in figs.items():
         lines += [f"### {title}", "", f"![{title}]({name})", ""]
-    lines += ["Files: `summary.json` (metrics), `signals.csv` (every signal at the ECU rate, SI units).", ""]
+    lines += ["Files: `summary.json` (metrics), `signals.csv` (every signal at the ECU rate, SI units; `decision` "
+              "by name: " + ", ".join(f"`{d}`" for d in DECISIONS) + "; `fault_active` 0/1).", ""]
     return "\n".join(lines)
+
+
+def _threshold_text(sensor: str, value: float) -> str:
+    """A threshold as stored (SI) and, for angular rates, in deg/s: ``0.07 rad/s (4.01 deg/s)``."""
+    if sensor == "ay":
+        return f"{value:.3g} m/s²"
+    return f"{value:.3g} rad/s ({value * SCALE[sensor]:.3g} deg/s)"
 
 
 def _fmt(x, unit):
     return "-" if x is None else f"{x:.3f} {unit}"
 
 
-def write_run_outputs(result, out: str | Path, i: int = 0) -> dict:
+def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False) -> dict:
     """Write ``summary.json``, ``report.md``, figures and ``signals.csv`` of run ``i`` into ``out``.
 
     All files are written at once (:class:`atomic_output_dir`).
@@ -398,6 +504,8 @@ def write_run_outputs(result, out: str | Path, i: int = 0) -> dict:
         Output folder (created if needed).
     i : int
         Index of the run.
+    force : bool
+        Replace an existing non-empty ``out`` whole.
 
     Returns
     -------
@@ -407,7 +515,7 @@ def write_run_outputs(result, out: str | Path, i: int = 0) -> dict:
     Raises
     ------
     ConfigError
-        ``out`` exists and is not a folder.
+        ``out`` cannot be written (:func:`check_output`).
     """
     summary = summary_dict(result, i)
     figs = {
@@ -417,19 +525,19 @@ def write_run_outputs(result, out: str | Path, i: int = 0) -> dict:
         "Residuals relative to thresholds": "fig_residual_margins.png",
         "Trajectory": "fig_trajectory.png",
     }
-    with atomic_output_dir(out) as tmp:
+    with atomic_output_dir(out, force=force) as tmp:
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n", encoding="utf-8")
-        (tmp / "signals.csv").write_text(_csv_text(result.run_signals(i)), encoding="utf-8")
-        fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+        (tmp / "signals.csv").write_text(_csv_text(_named_decisions(result.run_signals(i))), encoding="utf-8")
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
         sensors_plot(result, i, axes)
         _save(fig, tmp / figs["Sensors and observer estimates"])
-        fig, axes = plt.subplots(4, 1, figsize=(8, 7), sharex=True)
+        fig, axes = plt.subplots(4, 1, figsize=(9, 7), sharex=True)
         signatures_plot(result, i, axes)
         _save(fig, tmp / figs["Residual signatures"])
-        fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
         plant_vs_linear_plot(result, i, axes)
         _save(fig, tmp / figs["Plant vs. linear 3-DOF model"])
-        fig, ax = plt.subplots(figsize=(8, 3.5))
+        fig, ax = plt.subplots(figsize=(9, 3.5))
         residual_margin_plot(result, i, ax)
         _save(fig, tmp / figs["Residuals relative to thresholds"])
         fig, ax = plt.subplots(figsize=(8, 3))

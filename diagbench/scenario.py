@@ -173,7 +173,7 @@ class Scenario:
 
         Examples
         --------
-        >>> sc = load_scenario("fault_scenarios/dlc_85kmh_no_fault.yaml")   # doctest: +SKIP
+        >>> sc = load_scenario("fault_scenarios/paper_dlc_85kmh.yaml")   # doctest: +SKIP
         >>> fast = sc.replace(speed="100 km/h", thresholds={"yaw_rate": "5 deg/s"})  # doctest: +SKIP
         """
         data = copy.deepcopy(self.raw)

@@ -207,7 +207,7 @@ def _cmd_compare(args) -> int:
     if res.baseline is not None:
         doc["baseline"] = {"vehicle_file": str(args.baseline), **res.baseline}
         sims["baseline"] = res.baseline_simulated
-    with atomic_output_dir(args.out) as tmp:
+    with atomic_output_dir(args.out, force=args.force) as tmp:
         (tmp / "compare.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         compare_report(tmp, doc, inp.log_time, inp.y, sims, ms[0])
     _say(doc)
@@ -234,7 +234,7 @@ def _cmd_fit(args) -> int:
     doc = {**_files(args), **fr.to_dict(), "data": _data_doc(ms, inp)}
     doc["warnings"] = checks(fr.vehicle_, inp, _outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
     vf = fr.vehicle_.replace(effects=fr.effects_)
-    with atomic_output_dir(args.out) as tmp:
+    with atomic_output_dir(args.out, force=args.force) as tmp:
         (tmp / "fit.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         _write_vehicle(vf, tmp / "vehicle_fitted.yaml",
                        f"{v.name} fitted by diagbench fit on {', '.join(Path(d).name for d in args.data)}\n"
@@ -270,7 +270,7 @@ def _cmd_explain(args) -> int:
     final = res.final_vehicle() or v
     added = [k for k in final.effects if k not in v.effects]
     refit = sorted({n for s in res.steps for n in s.refitted} | {n for n in _names(args.fit) if "." not in n})
-    with atomic_output_dir(args.out) as tmp:
+    with atomic_output_dir(args.out, force=args.force) as tmp:
         (tmp / "explain.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         _write_vehicle(final, tmp / "vehicle_extended.yaml",
                        f"{v.name} extended by diagbench explain on {', '.join(Path(d).name for d in args.data)}\n"
@@ -313,6 +313,7 @@ def add_commands(sub) -> None:
             p.add_argument(f"--{k}", **kw)
         p.add_argument("--keep-held", action="store_true",
                        help="keep sample-and-hold channels as logged (default: rebuild them)")
+        p.add_argument("--force", action="store_true", help="replace an existing non-empty --out folder whole")
 
     c = sub.add_parser("compare", help="compare the model with a measurement: where it fails")
     add(c)
