@@ -12,12 +12,54 @@ from typing import Any, Callable, Mapping
 
 import yaml
 
-from .errors import ConfigError, closest
+from .errors import ConfigError, UnitError, closest
 from .units import parse_quantity
 
-__all__ = ["Field", "read_mapping", "load_yaml", "check_keys", "choice", "REQUIRED"]
+__all__ = ["Field", "read_mapping", "load_yaml", "check_keys", "choice", "quantity", "REQUIRED", "MAX_YAML_BYTES",
+           "MAX_YAML_DEPTH"]
 
 REQUIRED = object()
+
+#: largest YAML file read [bytes]; the tool's files are a few kB
+MAX_YAML_BYTES = 1 << 20
+#: deepest nesting of mappings and lists in a YAML file
+MAX_YAML_DEPTH = 50
+
+
+class _Refused(yaml.YAMLError):
+    """A construct :class:`_SafeLoader` refuses (an alias, too deep a nesting), with its line."""
+
+    def __init__(self, message: str, mark):
+        super().__init__(message)
+        self.message, self.mark = message, mark
+
+
+class _SafeLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses aliases (``*name``, also ``<<: *name``) and deep nesting.
+
+    Refusing aliases at composition means a "billion laughs" bomb fails at its first
+    alias, before anything is expanded; anchors alone (``&name``) are harmless.
+    """
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise _Refused(f"YAML aliases (*{event.anchor}) are not allowed: write the value out in full",
+                           event.start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise _Refused(f"nested deeper than {MAX_YAML_DEPTH} levels of mappings and lists",
+                               self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _line(mark) -> str:
+    return f" line {mark.line + 1}:" if mark is not None else ""
 
 
 @dataclass(frozen=True)
@@ -68,25 +110,75 @@ def load_yaml(path: str | Path, what: str = "file") -> dict:
     Raises
     ------
     ConfigError
-        The file does not exist, is not UTF-8 text or not valid YAML, or its
-        top level is not a mapping.
+        The file does not exist, is larger than :data:`MAX_YAML_BYTES`, is not
+        UTF-8 text or not valid YAML, uses an alias (``*name``: refused before
+        anything is expanded, so a "billion laughs" bomb fails at once), nests
+        deeper than :data:`MAX_YAML_DEPTH`, or its top level is not a mapping.
     """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: {what} not found")
+    size = path.stat().st_size
+    if size > MAX_YAML_BYTES:
+        raise ConfigError(f"{path}: {what} is {size} bytes, larger than the {MAX_YAML_BYTES // 2**20} MiB "
+                          f"({MAX_YAML_BYTES} bytes) limit for YAML files")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text (UTF-8) YAML file") from None
+    try:
+        data = yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+    except _Refused as err:
+        raise ConfigError(f"{path}:{_line(err.mark)} {err.message}") from None
+    except yaml.reader.ReaderError as err:
+        line = text.count("\n", 0, err.position) + 1
+        raise ConfigError(f"{path}: line {line} is not valid YAML (character #x{err.character:04x} is not "
+                          "allowed)") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = f" line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}:{line} is not valid YAML ({getattr(err, 'problem', err)})") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text (UTF-8) YAML file") from None
+        problem = getattr(err, "problem", None) or getattr(err, "context", None) or "parse error"
+        problem = " ".join(str(problem).split())
+        raise ConfigError(f"{path}:{line} is not valid YAML ({problem})") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of keys at the top level, got {type(data).__name__}")
     return data
+
+
+def quantity(value, dimension: str, at: str) -> float:
+    """:func:`~diagbench.units.parse_quantity`, also for an integer too large for a float.
+
+    YAML reads ``1000...0`` (400 digits) as an exact integer; it is refused here as
+    not finite instead of overflowing in the conversion.  A string with a control
+    character or line break is refused with its ``repr``, so the message stays one line.
+
+    Parameters
+    ----------
+    value : float, int or str
+        As given by the user.
+    dimension : str
+        One of :data:`diagbench.units.DIMENSIONS`.
+    at : str
+        Where the value was given (``file.key``), for the message.
+
+    Returns
+    -------
+    float
+        The finite SI value.
+
+    Raises
+    ------
+    UnitError
+        As :func:`~diagbench.units.parse_quantity`.
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 1e308:
+        raise UnitError(f"{at}: value must be finite, got an integer of {len(str(abs(value)))} digits")
+    if isinstance(value, str) and not value.isprintable():
+        raise UnitError(f"{at}: cannot read {value!r} as a number with a unit (a {dimension}): "
+                        "it holds a control character or line break")
+    return parse_quantity(value, dimension, at)
 
 
 def choice(value, options, at: str):
@@ -138,7 +230,8 @@ def check_keys(data: Mapping, valid, where: str) -> None:
         raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
     for key in data:
         if key not in valid:
-            raise ConfigError(f"{where}: unknown key '{key}'{closest(key, valid)}")
+            shown = f"'{key}'" if str(key).isprintable() else repr(str(key))  # one line, whatever the key
+            raise ConfigError(f"{where}: unknown key {shown}{closest(key, valid)}")
 
 
 def read_mapping(data: Mapping | None, fields: Mapping[str, Field], where: str) -> dict:
@@ -187,7 +280,7 @@ def read_mapping(data: Mapping | None, fields: Mapping[str, Field], where: str) 
         if f.dimension is None:
             out[key] = f.convert(raw, at) if f.convert else raw
             continue
-        val = parse_quantity(raw, f.dimension, at)
+        val = quantity(raw, f.dimension, at)
         if f.positive and not val > 0:
             raise ConfigError(f"{at}: must be > 0, got {raw!r}")
         if f.minimum is not None and val < f.minimum:

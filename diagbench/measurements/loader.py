@@ -123,8 +123,11 @@ def load_measurement(path, mapping=None, vehicle=None, *, check_units: bool | No
 
 
 def _number(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except (TypeError, OverflowError):  # not a number, or an integer too large for a float
+        finite = False
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not finite:
         raise ArgumentError(name, f"expected a finite number of seconds, got {value!r}")
     return float(value)
 

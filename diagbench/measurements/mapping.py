@@ -10,11 +10,12 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, closest
-from ..schema import check_keys, load_yaml
-from ..units import convert_to_si, parse_quantity
+from ..errors import UnitError
+from ..schema import check_keys, load_yaml, quantity
+from ..units import convert_to_si
 
 __all__ = ["CANONICAL", "REQUIRED", "SIGNALS", "FORMATS", "ColumnSpec", "ColumnMapping",
-           "mapping_from_dict", "read_mapping_file"]
+           "mapping_from_dict", "read_mapping_file", "unit_factor"]
 
 #: canonical signal -> (dimension, SI unit label)
 CANONICAL: dict[str, tuple[str, str]] = {
@@ -130,6 +131,42 @@ _COLUMN_KEYS = ("column", "unit", "sign", "scale", "offset")
 _TIME_KEYS = ("column", "unit", "offset")
 
 
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def unit_factor(unit: str, dimension: str, where: str) -> float:
+    """SI factor of ``unit``, which must be of ``dimension``; errors start with ``where``.
+
+    Parameters
+    ----------
+    unit : str
+        A unit such as ``"deg/s"``.
+    dimension : str
+        One of :data:`diagbench.units.DIMENSIONS`.
+    where : str
+        Where the unit was given, for the message.
+
+    Returns
+    -------
+    float
+        ``value_SI = factor * value``.
+
+    Raises
+    ------
+    UnitError
+        Unknown unit or a unit of another dimension.
+    """
+    try:
+        return convert_to_si(1.0, unit, dimension, where)
+    except UnitError as err:
+        msg = str(err)
+        raise UnitError(msg if msg.startswith(where) else f"{where}: {msg}") from None
+
+
 def _spec(raw, name: str, where: str, keys) -> ColumnSpec:
     if isinstance(raw, str):
         raw = {"column": raw}
@@ -137,21 +174,28 @@ def _spec(raw, name: str, where: str, keys) -> ColumnSpec:
     col = raw.get("column")
     if not isinstance(col, str) or not col.strip():
         raise ConfigError(f"{where}.column: missing required key (the column name in the file)")
+    if not col.isprintable():
+        raise ConfigError(f"{where}.column: {col!r} holds a control character or line break; give the column "
+                          "name as in the file's header")
     unit = raw.get("unit")
     if unit is not None:
+        if isinstance(unit, bool) or not isinstance(unit, (str, int, float)):
+            raise ConfigError(f"{where}.unit: expected a unit such as 'deg/s', got {unit!r}")
         unit = str(unit).strip()
+        if not unit.isprintable():
+            raise ConfigError(f"{where}.unit: unknown unit {unit!r} (it holds a control character or line break)")
         if not (name == "time" and unit.lower() == "hhmmss"):
-            convert_to_si(1.0, unit, CANONICAL[name][0], f"{where}.unit")
+            unit_factor(unit, CANONICAL[name][0], f"{where}.unit")
     sign = raw.get("sign", 1)
     if isinstance(sign, bool) or sign not in (1, -1):
         raise ConfigError(f"{where}.sign: must be 1 or -1, got {sign!r}")
     scale = raw.get("scale", 1.0)
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale == 0:
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not _finite(scale) or scale == 0:
         raise ConfigError(f"{where}.scale: must be a finite non-zero number, got {scale!r}")
     offset = raw.get("offset", 0.0)
     if isinstance(offset, str):
-        parse_quantity(offset, CANONICAL[name][0], f"{where}.offset")
-    elif isinstance(offset, bool) or not isinstance(offset, (int, float)) or not math.isfinite(offset):
+        quantity(offset, CANONICAL[name][0], f"{where}.offset")
+    elif isinstance(offset, bool) or not isinstance(offset, (int, float)) or not _finite(offset):
         raise ConfigError(f"{where}.offset: expected a number or a quantity such as '0.1 deg/s', got {offset!r}")
     return ColumnSpec(col.strip(), unit, float(sign), float(scale), offset)
 
@@ -188,7 +232,7 @@ def mapping_from_dict(data, where: str = "mapping") -> ColumnMapping:
     time = _spec(data["time"], "time", f"{where}.time", _TIME_KEYS) if data.get("time") is not None else None
     ratio = data.get("steering_ratio")
     if ratio is not None:
-        ratio = parse_quantity(ratio, "dimensionless", f"{where}.steering_ratio")
+        ratio = quantity(ratio, "dimensionless", f"{where}.steering_ratio")
         if ratio <= 0:
             raise ConfigError(f"{where}.steering_ratio: must be > 0, got {ratio!r}")
     check = data.get("check_units", True)

@@ -13,7 +13,10 @@ from ..errors import DataError
 from .mapping import ColumnMapping
 
 __all__ = ["RawTable", "split_header", "read_csv_table", "read_vbo_table", "read_mat_table",
-           "read_mdf_table", "READERS", "parse_hhmmss"]
+           "read_mdf_table", "READERS", "parse_hhmmss", "MAX_MEASUREMENT_BYTES", "check_size"]
+
+#: largest measurement file read [bytes]; a text log is read whole into memory
+MAX_MEASUREMENT_BYTES = 2 << 30
 
 
 @dataclass
@@ -86,7 +89,30 @@ def split_header(text: str) -> tuple[str, str | None]:
     return text, None
 
 
+def check_size(path: Path) -> None:
+    """Refuse a measurement file larger than :data:`MAX_MEASUREMENT_BYTES`.
+
+    Parameters
+    ----------
+    path : Path
+
+    Raises
+    ------
+    DataError
+        The file is larger than the limit (the message names the file, its size and the limit).
+    """
+    size = Path(path).stat().st_size
+    if size > MAX_MEASUREMENT_BYTES:
+        raise DataError(f"{path}: measurement file is {_size(size)}, larger than the {_size(MAX_MEASUREMENT_BYTES)} "
+                        "limit; cut it (e.g. export a time window) first")
+
+
+def _size(n: int) -> str:
+    return f"{n / 2**30:.3g} GiB" if n >= 2**30 else f"{n / 2**20:.3g} MiB" if n >= 2**20 else f"{n} bytes"
+
+
 def _read_text(path: Path) -> list[str]:
+    check_size(path)
     raw = path.read_bytes()
     try:
         text = raw.decode("utf-8-sig")
@@ -271,6 +297,7 @@ def read_mat_table(path: Path, m: ColumnMapping) -> RawTable:
     """
     import scipy.io
 
+    check_size(path)
     try:
         data = scipy.io.loadmat(str(path), simplify_cells=True)
     except NotImplementedError:
@@ -324,6 +351,7 @@ def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
         from asammdf import MDF
     except ImportError:
         raise DataError(f"{path}: reading MDF files needs the asammdf package: install diagbench[mdf]") from None
+    check_size(path)
     try:
         mdf = MDF(str(path))
     except Exception as err:
