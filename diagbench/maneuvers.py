@@ -176,6 +176,10 @@ def _smoothstep5(u):
     return u**3 * (10 - 15 * u + 6 * u**2), 30 * u**2 * (1 - u) ** 2, 60 * u * (1 - u) * (1 - 2 * u)
 
 
+#: the lane-change coast-down stops at this share of the entry speed (the driver keeps the car rolling)
+COAST_FLOOR = 0.5
+
+
 class DoubleLaneChange(Maneuver):
     """ISO 3888-1:1999 double lane change, to the LEFT first.
 
@@ -185,7 +189,8 @@ class DoubleLaneChange(Maneuver):
     sections 1 and 3 (section 3 lies to the left, +Y); the right-hand lines of sections 1 and 5
     coincide (Y = -(1.1 w + 0.25)/2; section 1 is centred on Y = 0).  The entry gate is at
     X = ``run_up``.  Speed is constant up to the entry gate and then falls at ``decel`` (throttle
-    released, as ISO 3888-1 prescribes).  The reference path is the lane centreline; each lane
+    released, as ISO 3888-1 prescribes) down to :data:`COAST_FLOOR` times the entry speed, where
+    the driver keeps the car rolling (a long run or a low entry speed never coasts to a stop).  The reference path is the lane centreline; each lane
     change is a quintic (curvature-continuous, zero curvature at its ends) across section 2
     (resp. 4), started before and ended after it so that at the gate edges the path is off the
     lane centre by ``cut`` times the lane's clearance ``(lane width - w)/2`` (``cut = 0``: the
@@ -257,26 +262,31 @@ class DoubleLaneChange(Maneuver):
         """Time at which the entry gate is passed [s]."""
         return self.params["run_up"] / self.v0
 
+    @property
+    def floor(self) -> float:
+        """Lowest speed of the coast-down [m/s]: :data:`COAST_FLOOR` of the entry speed."""
+        return max(MIN_SPEED, COAST_FLOOR * self.v0)
+
     def speed(self, t):
         t = np.asarray(t, dtype=float)
-        return np.maximum(self.v0 - self.params["decel"] * np.maximum(t - self.t_gate, 0.0), MIN_SPEED)
+        return np.maximum(self.v0 - self.params["decel"] * np.maximum(t - self.t_gate, 0.0), self.floor)
 
     def acceleration(self, t):
         t = np.asarray(t, dtype=float)
-        on = (t > self.t_gate) & (self.speed(t) > MIN_SPEED)
+        on = (t > self.t_gate) & (self.speed(t) > self.floor)
         return np.where(on, -self.params["decel"], 0.0)
 
     @property
     def default_duration(self) -> float:
         """Time to pass the end of the layout (exit + 15 m), plus 1 s."""
-        d, a, v = self.exit_x - self.params["run_up"], self.params["decel"], self.v0
+        d, a, v, vf = self.exit_x - self.params["run_up"], self.params["decel"], self.v0, self.floor
         if a == 0:
             tau = d / v
-        elif v**2 - 2 * a * d >= MIN_SPEED**2:
+        elif v**2 - 2 * a * d >= vf**2:
             tau = (v - math.sqrt(v**2 - 2 * a * d)) / a
         else:  # reaches the speed floor first
-            t1 = (v - MIN_SPEED) / a
-            tau = t1 + (d - (v * t1 - 0.5 * a * t1**2)) / MIN_SPEED
+            t1 = (v - vf) / a
+            tau = t1 + (d - (v * t1 - 0.5 * a * t1**2)) / vf
         return self.t_gate + tau + 1.0
 
 

@@ -22,12 +22,21 @@ def test_a_good_scenario_passes_and_its_bank_covers_the_run():
 @pytest.mark.parametrize("change, match", [
     ({"poles": {"ay": [-1e5, -2e5, -3e5, -4e5]}}, "too fast for dt"),
     ({"speed": "10 m/s"}, "observer"),  # the a_y pair is nearly unobservable near 5-8 m/s
-    ({"duration": "120 s"}, "observer|speed"),  # the coast-down reaches the speeds the bank refuses
 ])
 def test_what_run_would_refuse_is_refused_up_front(change, match):
     sc = DLC85.replace(**change)
     with pytest.raises(DiagbenchError, match=match):
         preflight(sc)
+
+
+def test_a_long_lane_change_coasts_down_to_half_its_entry_speed_and_runs():
+    """The coast-down used to run to 1 m/s, where the bank refuses: 120 s at 85 km/h failed after simulating."""
+    sc = DLC85.replace(duration="120 s")
+    lo, hi = preflight(sc).speed_range
+    assert lo == pytest.approx(0.5 * 85 / 3.6) and hi == pytest.approx(85 / 3.6)
+    assert sc.maneuver.speed(119.0) == pytest.approx(0.5 * 85 / 3.6)
+    # a slow entry no longer defaults to minutes at walking pace
+    assert DLC85.replace(speed="5 m/s").maneuver.default_duration < 60.0
 
 
 def test_values_that_are_not_a_car_and_faults_that_change_nothing():
