@@ -26,7 +26,7 @@ from .units import convert_to_si
 
 __all__ = ["ReferencePath", "Maneuver", "MANEUVERS", "make_maneuver", "steady_state_ay", "DS"]
 
-_SPEED = Field("speed", default=REQUIRED, doc="entry / constant speed [m/s], at least 1 m/s")
+_SPEED = Field("speed", default=REQUIRED, maximum=100.0, doc="entry / constant speed [m/s], 1 to 100 m/s")
 
 
 def steady_state_ay(speed, radius):
@@ -207,7 +207,8 @@ class DoubleLaneChange(Maneuver):
         "speed": _SPEED,
         "lateral_offset": Field("length", default=3.5, positive=True,
                                 doc="right cone line of section 3 left of that of section 1 [m]"),
-        "run_up": Field("length", default=None, minimum=0.0, doc="straight before the entry gate [m]; 1 s of travel"),
+        "run_up": Field("length", default=None, minimum=0.0, maximum=1000.0,
+                        doc="straight before the entry gate [m]; 1 s of travel"),
         "decel": Field("acceleration", default=0.5, minimum=0.0, maximum=10.0,
                        doc="speed drop after the entry gate [m/s^2]"),
         "cut": Field("dimensionless", default=0.5, minimum=0.0, maximum=1.0,
@@ -547,7 +548,7 @@ def make_maneuver(cfg: Mapping, where: str = "maneuver", vehicle=None, base_dir:
     if "kind" not in cfg:
         raise ConfigError(f"{where}.kind: missing required key (one of {kinds})")
     kind = cfg["kind"]
-    if kind not in MANEUVERS:
+    if not isinstance(kind, str) or kind not in MANEUVERS:
         raise ConfigError(f"{where}.kind: unknown maneuver kind {kind!r}; expected one of {kinds}{closest(kind, kinds)}")
     rest = {k: v for k, v in cfg.items() if k != "kind"}
     return MANEUVERS[kind].from_config(rest, where, vehicle, base_dir)

@@ -1,0 +1,501 @@
+"""Property-based fuzzing of every loader of user input (issue 7).
+
+Generated scenario, vehicle and mapping structures (valid files mutated at random
+places: values replaced by NaN, huge or negative numbers, wrong types, random
+unicode, quantities with random units; keys deleted, added, misspelt), raw YAML
+texts (shipped files with characters cut, inserted or swapped) and CSV / VBOX logs
+(random headers, units, delimiters, decimal marks, NaN, garbage cells, truncated
+rows) go to:
+
+* ``diagbench.scenario.scenario_from_dict`` and ``diagbench.scenario.load_scenario``
+* ``vehicle_models.params.load_vehicle``
+* ``diagbench.measurements.mapping.mapping_from_dict`` and ``read_mapping_file``
+* ``diagbench.measurements.load_measurement``
+
+The property: a loader either returns, or raises one of the project's own
+:class:`~diagbench.errors.DiagbenchError` types whose message is one non-empty
+line that names where the problem is (the file, the ``where`` prefix, the
+argument, or at least a ``subject: `` prefix).  Any other exception fails the
+test, with hypothesis' shrunk input.
+
+Profiles (``HYPOTHESIS_PROFILE``):
+
+* ``ci`` (default): 300 examples per test (about 2,100 cases in all), derandomized
+  so every run tries the same cases; the file runs in well under a minute.
+* ``thorough``: 2,000 examples per test, 14,000 cases (18,000 loader calls) in all (at least 10,000,
+  checked by the last test), random seeds; the tests are then marked ``slow``::
+
+      HYPOTHESIS_PROFILE=thorough pytest tests/test_fuzz_loaders.py -p no:cacheprovider
+
+  (about 1 minute on a 2-core machine; add ``--hypothesis-seed=N`` to repeat a run).
+"""
+from __future__ import annotations
+
+import copy
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import pytest
+import yaml
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from diagbench.errors import ArgumentError, DiagbenchError  # noqa: E402
+from diagbench.faults import FAULT_KEYS, FAULT_KINDS  # noqa: E402
+from diagbench.maneuvers import MANEUVERS  # noqa: E402
+from diagbench.measurements import load_measurement  # noqa: E402
+from diagbench.measurements.mapping import CANONICAL, mapping_from_dict, read_mapping_file  # noqa: E402
+from diagbench.scenario import SCENARIO_KEYS, load_scenario, scenario_from_dict  # noqa: E402
+from vehicle_models.params import VEHICLE_FIELDS, load_vehicle, shipped_vehicles  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data"
+
+_COMMON = dict(deadline=None, database=None, print_blob=True,
+               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                      HealthCheck.filter_too_much])
+settings.register_profile("ci", max_examples=300, derandomize=True, **_COMMON)
+settings.register_profile("thorough", max_examples=2000, **_COMMON)
+PROFILE_NAME = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+PROFILE = settings.get_profile(PROFILE_NAME)
+THOROUGH = PROFILE_NAME == "thorough"
+pytestmark = [pytest.mark.slow] if THOROUGH else []
+
+#: test name -> number of generated cases run (checked by the last test in the thorough profile)
+COUNTS: dict[str, int] = {}
+
+
+# ----------------------------------------------------------------------------- the property
+def check(call, *names: str, counter: str):
+    """Run ``call()``; a DiagbenchError must be one non-empty line naming one of ``names``."""
+    COUNTS[counter] = COUNTS.get(counter, 0) + 1
+    try:
+        return call()
+    except DiagbenchError as err:
+        msg = str(err)
+        assert msg.strip(), f"empty message from {type(err).__name__}"
+        assert len(msg.splitlines()) == 1, f"message is not one line: {msg!r}"
+        named = [n for n in names if n and n in msg] or re.findall(r"^[^\s:][^:]*: \S", msg)
+        if isinstance(err, ArgumentError):
+            named.append(err.argument)
+        assert named, f"message names neither one of {names} nor a 'subject: ' prefix: {msg!r}"
+        return None
+
+
+@pytest.fixture(scope="module")
+def work():
+    """A folder for the generated files (module scope: hypothesis reuses it between examples)."""
+    with tempfile.TemporaryDirectory(prefix="fuzz_") as d:
+        d = Path(d)
+        (d / "log.csv").write_text((DATA / "canonical.csv").read_text())
+        yield d
+
+
+# ----------------------------------------------------------------------------- value strategies
+UNITS = ["m", "mm", "cm", "km", "kg", "t", "s", "ms", "min", "h", "Hz", "kHz", "rad", "mrad", "deg", "°", "N",
+         "kN", "g", "mph", "kph", "%", "1", "km/h", "m/s", "m/s^2", "m/s²", "deg/s", "rad/s", "rad/s^2", "kg m^2",
+         "kg*m^2", "N/rad", "N/deg", "N m/rad", "N m s/rad", "rad/rad", "deg/deg", "rad/N", "1/s", "s^-1",
+         "m^2/s^3", "(m/s^2)^2/Hz", "g/sqrt(Hz)", "furlong", "deg/s/s", "m/s/", "/s", "^2", "m^", "m^-", "m^1e9",
+         "m^99999999999", "kg^0.5", "m**2", "hhmmss"]
+
+numbers = st.one_of(
+    st.integers(-10**4, 10**4),
+    st.integers(),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1e3, 1e3),
+    st.sampled_from([0, -0.0, 1, -1, 1e308, -1e308, 5e-324, 2**63, -2**64, 10**400, float("nan"), float("inf"),
+                     -float("inf")]),
+)
+number_text = st.one_of(numbers.map(str), st.sampled_from(["1e999", "-1e999", "nan", "NaN", "inf", ".5", "5.",
+                                                            "1_000", "0x1F", "1,5", "--3", "+-1", "", "1e", "e5"]))
+quantities = st.builds(lambda x, sep, u: f"{x}{sep}{u}", number_text, st.sampled_from(["", " ", "  ", "\t"]),
+                       st.sampled_from(UNITS) | st.text(max_size=6))
+scalars = st.one_of(st.none(), st.booleans(), numbers, quantities, quantities, st.text(max_size=12),
+                    st.sampled_from(["", " ", "\n", "~", "null", "yes", "\u2028", "\x85", "é", "🚗"]),
+                    st.dates(), st.datetimes())
+keys = st.one_of(st.text(max_size=10), st.integers(-5, 5), st.booleans(), st.none(), st.floats(allow_nan=False))
+values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=4)
+                      | st.dictionaries(keys, inner, max_size=4), max_leaves=8)
+
+
+def _typo(key):
+    """Strategy: a misspelling of ``key`` (a dropped, doubled or swapped character, or its case)."""
+    k = str(key)
+    if len(k) < 2:
+        return st.just(k + "_")
+    return st.integers(0, len(k) - 2).flatmap(lambda i: st.sampled_from([
+        k[:i] + k[i + 1:], k[:i] + k[i] + k[i:], k[:i] + k[i + 1] + k[i] + k[i + 2:], k.upper(), k + " "]))
+
+
+def _containers(node, out):
+    if isinstance(node, dict):
+        out.append(node)
+        for v in node.values():
+            _containers(v, out)
+    elif isinstance(node, list):
+        out.append(node)
+        for v in node:
+            _containers(v, out)
+    return out
+
+
+@st.composite
+def mutated(draw, base, known_keys, extra=st.nothing()):
+    """``base`` (a nested dict) with 1-4 random edits at random places.
+
+    Edits: replace a value (by a random value, a quantity or ``extra``), delete a key or
+    item, add a known or random key, misspell a key, wrap a value in a list.
+    """
+    d = copy.deepcopy(base)
+    for _ in range(draw(st.integers(1, 4))):
+        node = draw(st.sampled_from(_containers(d, [])))
+        op = draw(st.sampled_from(["replace", "replace", "quantity", "extra", "delete", "add", "typo", "wrap"]))
+        if isinstance(node, list):
+            if not node or op == "add":
+                node.append(draw(values | extra))
+                continue
+            i = draw(st.integers(0, len(node) - 1))
+        else:
+            if op == "add" or not node:
+                node[draw(st.sampled_from(known_keys) | keys)] = draw(values | extra)
+                continue
+            i = draw(st.sampled_from(list(node)))
+        if op == "replace":
+            node[i] = draw(values)
+        elif op == "quantity":
+            node[i] = draw(quantities | numbers)
+        elif op == "extra":
+            node[i] = draw(extra | values)
+        elif op == "delete":
+            del node[i]
+        elif op == "wrap":
+            node[i] = [node[i]]
+        elif op == "typo" and isinstance(node, dict):
+            node[draw(_typo(i))] = node.pop(i)
+    return d
+
+
+def _yaml_text(data) -> str:
+    return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+
+
+@st.composite
+def text_edits(draw, text: str):
+    """``text`` with 1-3 character-level edits (cut, insert a YAML/CSV special, swap, truncate)."""
+    specials = st.sampled_from(["&a ", "*a", "<<: *a\n", "\t", "\x00", "\ufeff", ":", "- ", "[", "{", "'", '"',
+                                "\n", "\r\n", "#", "!!python/object:os.system ", "!!binary ", "%YAML 1.1\n", ";",
+                                ",", "?", "|", ">", "\u2028", "é", "\x1b", "---\n", "...\n"])
+    for _ in range(draw(st.integers(1, 3))):
+        n = len(text)
+        i = draw(st.integers(0, n))
+        op = draw(st.sampled_from(["cut", "insert", "insert", "truncate", "dup_line"]))
+        if op == "cut":
+            text = text[:i] + text[i + draw(st.integers(1, 20)):]
+        elif op == "insert":
+            text = text[:i] + draw(specials | st.text(max_size=4)) + text[i:]
+        elif op == "truncate":
+            text = text[:i]
+        else:
+            lines = text.splitlines(keepends=True)
+            if lines:
+                j = draw(st.integers(0, len(lines) - 1))
+                lines.insert(j, lines[j])
+                text = "".join(lines)
+    return text
+
+
+# ----------------------------------------------------------------------------- scenarios
+SCENARIO = yaml.safe_load((ROOT / "fault_scenarios" / "paper_yaw_rate_fault.yaml").read_text())
+SCENARIO_TEXTS = [p.read_text() for p in sorted((ROOT / "fault_scenarios").glob("*.yaml"))]
+MANEUVER_KEYS = sorted({k for c in MANEUVERS.values() for k in c.FIELDS} | {"kind"})
+KNOWN_SCENARIO_KEYS = sorted(set(SCENARIO_KEYS) | set(MANEUVER_KEYS) | set(FAULT_KEYS) | {
+    "ecu_rate", "thresholds", "poles", "persistence", "evaluator", "ay", "yaw_rate", "roll_rate", "rate", "model",
+    "noise_std", "bias", "resolution", "range", "delay", "preview_time", "min_preview", "anticipation"})
+
+
+def _maneuver(kind):
+    fields = MANEUVERS[kind].FIELDS
+    return st.fixed_dictionaries({"kind": st.just(kind)},
+                                 optional={k: quantities | numbers | scalars for k in fields}
+                                 | ({"file": st.sampled_from(["log.csv", "nope.csv", "", "."]) | st.text(max_size=8)}
+                                    if "file" in fields else {}))
+
+
+maneuvers = st.sampled_from(sorted(MANEUVERS)).flatmap(_maneuver)
+faults = st.lists(st.fixed_dictionaries({}, optional={
+    "sensor": st.sampled_from(["ay", "yaw_rate", "roll_rate", "yawrate", ""]) | scalars,
+    "kind": st.sampled_from(sorted(FAULT_KINDS)) | scalars,
+    "start": quantities | numbers, "end": quantities | numbers | st.none(),
+    "magnitude": quantities | numbers}), max_size=3)
+diagnosis = st.fixed_dictionaries({}, optional={
+    "ecu_rate": quantities | numbers, "persistence": numbers | scalars,
+    "evaluator": st.sampled_from(["threshold", "cusum", "x"]) | scalars,
+    "thresholds": st.dictionaries(st.sampled_from(["ay", "yaw_rate", "roll_rate", "y"]), quantities | numbers),
+    "poles": st.dictionaries(st.sampled_from(["ay", "yaw_rate", "roll_rate"]),
+                             st.lists(numbers | quantities | st.just("1+2j"), max_size=5) | scalars)})
+
+
+# ----------------------------------------------------------------------------- known issues
+# Uncaught exceptions the fuzzer found in code this file's author does not own (reported in
+# issue 7; each has a strict xfail test at the end of this file, which fails once it is fixed:
+# then delete the matching line of `_avoid_known_issues`).  The generator steers around them so
+# the fuzzing keeps looking for new problems; nothing else is filtered.
+#   (K1 an unhashable maneuver `kind` and K2 an unbounded speed / run_up are fixed: their tests below
+#   now assert the one-line error, and the generator no longer steers around them.)
+#   K3 faults.parse_fault: a sensor or kind with a line break ("\n", "\u2028") is echoed raw,
+#      so the ConfigError message is not one line (the CLI flattens it; the library does not).
+#   K4 units.parse_unit echoes an unknown unit raw: `duration: "8 s\u2028x"` (scenario.py calls
+#      parse_quantity directly) gives a two-line message; read_mapping's fields are checked first.
+#   K5 maneuvers (replay): a `file` with a control character is echoed raw ("...\x0c: replay file
+#      not found"), a message of two lines.
+#   K6 vehicle_models.params.resolve_vehicle_path: `vehicle: "\r"` is echoed raw ("<dir>/\r: vehicle
+#      file not found; ..."), a message of two lines.
+def _avoid_known_issues(d):
+    if not isinstance(d, dict):
+        return d
+    m = d.get("maneuver")
+    if isinstance(m, dict):
+        if isinstance(m.get("file"), str) and not m["file"].isprintable():  # K5
+            m["file"] = repr(m["file"])
+    if isinstance(d.get("vehicle"), str) and not d["vehicle"].isprintable():  # K6
+        d["vehicle"] = repr(d["vehicle"])
+    if isinstance(d.get("duration"), str) and not d["duration"].isprintable():  # K4
+        d["duration"] = repr(d["duration"])
+    fl = d.get("faults")
+    for f in fl if isinstance(fl, list) else []:
+        for k in ("sensor", "kind"):  # K3
+            if isinstance(f, dict) and isinstance(f.get(k), str) and not f[k].isprintable():
+                f[k] = repr(f[k])
+    return d
+
+
+@st.composite
+def scenarios(draw):
+    d = copy.deepcopy(SCENARIO)
+    if draw(st.booleans()):
+        d["maneuver"] = draw(maneuvers)
+    if draw(st.booleans()):
+        d["faults"] = draw(faults)
+    if draw(st.booleans()):
+        d["diagnosis"] = draw(diagnosis)
+    d["vehicle"] = draw(st.sampled_from(["sedan", "suv", "sedan", "car.yaml"]))
+    return _avoid_known_issues(draw(mutated(d, KNOWN_SCENARIO_KEYS, maneuvers | faults | diagnosis)))
+
+
+@settings(PROFILE)
+@given(data=scenarios())
+def test_fuzz_scenario_from_dict(work, data):
+    check(lambda: scenario_from_dict(data, "fuzz_scenario", base_dir=work), "fuzz_scenario", "sedan", "suv",
+          "car.yaml", str(work), counter="scenario_from_dict")
+
+
+@settings(PROFILE)
+@given(text=st.one_of(scenarios().map(_yaml_text), st.sampled_from(SCENARIO_TEXTS).flatmap(text_edits),
+                      st.text(max_size=200)))
+def test_fuzz_load_scenario(work, text):
+    path = work / "scenario.yaml"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    check(lambda: load_scenario(path), str(path), "sedan", "suv", "car.yaml", str(work), counter="load_scenario")
+
+
+# ----------------------------------------------------------------------------- vehicles
+VEHICLE = yaml.safe_load(shipped_vehicles()["sedan"].read_text())
+VEHICLE_TEXTS = [p.read_text() for p in shipped_vehicles().values()]
+KNOWN_VEHICLE_KEYS = sorted(set(VEHICLE_FIELDS) | set(VEHICLE) | {"effects", "compliance", "range", "ratio"}
+                            | set(VEHICLE["tyres"]) | set(VEHICLE["steering"]) | set(VEHICLE["sensors"]["ay"]))
+
+
+@settings(PROFILE)
+@given(text=st.one_of(mutated(VEHICLE, KNOWN_VEHICLE_KEYS).map(_yaml_text),
+                      st.sampled_from(VEHICLE_TEXTS).flatmap(text_edits)))
+def test_fuzz_load_vehicle(work, text):
+    path = work / "car.yaml"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    check(lambda: load_vehicle(path), str(path), counter="load_vehicle")
+
+
+# ----------------------------------------------------------------------------- mappings
+MAPPINGS = [yaml.safe_load((DATA / "logger_mapping.yaml").read_text()),
+            yaml.safe_load((ROOT / "examples" / "mappings" / "vbox.yaml").read_text())]
+KNOWN_MAPPING_KEYS = sorted(set(CANONICAL) | {"format", "time", "columns", "steering_ratio", "check_units",
+                                               "delimiter", "decimal", "column", "unit", "sign", "scale",
+                                               "offset"})
+column_specs = st.one_of(st.text(max_size=8), st.fixed_dictionaries({}, optional={
+    "column": st.sampled_from(list(CANONICAL) + ["VehSpd", "YawRate"]) | scalars,
+    "unit": st.sampled_from(UNITS) | scalars, "sign": st.sampled_from([1, -1, 0, 2, -1.0]) | scalars,
+    "scale": numbers | scalars, "offset": numbers | quantities}))
+mappings = st.one_of(
+    st.sampled_from(MAPPINGS).flatmap(lambda m: mutated(m, KNOWN_MAPPING_KEYS, column_specs)),
+    st.fixed_dictionaries({}, optional={
+        "format": st.sampled_from(["csv", "vbo", "mdf", "mat", "CSV", "xls"]) | scalars,
+        "time": column_specs, "columns": st.dictionaries(st.sampled_from(list(CANONICAL)) | keys, column_specs,
+                                                         max_size=6),
+        "steering_ratio": numbers | quantities, "check_units": scalars,
+        "delimiter": st.sampled_from([",", ";", "\t", "", ",,", " "]) | scalars,
+        "decimal": st.sampled_from([".", ",", ";"]) | scalars}),
+)
+
+
+@settings(PROFILE)
+@given(data=mappings)
+def test_fuzz_mapping_from_dict(data):
+    check(lambda: mapping_from_dict(data, "fuzz_mapping"), "fuzz_mapping", counter="mapping_from_dict")
+
+
+@settings(PROFILE)
+@given(text=st.one_of(mappings.map(_yaml_text), st.sampled_from(
+    [(DATA / "logger_mapping.yaml").read_text(), (ROOT / "examples" / "mappings" / "vbox.yaml").read_text()]
+).flatmap(text_edits)))
+def test_fuzz_read_mapping_file(work, text):
+    path = work / "mapping.yaml"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    check(lambda: read_mapping_file(path), str(path), counter="read_mapping_file")
+
+
+# ----------------------------------------------------------------------------- measurements
+CELLS = st.one_of(number_text, st.sampled_from(["", " ", "nan", "NaN", "-", "n/a", "1e400", "-1e400", "1,5", '"3"',
+                                                "0x10", "inf", "ÿ", "\x00"]), st.text(max_size=4))
+HEADER_NAMES = list(CANONICAL) + ["Timestamp", "VehSpd", "SWA", "LatAccel", "YawRate", "RollRate", "x", ""]
+
+
+@st.composite
+def csv_logs(draw):
+    """A CSV log: header with units, uniform time base, numbers from a seeded sine, then random damage."""
+    import numpy as np
+
+    names = draw(st.lists(st.sampled_from(HEADER_NAMES) | st.text(max_size=6), min_size=1, max_size=8)
+                 | st.just(["time", "speed", "steer", "ay", "yaw_rate", "roll_rate"]))
+    units = [draw(st.none() | st.sampled_from(UNITS) | st.text(max_size=4)) for _ in names]
+    style = draw(st.sampled_from(["[{}]", "({})", "[{}", "{} ]"]))
+    header = [n if u is None else f"{n} {style.format(u)}" for n, u in zip(names, units)]
+    delim = draw(st.sampled_from([",", ";", "\t"]))
+    n = draw(st.sampled_from([0, 1, 2, 3, 50, 150, 250]))
+    dt = draw(st.sampled_from([0.01, 0.02, 0.1, 1.0, 0.0, -0.02, 1e-9, 1e9]))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    t = np.arange(n) * dt
+    table = [[repr(float(x)) for x in row] for row in
+             np.column_stack([t] + [rng.normal(0, 10 ** rng.uniform(-3, 3), n) for _ in names[1:]])]
+    for _ in range(draw(st.integers(0, 6))):  # damage: cells, truncated rows, dropped rows
+        if not table:
+            break
+        i = draw(st.integers(0, len(table) - 1))
+        op = draw(st.sampled_from(["cell", "cell", "truncate", "extra", "drop", "time"]))
+        if not table[i] and op in ("cell", "time"):
+            op = "extra"
+        if op == "cell":
+            table[i][draw(st.integers(0, len(table[i]) - 1))] = draw(CELLS)
+        elif op == "truncate":
+            table[i] = table[i][:draw(st.integers(0, len(names) - 1))]
+        elif op == "extra":
+            table[i].append(draw(CELLS))
+        elif op == "drop":
+            del table[i]
+        else:
+            table[i][0] = draw(number_text)
+    lines = [delim.join(header)] + [delim.join(r) for r in table]
+    if draw(st.booleans()):
+        lines.insert(0, "# " + draw(st.text(max_size=10)).replace("\n", " "))
+    text = "\n".join(lines) + draw(st.sampled_from(["\n", "", "\n\n", "\r\n"]))
+    if draw(st.integers(0, 4)) == 0:
+        text = text[:draw(st.integers(0, len(text)))]
+    return text
+
+
+@st.composite
+def measurements(draw):
+    """(file name, text, mapping, options) for ``load_measurement``."""
+    kind = draw(st.sampled_from(["csv", "csv", "logger", "vbo"]))
+    if kind == "csv":
+        name, text = "log.csv", draw(csv_logs())
+        mapping = draw(st.none() | st.none() | mappings)
+    elif kind == "logger":
+        name, text = "logger.csv", draw(text_edits((DATA / "logger.csv").read_text()))
+        mapping = draw(st.just(MAPPINGS[0]) | mutated(MAPPINGS[0], KNOWN_MAPPING_KEYS, column_specs))
+    else:
+        name, text = "run.vbo", draw(text_edits((DATA / "run.vbo").read_text()))
+        mapping = draw(st.just(MAPPINGS[1]) | mutated(MAPPINGS[1], KNOWN_MAPPING_KEYS, column_specs))
+    options = draw(st.fixed_dictionaries({}, optional={
+        "start": st.none() | numbers, "end": st.none() | numbers, "min_segment": numbers,
+        "held": st.sampled_from(["reconstruct", "keep", "x"]), "vehicle": st.sampled_from(["sedan", None]),
+        "check_units": st.none() | st.booleans()}))
+    return name, text, mapping, options
+
+
+@settings(PROFILE)
+@given(case=measurements())
+def test_fuzz_load_measurement(work, case):
+    name, text, mapping, options = case
+    path = work / name
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    where = mapping_from_dict.__defaults__[0]  # a dict mapping is reported as "mapping"
+    check(lambda: load_measurement(path, mapping, **options), str(path), where, "sedan",
+          counter="load_measurement")
+
+
+@settings(PROFILE)
+@given(text=st.one_of(st.text(max_size=300), st.binary(max_size=300).map(lambda b: b.decode("latin-1"))))
+def test_fuzz_yaml_text_any_loader(work, text):
+    """Arbitrary text as a scenario, vehicle and mapping file: never anything but a ConfigError."""
+    path = work / "any.yaml"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    check(lambda: load_scenario(path), str(path), "sedan", "suv", str(work), counter="any_yaml")
+    check(lambda: load_vehicle(path), str(path), counter="any_yaml")
+    check(lambda: read_mapping_file(path), str(path), counter="any_yaml")
+
+
+# ----------------------------------------------------------------------------- known issues, pinned
+def _base_scenario(**maneuver):
+    d = copy.deepcopy(SCENARIO)
+    d["maneuver"].update(maneuver)
+    return d
+
+
+def test_fixed_k1_unhashable_maneuver_kind():
+    with pytest.raises(DiagbenchError, match="unknown maneuver kind"):
+        scenario_from_dict(_base_scenario(kind=[]), "k1")
+
+
+def test_fixed_k2_huge_lane_change_speed():
+    with pytest.raises(DiagbenchError, match="speed"):
+        scenario_from_dict(_base_scenario(speed=1e12), "k2")
+
+
+@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K3: faults echo a sensor with a line break raw")
+def test_known_issue_k3_fault_sensor_line_break():
+    d = copy.deepcopy(SCENARIO)
+    d["faults"][0]["sensor"] = "yaw\nrate"
+    check(lambda: scenario_from_dict(d, "k3"), "k3", counter="known")
+
+
+@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K4: units.parse_unit echoes a unit raw")
+def test_known_issue_k4_duration_unit_line_break():
+    d = copy.deepcopy(SCENARIO)
+    d["duration"] = "8 s\u2028x"
+    check(lambda: scenario_from_dict(d, "k4"), "k4", counter="known")
+
+
+@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K5: a replay file name is echoed raw")
+def test_known_issue_k5_replay_file_control_character(work):
+    d = copy.deepcopy(SCENARIO)
+    d["maneuver"] = {"kind": "replay", "file": "a\x0cb.csv"}
+    check(lambda: scenario_from_dict(d, "k5", base_dir=work), "k5", counter="known")
+
+
+@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K6: a vehicle path is echoed raw")
+def test_known_issue_k6_vehicle_path_control_character(work):
+    d = copy.deepcopy(SCENARIO)
+    d["vehicle"] = "\r"
+    check(lambda: scenario_from_dict(d, "k6", base_dir=work), "k6", counter="known")
+
+
+def test_thorough_profile_ran_at_least_10000_cases():
+    """In the thorough profile, the tests above ran at least 10,000 generated cases in all."""
+    fuzzed = {k: n for k, n in COUNTS.items() if k != "known"}
+    if not THOROUGH or len(fuzzed) < 7:
+        pytest.skip("counts cases only in a full run with HYPOTHESIS_PROFILE=thorough")
+    print(fuzzed)
+    assert sum(fuzzed.values()) >= 10_000, fuzzed
