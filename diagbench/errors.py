@@ -16,11 +16,39 @@ __all__ = [
     "DataError",
     "ArgumentError",
     "closest",
+    "one_line",
 ]
 
 
+def one_line(text: str) -> str:
+    r"""``text`` with every non-printable character (line breaks, control characters) written as an escape.
+
+    A user's own text (a key, a unit, a file name) is echoed in messages; this keeps every message on
+    one line whatever it holds.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> print(one_line("yaw" + chr(10) + "rate"))
+    yaw\nrate
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
+
+
 class DiagbenchError(ValueError):
-    """Base class of all user-facing errors (a ValueError)."""
+    """Base class of all user-facing errors (a ValueError); its message is always one line (:func:`one_line`)."""
+
+    def __str__(self) -> str:
+        return one_line(super().__str__())
 
 
 class ConfigError(DiagbenchError):
@@ -71,7 +99,7 @@ class ArgumentError(ConfigError):
         -------
         str
         """
-        return f"{options.get(self.argument, self.argument)}: {self.detail}"
+        return one_line(f"{options.get(self.argument, self.argument)}: {self.detail}")
 
 
 def closest(name: str, candidates) -> str:

@@ -239,38 +239,12 @@ diagnosis = st.fixed_dictionaries({}, optional={
                              st.lists(numbers | quantities | st.just("1+2j"), max_size=5) | scalars)})
 
 
-# ----------------------------------------------------------------------------- known issues
-# Uncaught exceptions the fuzzer found in code this file's author does not own (reported in
-# issue 7; each has a strict xfail test at the end of this file, which fails once it is fixed:
-# then delete the matching line of `_avoid_known_issues`).  The generator steers around them so
-# the fuzzing keeps looking for new problems; nothing else is filtered.
-#   (K1 an unhashable maneuver `kind` and K2 an unbounded speed / run_up are fixed: their tests below
-#   now assert the one-line error, and the generator no longer steers around them.)
-#   K3 faults.parse_fault: a sensor or kind with a line break ("\n", "\u2028") is echoed raw,
-#      so the ConfigError message is not one line (the CLI flattens it; the library does not).
-#   K4 units.parse_unit echoes an unknown unit raw: `duration: "8 s\u2028x"` (scenario.py calls
-#      parse_quantity directly) gives a two-line message; read_mapping's fields are checked first.
-#   K5 maneuvers (replay): a `file` with a control character is echoed raw ("...\x0c: replay file
-#      not found"), a message of two lines.
-#   K6 vehicle_models.params.resolve_vehicle_path: `vehicle: "\r"` is echoed raw ("<dir>/\r: vehicle
-#      file not found; ..."), a message of two lines.
-def _avoid_known_issues(d):
-    if not isinstance(d, dict):
-        return d
-    m = d.get("maneuver")
-    if isinstance(m, dict):
-        if isinstance(m.get("file"), str) and not m["file"].isprintable():  # K5
-            m["file"] = repr(m["file"])
-    if isinstance(d.get("vehicle"), str) and not d["vehicle"].isprintable():  # K6
-        d["vehicle"] = repr(d["vehicle"])
-    if isinstance(d.get("duration"), str) and not d["duration"].isprintable():  # K4
-        d["duration"] = repr(d["duration"])
-    fl = d.get("faults")
-    for f in fl if isinstance(fl, list) else []:
-        for k in ("sensor", "kind"):  # K3
-            if isinstance(f, dict) and isinstance(f.get(k), str) and not f[k].isprintable():
-                f[k] = repr(f[k])
-    return d
+# ----------------------------------------------------------------------------- found by fuzzing
+# What the fuzzer found in the other modules is fixed, each with a test at the end of this file:
+# K1 an unhashable maneuver `kind` (TypeError), K2 an unbounded speed / run_up (MemoryError in
+# np.arange), K3-K6 a user's text with line breaks or control characters echoed raw into a message
+# (fault sensor/kind, a unit, a replay file name, a vehicle path): every DiagbenchError message is now
+# one line (diagbench.errors.one_line).  The generators filter nothing.
 
 
 @st.composite
@@ -283,7 +257,7 @@ def scenarios(draw):
     if draw(st.booleans()):
         d["diagnosis"] = draw(diagnosis)
     d["vehicle"] = draw(st.sampled_from(["sedan", "suv", "sedan", "car.yaml"]))
-    return _avoid_known_issues(draw(mutated(d, KNOWN_SCENARIO_KEYS, maneuvers | faults | diagnosis)))
+    return draw(mutated(d, KNOWN_SCENARIO_KEYS, maneuvers | faults | diagnosis))
 
 
 @settings(PROFILE)
@@ -464,29 +438,25 @@ def test_fixed_k2_huge_lane_change_speed():
         scenario_from_dict(_base_scenario(speed=1e12), "k2")
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K3: faults echo a sensor with a line break raw")
-def test_known_issue_k3_fault_sensor_line_break():
+def test_fixed_k3_fault_sensor_line_break():
     d = copy.deepcopy(SCENARIO)
     d["faults"][0]["sensor"] = "yaw\nrate"
     check(lambda: scenario_from_dict(d, "k3"), "k3", counter="known")
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K4: units.parse_unit echoes a unit raw")
-def test_known_issue_k4_duration_unit_line_break():
+def test_fixed_k4_duration_unit_line_break():
     d = copy.deepcopy(SCENARIO)
     d["duration"] = "8 s\u2028x"
     check(lambda: scenario_from_dict(d, "k4"), "k4", counter="known")
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K5: a replay file name is echoed raw")
-def test_known_issue_k5_replay_file_control_character(work):
+def test_fixed_k5_replay_file_control_character(work):
     d = copy.deepcopy(SCENARIO)
     d["maneuver"] = {"kind": "replay", "file": "a\x0cb.csv"}
     check(lambda: scenario_from_dict(d, "k5", base_dir=work), "k5", counter="known")
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=True, reason="K6: a vehicle path is echoed raw")
-def test_known_issue_k6_vehicle_path_control_character(work):
+def test_fixed_k6_vehicle_path_control_character(work):
     d = copy.deepcopy(SCENARIO)
     d["vehicle"] = "\r"
     check(lambda: scenario_from_dict(d, "k6", base_dir=work), "k6", counter="known")
