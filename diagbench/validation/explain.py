@@ -167,11 +167,12 @@ class ExplainResult:
         return hist
 
     def final_vehicle(self):
-        """The vehicle after all steps (with the joint re-fit), or None if nothing was added or re-fitted.
+        """The vehicle after all steps (with the joint re-fit; the vehicle as given when nothing was added).
 
         Returns
         -------
         VehicleParams or None
+            None only for a result made by :func:`explain_signals` alone (no steps were run).
         """
         return self.final.get("vehicle")
 
