@@ -70,6 +70,10 @@ class BatchResult:
         ``X, Y, yaw`` of the plant (n, T).
     linear : dict or None
         The observers' linear model replayed on the same inputs (``with_linear=True``).
+    observers : dict
+        The observer bank that ran: ``speed_range`` [m/s] and, per sensor,
+        ``poles`` and ``low_speed_kalman_below`` (the speed [m/s] below which
+        its gain is the steady-state Kalman gain, None if never).
 
     Examples
     --------
@@ -92,6 +96,7 @@ class BatchResult:
     metrics: list
     position: dict = field(default_factory=dict)
     linear: dict | None = None
+    observers: dict = field(default_factory=dict)
 
     @property
     def n_runs(self) -> int:
@@ -432,4 +437,12 @@ def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResul
     return BatchResult(scenario=scenario, t=t, steer=rec["steer"], speed=rec["speed"], true=true,
                        measured=measured, estimates=est, residuals=res, fault_active=np.asarray(active),
                        faults=faults, metrics=metrics, position={k: rec[k] for k in ("X", "Y", "yaw")},
-                       linear=linear)
+                       linear=linear, observers=observer_info(bank))
+
+
+def observer_info(bank: ObserverBank) -> dict:
+    """What :attr:`BatchResult.observers` records of the bank that ran."""
+    d = bank.to_dict()
+    return {"speed_range": list(bank.speed_range) if bank.speed_range else None,
+            **{s: {"poles": d["poles"][s], "low_speed_kalman_below": bank.observers[s].switch_speed}
+               for s in SENSORS}}

@@ -73,6 +73,7 @@ def summary_dict(result, i: int = 0) -> dict:
         **m,
         "validity": val,
         "residual_peaks_fault_free": peaks,
+        "observers": result.observers,
         "settings": sc.to_dict(),
     }
 
@@ -432,6 +433,7 @@ def _markdown(summary: dict, result, figs: dict) -> str:
         f"duration {sc.duration:g} s; seed {sc.seed}",
         f"- plant: {sc.plant_model} at {sc.plant_rate:g} Hz; ECU {sc.diagnosis.ecu_rate:g} Hz; thresholds: "
         + ", ".join(f"{s} {_threshold_text(s, sc.diagnosis.thresholds[s])}" for s in SENSORS),
+        *_low_speed_lines(result.observers),
         "",
         "## Outcome",
         "",
@@ -478,6 +480,19 @@ def _markdown(summary: dict, result, figs: dict) -> str:
     lines += ["Files: `summary.json` (metrics), `signals.csv` (every signal at the ECU rate, SI units; `decision` "
               "by name: " + ", ".join(f"`{d}`" for d in DECISIONS) + "; `fault_active` 0/1).", ""]
     return "\n".join(lines)
+
+
+def _low_speed_lines(obs: dict) -> list:
+    """One bullet if an observer ran its low-speed structure (observers/lowspeed.py)."""
+    low = {s: o["low_speed_kalman_below"] for s, o in obs.items() if isinstance(o, dict)
+           and o.get("low_speed_kalman_below") is not None}
+    rng = obs.get("speed_range")
+    if not low or not rng or rng[0] >= max(low.values()) * 1.25:
+        return []
+    return ["- low speed: the run reaches " + f"{rng[0]:.1f} m/s; below "
+            + ", ".join(f"{v:.1f} m/s ({s})" for s, v in low.items())
+            + " the observers use a steady-state Kalman gain instead of the placed poles, blended back over the "
+              "next 25 % of speed (the placement is singular or amplifies the sensor noise there)"]
 
 
 def _threshold_text(sensor: str, value: float) -> str:

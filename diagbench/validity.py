@@ -128,8 +128,14 @@ def _explain(v: dict) -> str:
     wrong = sum(1 for a in v["false_alarms"] if a["sensor"] != "unknown")
     mis = (f" {wrong} of the {len(v['false_alarms'])} false alarms even match a row of the signature table and "
            "would blame a healthy sensor." if wrong else "")
-    return (lin + f" The first false alarm ({fa['sensor']}) is raised at t = {fa['time']:.2f} s with a_y = "
-            f"{fa['ay']:.2f} m/s^2, slip {fa['slip_front_deg']:.2f} deg front / {fa['slip_rear_deg']:.2f} deg rear and "
-            f"tyre forces {fa['tyre_force_deviation_front']:.0%} (front) / {fa['tyre_force_deviation_rear']:.0%} (rear) "
-            "below the linear model: the observers, built on the linear model, predict more lateral force than the "
-            "saturating tyres deliver, and the residuals cross their thresholds without any sensor fault." + mis)
+    first = (lin + f" The first false alarm ({fa['sensor']}) is raised at t = {fa['time']:.2f} s with a_y = "
+             f"{fa['ay']:.2f} m/s^2, slip {fa['slip_front_deg']:.2f} deg front / {fa['slip_rear_deg']:.2f} deg rear and "
+             f"tyre forces {fa['tyre_force_deviation_front']:.0%} (front) / {fa['tyre_force_deviation_rear']:.0%} (rear) "
+             "below the linear model")
+    if max(fa["tyre_force_deviation_front"], fa["tyre_force_deviation_rear"]) > v["tolerance"]:
+        return (first + ": the observers, built on the linear model, predict more lateral force than the "
+                "saturating tyres deliver, and the residuals cross their thresholds without any sensor fault." + mis)
+    return (first + f", inside the {v['tolerance']:.0%} the linear model allows: not tyre saturation. The residual "
+            "crossed its threshold for another reason: sensor noise or quantisation against a tight threshold, "
+            "an observer that amplifies its sensor's noise at this speed, or a model error other than the tyres "
+            "(compare the model with a measurement: `diagbench explain`)." + mis)

@@ -17,7 +17,14 @@ with ``M = Ad^-1 L`` and ``eig(Ad - L C_i) = exp(p dt)``; the error obeys
 predictor form, ``y_hat[k]`` already uses ``y_i[k]``, so a sensor fault at step
 ``k`` shows in the other observers' residuals *and* in the faulty observer's
 estimates at step ``k``.  The first step (after :meth:`ObserverBank.reset`)
-skips the time update: ``x_bar[0]`` is the prior ``x0`` (default zero).
+skips the time update: ``x_bar[0]`` is the prior ``x0`` (:meth:`ObserverBank.run`:
+by default each observer model's steady state for the first steer and speed, so
+a record that starts in a turn starts without an observer transient).
+
+Low speed: below the speed where the placement of the user's poles turns
+singular or noisy, each observer switches to a steady-state Kalman gain and
+blends back (:mod:`observers.lowspeed`); :attr:`ScheduledObserver.switch_speed`
+says where.
 
 Model effects: the observers are built on
 ``augmented_matrices(vehicle, grid, effects, pade=True)`` (default: the
@@ -43,6 +50,7 @@ from vehicle_models.linear import STATES, linear_model
 from vehicle_models.params import VehicleParams
 
 from .design import format_poles, parse_poles
+from .lowspeed import BLEND
 from .schedule import (DEFAULT_GRID, ScheduledObserver, build_scheduled_observer, interpolate, speed_grid,
                        tabulate_model)
 
@@ -155,7 +163,8 @@ class ObserverBank:
         self.states: tuple = model["states"]
         self.offset: np.ndarray = model["offset"]
         self.observers: dict[str, ScheduledObserver] = {
-            s: build_scheduled_observer(vehicle, s, poles.get(s, DEFAULT_POLES[s]), self.dt, self.grid, model)
+            s: build_scheduled_observer(vehicle, s, poles.get(s, DEFAULT_POLES[s]), self.dt, self.grid, model,
+                                        self.effects)
             for s in SENSORS
         }
         #: all placed poles per observer (4 body + the extra states')
@@ -346,7 +355,8 @@ class ObserverBank:
         steer, speed : array_like (n, T)
             Front road-wheel angle [rad] and longitudinal speed [m/s].
         x0 : array_like (k,) or (n, k), optional
-            Prior state, as for :meth:`reset`.
+            Prior state, as for :meth:`reset`; default the observers' steady
+            state for the first steer and speed (:meth:`steady_state`).
 
         Returns
         -------
@@ -368,10 +378,35 @@ class ObserverBank:
                             f"{steer.shape}, {speed.shape}")
         n, T = steer.shape
         self.reset(n, x0)
+        if x0 is None and T:
+            self._xhat = self.steady_state(steer[:, 0], speed[:, 0])
         out = np.empty((n, T, len(SENSORS), len(SENSORS)))
         for k in range(T):
             out[:, k] = self._step(y[:, k], steer[:, k], speed[:, k])
         return out
+
+    def steady_state(self, steer, speed) -> np.ndarray:
+        """Each observer model's steady state for a constant ``steer`` at ``speed``.
+
+        ``x = (I - Ad)^-1 Bd u``: the prior :meth:`run` starts from, so a
+        record that begins in a turn does not start with an observer
+        transient (the first step's measurement update then corrects it with
+        the sensor).  Zero for a record that begins straight.
+
+        Parameters
+        ----------
+        steer, speed : array_like (n,)
+            Front road-wheel angle [rad] and speed [m/s] of each run.
+
+        Returns
+        -------
+        ndarray (n, 3, n_states)
+            Order :attr:`states`.
+        """
+        u = np.asarray(steer, dtype=float).reshape(-1)
+        m = self.matrices(np.asarray(speed, dtype=float).reshape(-1))
+        I = np.eye(self.n_states)
+        return np.linalg.solve(I - m["Ad"], m["Bd"] * u[:, None, None, None])[..., 0]
 
     # ------------------------------------------------------------------ config
     def to_dict(self) -> dict:
@@ -402,7 +437,13 @@ class ObserverBank:
         -------
         str
         """
-        lines = [f"{s}: poles {format_poles(self.observers[s].poles)} 1/s, dt {self.dt:g} s" for s in SENSORS]
+        lines = []
+        for s in SENSORS:
+            o = self.observers[s]
+            low = ("" if o.switch_speed is None else
+                   f"; steady-state Kalman gain up to {o.switch_speed:.1f} m/s, blended into the placement by "
+                   f"{o.switch_speed * (1 + BLEND):.1f} m/s (placement singular or noisy below)")
+            lines.append(f"{s}: poles {format_poles(o.poles)} 1/s, dt {self.dt:g} s{low}")
         used = [repr(e) + ("" if e.linear else " (not linear: not in the observers)") for e in self.effects]
         lines.append(f"effects: {', '.join(used) if used else 'none'}")
         if self.n_states > len(STATES):

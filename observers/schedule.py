@@ -34,6 +34,7 @@ from vehicle_models.linear import MIN_SPEED, OUTPUTS, STATES
 from vehicle_models.params import VehicleParams
 
 from .design import check_observable, discrete_observer_gain, discretise, observer_poles
+from .lowspeed import BLEND, HEALTHY_NOISE_RATIO, LOW_SPEED_LIMIT, blend_weights, cross_noise, design_noise, kalman_gain
 
 __all__ = ["DEFAULT_GRID", "speed_grid", "interpolate", "ScheduledObserver", "tabulate_model",
            "build_scheduled_observer"]
@@ -181,6 +182,13 @@ class ScheduledObserver:
         Constant output offset (``y = C x + D u + offset``), in SI.
     states : tuple of str
         The ``n`` state names.
+    weight : ndarray (g,) or None
+        Share of the pole placement in the gain at each grid speed (0: the
+        low-speed steady-state Kalman gain only, 1: placement only;
+        :func:`~observers.lowspeed.blend_weights`).
+    switch_speed : float or None
+        Highest speed [m/s] where the placement is unhealthy (the Kalman gain
+        is used up to there); None if never (:func:`unhealthy_speed`).
     """
 
     sensor: str
@@ -198,6 +206,8 @@ class ScheduledObserver:
     names: tuple = field(default=("Ad", "Bd", "L", "M", "Ci", "Di", "C", "D"), repr=False)
     offset: np.ndarray = field(default_factory=lambda: np.zeros(len(OUTPUTS)))
     states: tuple = STATES
+    weight: np.ndarray | None = None
+    switch_speed: float | None = None
 
     @property
     def n_states(self) -> int:
@@ -317,23 +327,97 @@ def build_scheduled_observer(vehicle: VehicleParams, sensor: str, poles, dt: flo
     n = A.shape[-1]
     states = tuple(model.get("states", STATES if n == len(STATES) else [f"x{j}" for j in range(n)]))
     offset = np.asarray(model.get("offset", np.zeros(len(OUTPUTS))), dtype=float)
-    # the delay states of the *other* sensors' outputs do not reach this sensor: unobservable but stable,
-    # they keep their own pole (zero gain); placement and the checks use the remaining states
-    passive = sorted(j for s, j in model.get("output_states", {}).items() if s != sensor)
-    keep = np.array([j for j in range(n) if j not in passive])
+    keep = _kept(model, sensor, n)
     kept_states = tuple(states[j] for j in keep)
     p = observer_poles(poles, kept_states, f"observer '{sensor}' poles", dt=dt)
     i = OUTPUTS.index(sensor)
+    sigma = design_noise(vehicle.sensors, OUTPUTS)
+    v_b = None
+    if grid[0] < LOW_SPEED_LIMIT * (1.0 + BLEND):
+        v_b = unhealthy_speed(vehicle, sensor, p, dt, effects_of(vehicle.effects) if effects is None else effects)
+    weight = blend_weights(grid, v_b)
     Ci, Di = C[:, i : i + 1, :], D[:, i : i + 1, :]
-    Ar, Cr, Adr = A[:, keep][:, :, keep], Ci[:, :, keep], Ad[:, keep][:, :, keep]
-    for g, v in enumerate(grid):  # lowest failing speed first
-        check_observable(Ar[g], Cr[g], sensor, float(v), kept_states)
+    Ar, Cr, Adr, Bdr = A[:, keep][:, :, keep], Ci[:, :, keep], Ad[:, keep][:, :, keep], Bd[:, keep]
+    for g, v in enumerate(grid):  # lowest failing speed first (where the placement is used)
+        if weight[g] > 0.0:
+            check_observable(Ar[g], Cr[g], sensor, float(v), kept_states)
     L = np.zeros((grid.size, n, 1))
     for g, v in enumerate(grid):
-        try:
-            L[g, keep] = discrete_observer_gain(Adr[g], Cr[g], p, dt, sensor)
-        except ObservabilityError as err:
-            raise ObservabilityError(f"{err} (at v_x = {v:.3g} m/s)") from None
+        if weight[g] == 1.0:
+            L[g, keep] = _placed_gain(Adr[g], Cr[g], p, dt, sensor, float(v), form="L")
+            continue
+        Mg = (1.0 - weight[g]) * kalman_gain(Adr[g], Bdr[g], Cr[g], float(sigma[i]), sensor, float(v))
+        if weight[g] > 0.0:  # blend the current-estimator gains of the two structures
+            Mg = Mg + weight[g] * _placed_gain(Adr[g], Cr[g], p, dt, sensor, float(v))
+        L[g, keep] = Adr[g] @ Mg
     M = np.linalg.solve(Ad, L)
     return ScheduledObserver(sensor, p, float(dt), grid, Ad, Bd, L, M, Ci.copy(), Di.copy(), C, D,
-                             offset=offset.copy(), states=states)
+                             offset=offset.copy(), states=states, weight=weight, switch_speed=v_b)
+
+
+def _kept(model: dict, sensor: str, n: int) -> np.ndarray:
+    """Indices of the states an observer of ``sensor`` corrects.
+
+    The delay states of the *other* sensors' outputs do not reach this sensor:
+    unobservable but stable, they keep their own pole (zero gain); placement
+    and the checks use the remaining states.
+    """
+    passive = sorted(j for s, j in model.get("output_states", {}).items() if s != sensor)
+    return np.array([j for j in range(n) if j not in passive])
+
+
+def _placed_gain(Adr, Cr, p, dt: float, sensor: str, v: float, form: str = "M") -> np.ndarray:
+    """Gain of the pole placement at one speed: predictor ``L`` or current-estimator ``M = Ad^-1 L``."""
+    try:
+        L = discrete_observer_gain(Adr, Cr, p, dt, sensor)
+    except ObservabilityError as err:
+        raise ObservabilityError(f"{err} (at v_x = {v:.3g} m/s)") from None
+    return L if form == "L" else np.linalg.solve(Adr, L)
+
+
+def unhealthy_speed(vehicle: VehicleParams, sensor: str, poles, dt: float, effects=()) -> float | None:
+    """Highest speed up to ``LOW_SPEED_LIMIT`` where the placement of ``poles`` is unhealthy.
+
+    Searched on the fixed grid ``speed_grid((MIN_SPEED, LOW_SPEED_LIMIT))``:
+    unhealthy = the placement fails, or a cross-estimate's steady-state noise
+    exceeds ``HEALTHY_NOISE_RATIO`` times the compared sensor's noise
+    (:mod:`observers.lowspeed`).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        Its sensors give the design noise.
+    sensor : str
+        The observer's sensor.
+    poles : sequence of complex
+        All continuous poles of the observer [1/s] (``observer_poles``).
+    dt : float
+        ECU period [s].
+    effects : sequence of Effect
+        The observers' model effects.
+
+    Returns
+    -------
+    float or None
+        The speed [m/s], or None if the placement is healthy at every speed of the grid.
+    """
+    ref = speed_grid((MIN_SPEED, LOW_SPEED_LIMIT))
+    model = tabulate_model(vehicle, ref, dt, effects)
+    n = model["A"].shape[-1]
+    keep = _kept(model, sensor, n)
+    i = OUTPUTS.index(sensor)
+    sigma = design_noise(vehicle.sensors, OUTPUTS)
+    others = [j for j in range(len(OUTPUTS)) if j != i]
+    worst = None
+    for g, v in enumerate(ref):
+        Ad, C = model["Ad"][g][np.ix_(keep, keep)], model["C"][g][:, keep]
+        try:
+            M = _placed_gain(Ad, C[i : i + 1], poles, dt, sensor, float(v))
+            F = (np.eye(keep.size) - M @ C[i : i + 1]) @ Ad
+            ratio = cross_noise(F, M, C, i, sigma)[others] / sigma[others]
+            healthy = bool(np.all(ratio <= HEALTHY_NOISE_RATIO))
+        except (ObservabilityError, np.linalg.LinAlgError):
+            healthy = False
+        if not healthy:
+            worst = float(v)
+    return worst

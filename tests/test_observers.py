@@ -10,6 +10,7 @@ from diagbench.errors import ConfigError, DataError, ObservabilityError
 from observers.bank import DEFAULT_POLES, SENSORS, ObserverBank, bank_from_config
 from observers.design import (check_observable, check_poles, discrete_observer_gain, discretise,
                               observability_report, place_observer_gain)
+from observers.lowspeed import BLEND, HEALTHY_NOISE_RATIO, LOW_SPEED_LIMIT
 from observers.schedule import build_scheduled_observer, interpolate, speed_grid
 from vehicle_models.linear import OUTPUTS, linear_matrices, linear_model
 from vehicle_models.params import load_vehicle
@@ -176,7 +177,8 @@ def test_interpolation_is_linear_and_vectorised(bank):
 @pytest.mark.parametrize("sensor", SENSORS)
 def test_interpolated_gains_keep_poles_near_targets(sedan, bank, sensor):
     obs = bank.observers[sensor]
-    mids = 0.5 * (obs.grid[:-1] + obs.grid[1:])
+    placed = (obs.weight[:-1] == 1.0) & (obs.weight[1:] == 1.0)  # above the low-speed structure
+    mids = (0.5 * (obs.grid[:-1] + obs.grid[1:]))[placed]
     A, B, C, D = linear_matrices(sedan, mids)
     Ad = discretise(A, B, DT)[0]  # exact plant at the mid-grid speed
     F = (np.eye(4) - obs.at(mids)["M"] @ C[:, [OUTPUTS.index(sensor)]]) @ Ad
@@ -280,8 +282,10 @@ def test_default_poles_are_placed_and_stay_stable_between_grid_speeds(name):
         assert len(set(p)) == 4 and np.all(p.real < 0)
         obs = bank.observers[s]
         i = OUTPUTS.index(s)
-        # at the grid speeds the placement is exact
-        F = (np.eye(4) - obs.M @ obs.Ci) @ obs.Ad
+        # at the grid speeds above the low-speed structure the placement is exact
+        placed = obs.weight == 1.0
+        assert placed[obs.grid >= LOW_SPEED_LIMIT * (1 + BLEND)].all()
+        F = (np.eye(4) - obs.M[placed] @ obs.Ci[placed]) @ obs.Ad[placed]
         ev = np.sort_complex(np.linalg.eigvals(F))
         assert np.abs(ev - np.sort_complex(np.exp(p * DT))).max() < 1e-6
         # between grid speeds the interpolated observer stays stable against the exact plant
@@ -308,7 +312,65 @@ def test_bad_inputs_and_config_round_trip(sedan, bank):
     assert interpolate(bank.grid, bank.grid, np.array([25.25]))[0] == pytest.approx(25.25)
 
 
-def test_singular_low_speed_gain_is_reported():
-    # the SUV's a_y pair is nearly unobservable near 5 m/s: the default a_y observer cannot be scheduled there
-    with pytest.raises(ObservabilityError, match=r"observer 'ay': the speed-scheduled observer is unstable near v_x = "):
-        ObserverBank(load_vehicle("suv"), dt_ecu=DT, speed_range=(4.0, 12.0))
+def test_below_the_healthy_speed_the_observers_switch_to_a_kalman_gain():
+    """The SUV's a_y pair is nearly unobservable near 5 m/s: placement there is singular (the bank used to refuse)."""
+    suv = load_vehicle("suv")
+    ay = OUTPUTS.index("ay")
+    # independent: the placed gain of the default a_y poles blows up near the singular speed
+    gains = []
+    for v in (4.0, 5.0, 5.5, 6.0, 20.0):
+        A, B, C, D = linear_matrices(suv, v)
+        Ad = discretise(A, B, DT)[0]
+        gains.append(np.abs(discrete_observer_gain(Ad, C[[ay]], DEFAULT_POLES["ay"], DT)).max())
+    assert max(gains[:4]) > 20 * gains[4]
+    bank = ObserverBank(suv, dt_ecu=DT, speed_range=(4.0, 12.0))
+    obs = bank.observers["ay"]
+    assert obs.switch_speed is not None and 5.0 < obs.switch_speed < LOW_SPEED_LIMIT
+    assert bank.spectral_radius["ay"] < 1.0
+    below = obs.grid <= obs.switch_speed
+    assert np.all(obs.weight[below] == 0.0) and np.all(np.diff(obs.weight) >= 0)
+    # there the gain is the steady-state Kalman gain of the sensor's own noise (scipy's Riccati solution)
+    import scipy.linalg as sl
+    from observers.lowspeed import STEER_UNCERTAINTY, design_noise
+
+    g = int(np.flatnonzero(below)[-1])
+    r = design_noise(suv.sensors, OUTPUTS)[ay]
+    Ad, Bd, Ci = obs.Ad[g], obs.Bd[g], obs.Ci[g]
+    P = sl.solve_discrete_are(Ad.T, Ci.T, STEER_UNCERTAINTY ** 2 * Bd @ Bd.T + 1e-12 * np.eye(4), [[r * r]])
+    np.testing.assert_allclose(obs.M[g], P @ Ci.T / (Ci @ P @ Ci.T + r * r), rtol=1e-8)
+    # and the noise it feeds into the other estimates is that of a sensor, not of a singular gain
+    F = (np.eye(4) - obs.M[g] @ Ci) @ Ad
+    Pn = sl.solve_discrete_lyapunov(F, obs.M[g] @ obs.M[g].T * r * r)
+    sig = design_noise(suv.sensors, OUTPUTS)
+    for j in (OUTPUTS.index("yaw_rate"), OUTPUTS.index("roll_rate")):
+        assert np.sqrt(obs.C[g, j] @ Pn @ obs.C[g, j]) < HEALTHY_NOISE_RATIO * sig[j]
+
+
+def test_the_low_speed_structure_is_a_property_of_the_vehicle_not_of_the_scenario(sedan):
+    a = ObserverBank(sedan, dt_ecu=DT, speed_range=(2.0, 30.0))
+    b = ObserverBank(sedan, dt_ecu=DT, speed_range=(8.0, 14.0))
+    wider = np.union1d(b.grid, [2.5, 4.0, 6.0, 20.0])  # the same speeds inside a wider grid
+    for s in SENSORS:
+        assert a.observers[s].switch_speed == b.observers[s].switch_speed
+        w = build_scheduled_observer(sedan, s, DEFAULT_POLES[s], DT, wider)
+        np.testing.assert_allclose(w.M[np.isin(wider, b.grid)], b.observers[s].M, rtol=1e-10, atol=1e-14)
+    # a bank that never comes near low speed is the paper's placement, untouched
+    c = ObserverBank(sedan, dt_ecu=DT, speed_range=(20.0, 30.0))
+    assert all(c.observers[s].switch_speed is None and np.all(c.observers[s].weight == 1.0) for s in SENSORS)
+
+
+def test_a_record_that_starts_in_a_turn_starts_without_an_observer_transient(sedan):
+    """Observers start from the steady state of the first steer (independently: -A^-1 B of the linear model)."""
+    bank = ObserverBank(sedan, dt_ecu=DT, speed_range=(15.0, 25.0))
+    T, v, delta = 200, 20.0, np.deg2rad(1.5)
+    A, B, C, D = linear_matrices(sedan, v)
+    x_ss = -np.linalg.solve(A, B[:, 0]) * delta
+    y_ss = C @ x_ss + D[:, 0] * delta  # noise-free sensors of a car already in the turn
+    y = np.broadcast_to(y_ss, (1, T, 3))
+    est = bank.run(y, np.full((1, T), delta), np.full((1, T), v))
+    scale = np.abs(y_ss[:2])  # a_y and yaw rate; the steady roll rate is zero
+    assert np.max(np.abs(est - y_ss[None, None, None, :])[..., :2] / scale) < 1e-6
+    assert np.max(np.abs(est[..., 2])) < 1e-9
+    # from a zero prior the same record shows a start-up transient of the order of the signals
+    cold = bank.run(y, np.full((1, T), delta), np.full((1, T), v), x0=np.zeros(4))
+    assert np.max(np.abs(cold[0, :5] - y_ss)[..., :2] / scale) > 0.1

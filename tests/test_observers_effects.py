@@ -206,6 +206,15 @@ def test_observability_check_names_the_augmented_states(sedan):
 
 
 def test_interpolated_stability_check_uses_the_augmented_model(sedan):
-    # the a_y pair is nearly unobservable near 7 m/s: the check must see it with the extra state too
-    with pytest.raises(ObservabilityError, match=r"observer 'ay': the speed-scheduled observer is unstable near"):
-        ObserverBank(sedan, dt_ecu=DT, speed_range=(5.0, 10.0), effects={"steering_lag": {"time_constant": 0.05}})
+    # the check between grid speeds runs on the augmented model: recompute it independently
+    from observers.design import discretise
+
+    bank = ObserverBank(sedan, dt_ecu=DT, speed_range=(5.0, 10.0), effects={"steering_lag": {"time_constant": 0.05}})
+    assert bank.n_states == 5
+    mids = 0.5 * (bank.grid[:-1] + bank.grid[1:])
+    m = augmented_matrices(sedan, mids, bank.effects, pade=True)
+    Ad = discretise(m.A, m.B, DT)[0]
+    for i, s in enumerate(SENSORS):
+        F = (np.eye(5) - bank.observers[s].at(mids)["M"] @ m.C[:, [i]]) @ Ad
+        assert bank.spectral_radius[s] == pytest.approx(np.abs(np.linalg.eigvals(F)).max(), rel=1e-12)
+        assert bank.spectral_radius[s] < 1.0  # the a_y pair nearly unobservable near 7 m/s: low-speed structure

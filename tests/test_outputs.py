@@ -82,10 +82,11 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, capsys, scenario, monkeypatch
 
 def test_check_refuses_what_run_would_refuse(tmp_path, capsys):
     p = tmp_path / "slow.yaml"
-    p.write_text(yaml.safe_dump({"name": "slow", "vehicle": "sedan",
-                                 "maneuver": {"kind": "double_lane_change", "speed": "10 m/s"}}))
+    p.write_text(yaml.safe_dump({"name": "fast", "vehicle": "sedan",
+                                 "maneuver": {"kind": "double_lane_change", "speed": "80 km/h"},
+                                 "diagnosis": {"poles": {"ay": [-1e5, -2e5, -3e5, -4e5]}}}))
     code, _, err = run(["check", p], capsys)
-    assert code == 2 and "observer" in err and len(err.strip().splitlines()) == 1, err
+    assert code == 2 and "too fast for dt" in err and len(err.strip().splitlines()) == 1, err
     ok = ROOT / "fault_scenarios" / "paper_dlc_85kmh.yaml"
     code, out, err = run(["check", ok], capsys)
     assert code == 0 and "observers designed for" in out

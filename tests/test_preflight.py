@@ -21,12 +21,22 @@ def test_a_good_scenario_passes_and_its_bank_covers_the_run():
 
 @pytest.mark.parametrize("change, match", [
     ({"poles": {"ay": [-1e5, -2e5, -3e5, -4e5]}}, "too fast for dt"),
-    ({"speed": "10 m/s"}, "observer"),  # the a_y pair is nearly unobservable near 5-8 m/s
+    ({"poles": {"yaw_rate": [-5, -6, -7, -7]}}, "distinct"),
 ])
 def test_what_run_would_refuse_is_refused_up_front(change, match):
     sc = DLC85.replace(**change)
     with pytest.raises(DiagbenchError, match=match):
         preflight(sc)
+
+
+@pytest.mark.parametrize("speed", ["8 m/s", "10 m/s"])
+def test_a_slow_lane_change_through_the_singular_speed_runs_without_false_alarm(speed):
+    """Entering at 8 m/s crossed the a_y pair's singular speed (704 alarms); 10 m/s was refused."""
+    sc = DLC85.replace(speed=speed)
+    preflight(sc)  # `check` passes ...
+    rows = db.simulate(sc, 2).table()
+    rows = rows.to_dict("records") if hasattr(rows, "to_dict") else rows
+    assert [r["n_alarms"] for r in rows] == [0, 0]  # ... and the run does not alarm
 
 
 def test_a_long_lane_change_coasts_down_to_half_its_entry_speed_and_runs():
@@ -56,5 +66,5 @@ def test_simulate_refuses_before_it_simulates(monkeypatch):
     called = []
     monkeypatch.setattr(batch, "simulate_plant", lambda *a, **k: called.append(1))
     with pytest.raises(DiagbenchError):
-        batch.simulate(DLC85.replace(speed="10 m/s"))
+        batch.simulate(DLC85.replace(poles={"ay": [-1e5, -2e5, -3e5, -4e5]}))
     assert not called

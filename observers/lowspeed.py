@@ -1,0 +1,182 @@
+"""Low-speed structure of the observers: where pole placement stops making sense.
+
+The user's poles are fixed in speed, the vehicle's are not: the lateral and
+yaw modes of the 3-DOF model scale like ``1/v_x`` (about -120 and -70 1/s at
+2 m/s for the shipped sedan, against the default observer poles -5±9j, -8,
+-14).  Placing slow poles on fast modes takes large gains, and a single-output
+pair passes near unobservability at some low speed (the a_y pair of the
+shipped vehicles near 7.6 m/s, where a transmission zero meets a mode): the
+gain there is singular.  Both amplify the one sensor's noise into the other
+estimates: at 5 m/s the yaw-rate observer's a_y estimate of the sedan has a
+noise of about 1.3 m/s^2 from a 0.15 deg/s gyro, above the 1.2 m/s^2
+threshold (the false alarms of a fault-free straight run).
+
+So each observer has two structures:
+
+* **pole placement** (the paper) where it is *healthy*: the placement
+  succeeds and the steady-state noise of every cross-estimate it feeds into a
+  residual stays within :data:`HEALTHY_NOISE_RATIO` times the noise of the
+  sensor it is compared with (:func:`cross_noise`);
+* a **steady-state Kalman filter** below the highest unhealthy speed
+  ``v_b`` (searched on a fixed grid from the model's minimum speed up to
+  :data:`LOW_SPEED_LIMIT`, so it is a property of the vehicle, poles and
+  sensors and not of the scenario's speed range).  Its gain comes from the
+  discrete Riccati equation with the sensor's own noise as ``R`` and a steer
+  uncertainty as process noise (:func:`kalman_gain`): defined wherever the
+  pair is detectable (the vehicle is stable), smooth in speed, and it leaves
+  weakly observable modes alone instead of forcing them.
+
+Between ``v_b`` and ``v_b (1 + BLEND)`` the current-estimator gains are blended
+with a smooth step (:func:`blend_weights`); the bank checks the stability of
+the result between grid speeds.  Above :data:`LOW_SPEED_LIMIT` the user's
+placement is always kept (a noisy design there is the user's choice, and the
+residual evaluator suspends residuals that the noise alone would fire).
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sl
+
+from diagbench.errors import ObservabilityError
+
+__all__ = ["LOW_SPEED_LIMIT", "HEALTHY_NOISE_RATIO", "BLEND", "STEER_UNCERTAINTY", "design_noise",
+           "cross_noise", "kalman_gain", "blend_weights"]
+
+#: Highest speed [m/s] at which the low-speed structure may replace the user's placement.
+LOW_SPEED_LIMIT = 12.0
+#: Largest steady-state noise of a cross-estimate, in units of the compared sensor's noise.
+HEALTHY_NOISE_RATIO = 3.0
+#: Blend band above ``v_b``, relative to ``v_b``.
+BLEND = 0.25
+#: Steer-input uncertainty [rad] per ECU step, the Kalman filter's process noise.
+STEER_UNCERTAINTY = np.deg2rad(0.1)
+#: Noise floors [SI] of the design when a sensor is given as noiseless (a_y, yaw rate, roll rate).
+NOISE_FLOOR = (0.01, np.deg2rad(0.02), np.deg2rad(0.02))
+
+
+def design_noise(sensors, names) -> np.ndarray:
+    """Noise standard deviation [SI] per sensor that the observer design assumes.
+
+    White noise and quantisation (``resolution / sqrt(12)``) add in variance;
+    a noiseless sensor gets the floor :data:`NOISE_FLOOR`.
+
+    Parameters
+    ----------
+    sensors : mapping name -> SensorSpec
+        The vehicle's sensors (``noise_std``, ``resolution``).
+    names : sequence of str
+        Sensor names, in output order.
+
+    Returns
+    -------
+    ndarray (len(names),)
+    """
+    out = []
+    for k, name in enumerate(names):
+        s = sensors.get(name) if hasattr(sensors, "get") else None
+        var = 0.0 if s is None else float(s.noise_std) ** 2 + float(s.resolution) ** 2 / 12.0
+        out.append(max(np.sqrt(var), NOISE_FLOOR[k]))
+    return np.asarray(out)
+
+
+def cross_noise(F: np.ndarray, M: np.ndarray, C: np.ndarray, i: int, sigma: np.ndarray) -> np.ndarray:
+    """Steady-state noise of each output estimate of one observer (own-sensor white noise).
+
+    The current-estimator error obeys ``e[k] = F e[k-1] - M w[k]`` with
+    ``F = (I - M C_i) Ad`` and ``w`` the white noise of sensor ``i``, so its
+    covariance solves ``P = F P F^T + sigma_i^2 M M^T``; the estimate of output
+    ``j`` has the noise ``sqrt(C_j P C_j^T)``.
+
+    Parameters
+    ----------
+    F : (n, n) array
+        Error map; must be stable.
+    M : (n, 1) array
+        Current-estimator gain.
+    C : (p, n) array
+        All output rows.
+    i : int
+        Index of the observer's own sensor.
+    sigma : (p,) array
+        Sensor noise [SI].
+
+    Returns
+    -------
+    ndarray (p,)
+        Estimate noise [SI] of every output; ``inf`` if ``F`` is not stable.
+    """
+    if np.max(np.abs(np.linalg.eigvals(F))) >= 1.0:
+        return np.full(C.shape[0], np.inf)
+    P = sl.solve_discrete_lyapunov(F, (M @ M.T) * sigma[i] ** 2)
+    return np.sqrt(np.maximum(np.einsum("jk,kl,jl->j", C, P, C), 0.0))
+
+
+def kalman_gain(Ad: np.ndarray, Bd: np.ndarray, Ci: np.ndarray, r: float, name: str = "",
+                speed: float | None = None) -> np.ndarray:
+    """Steady-state current-estimator Kalman gain ``M`` (n, 1) of one sensor.
+
+    Process noise ``Q = s^2 Bd Bd^T + 1e-12 I`` (``s`` =
+    :data:`STEER_UNCERTAINTY`: the model is driven by an uncertain steer),
+    measurement noise ``R = r^2``.  ``P`` solves the discrete Riccati equation
+    of the prediction covariance and ``M = P C^T (C P C^T + R)^-1``.
+
+    Parameters
+    ----------
+    Ad, Bd : (n, n), (n, 1) arrays
+        ZOH model.
+    Ci : (1, n) array
+        The sensor's output row.
+    r : float
+        The sensor's noise [SI], > 0.
+    name : str
+        Sensor name, for the error message.
+    speed : float, optional
+        Speed [m/s], for the error message.
+
+    Returns
+    -------
+    ndarray (n, 1)
+
+    Raises
+    ------
+    ObservabilityError
+        If the Riccati equation has no stabilising solution (an unstable
+        unobservable mode).
+    """
+    n = Ad.shape[0]
+    Q = STEER_UNCERTAINTY ** 2 * (Bd @ Bd.T) + 1e-12 * np.eye(n)
+    try:
+        P = sl.solve_discrete_are(Ad.T, Ci.T, Q, np.array([[r * r]]))
+    except (np.linalg.LinAlgError, ValueError) as err:
+        at = "" if speed is None else f" at v_x = {speed:.3g} m/s"
+        raise ObservabilityError(f"observer '{name}': no steady-state Kalman gain{at} ({err}); "
+                                 "the pair is not detectable") from None
+    S = float((Ci @ P @ Ci.T)[0, 0]) + r * r
+    return (P @ Ci.T) / S
+
+
+def blend_weights(grid: np.ndarray, v_b: float | None) -> np.ndarray:
+    """Weight of the placement gain at each grid speed (0 = Kalman only, 1 = placement only).
+
+    Parameters
+    ----------
+    grid : (g,) array
+        Speeds [m/s].
+    v_b : float or None
+        Highest speed where the placement is unhealthy; None = placement everywhere.
+
+    Returns
+    -------
+    ndarray (g,)
+        0 up to ``v_b``, a quintic smooth step up to ``v_b (1 + BLEND)``, then 1.
+
+    Examples
+    --------
+    >>> blend_weights(np.array([4.0, 5.0, 5.625, 6.25, 7.0]), 5.0).tolist()
+    [0.0, 0.0, 0.5, 1.0, 1.0]
+    """
+    grid = np.asarray(grid, dtype=float)
+    if v_b is None:
+        return np.ones_like(grid)
+    u = np.clip((grid - v_b) / (BLEND * v_b), 0.0, 1.0)
+    return u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
