@@ -29,7 +29,7 @@ from .driver import PathFollower
 from .errors import ConfigError
 from .faults import fault_active_mask
 from .metrics import run_metrics
-from .residuals import ResidualResult, make_evaluator
+from .residuals import RESIDUALS, ResidualResult, make_evaluator
 from .signals import SENSORS
 from .sensors import SensorBank, run_generators
 
@@ -396,6 +396,48 @@ def preflight(scenario) -> ObserverBank:
         raise ConfigError(f"{scenario.source}: the speed falls to {lo:.2f} m/s (below {MIN_SPEED:g} m/s from "
                           f"t = {t[i]:.1f} s): the model is not defined near standstill; shorten the duration")
     return ObserverBank(v, scenario.diagnosis.poles, 1.0 / scenario.diagnosis.ecu_rate, speed_range=(lo, hi))
+
+
+def noise_warnings(scenario, bank: ObserverBank, sigmas: float = 5.0) -> list:
+    """Residuals whose threshold the sensor noise alone would cross (for ``diagbench check``).
+
+    For each residual, its fault-free steady-state noise at the bank's grid
+    speeds (:func:`observers.lowspeed.residual_noise`: white noise and
+    quantisation of the sensors through the observer gains; model error not
+    included) against the scenario's threshold.  A threshold below ``sigmas``
+    standard deviations gets a warning with the expected number of false
+    alarms per hour of driving at the worst speed (Gaussian noise, one ECU
+    sample, raised to the persistence).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    bank : ObserverBank
+        From :func:`preflight`.
+    sigmas : float
+        Threshold margin below which to warn.
+
+    Returns
+    -------
+    list of str
+        One line per residual at risk; empty if none.
+    """
+    from scipy.stats import norm
+
+    from observers.lowspeed import residual_noise
+
+    d = scenario.diagnosis
+    out = []
+    for name, std in residual_noise(bank, RESIDUALS).items():
+        sensor = RESIDUALS[name][0]
+        g = int(np.argmax(std))
+        k = d.thresholds[sensor] / std[g]
+        if k < sigmas:
+            per_hour = d.ecu_rate * 3600.0 * (2.0 * norm.sf(k)) ** d.persistence
+            out.append(f"residual {name}: the sensor noise alone gives it a standard deviation of {std[g]:.3g} "
+                       f"(SI) at {bank.grid[g]:.1f} m/s; the {sensor} threshold {d.thresholds[sensor]:.3g} is only "
+                       f"{k:.1f} of them: expect about {per_hour:.3g} false alarms per hour of driving there")
+    return out
 
 
 def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResult:

@@ -40,7 +40,7 @@ import scipy.linalg as sl
 from diagbench.errors import ObservabilityError
 
 __all__ = ["LOW_SPEED_LIMIT", "HEALTHY_NOISE_RATIO", "BLEND", "STEER_UNCERTAINTY", "design_noise",
-           "cross_noise", "kalman_gain", "blend_weights"]
+           "cross_noise", "kalman_gain", "blend_weights", "residual_noise"]
 
 #: Highest speed [m/s] at which the low-speed structure may replace the user's placement.
 LOW_SPEED_LIMIT = 12.0
@@ -180,3 +180,32 @@ def blend_weights(grid: np.ndarray, v_b: float | None) -> np.ndarray:
         return np.ones_like(grid)
     u = np.clip((grid - v_b) / (BLEND * v_b), 0.0, 1.0)
     return u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
+def residual_noise(bank, residuals: dict) -> dict:
+    """Fault-free steady-state noise of every residual at the bank's grid speeds.
+
+    A residual compares sensor ``j`` with observer ``i``'s estimate of it; its
+    noise is ``sqrt(C_j P C_j^T + sigma_j^2)`` with ``P`` from :func:`cross_noise`
+    (the sensors' white noise and quantisation, :func:`design_noise`; model
+    error is not included).
+
+    Parameters
+    ----------
+    bank : ObserverBank
+    residuals : mapping name -> (measured sensor, observer sensor)
+        E.g. :data:`diagbench.residuals.RESIDUALS`.
+
+    Returns
+    -------
+    dict name -> ndarray (g,)
+        Standard deviation [SI] at ``bank.grid``.
+    """
+    names = list(bank.observers)
+    sigma = design_noise(bank.vehicle.sensors, names)
+    noise = {}
+    for s, ob in bank.observers.items():
+        i = names.index(s)
+        F = ob.error_matrix(ob.grid)
+        noise[s] = np.array([cross_noise(F[g], ob.M[g], ob.C[g], i, sigma) for g in range(ob.grid.size)])
+    return {k: np.hypot(noise[o][:, names.index(m)], sigma[names.index(m)]) for k, (m, o) in residuals.items()}

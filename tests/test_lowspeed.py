@@ -65,3 +65,24 @@ def test_a_false_alarm_inside_the_linear_region_is_not_blamed_on_the_tyres():
     true["force_front"] = f * 0.7
     text = validity_report(t, true, metrics, np.zeros(t.size, bool))["explanation"]
     assert "saturating tyres deliver" in text
+
+
+def test_the_predicted_residual_noise_matches_the_simulated_one_and_check_warns_on_tight_thresholds():
+    from diagbench.batch import noise_warnings, preflight
+    from diagbench.residuals import RESIDUALS
+    from observers.lowspeed import residual_noise
+
+    sc = _straight("sedan", 5.0).replace(thresholds={"ay": "0.2 m/s^2", "yaw_rate": "0.5 deg/s"})
+    bank = preflight(sc)
+    predicted = residual_noise(bank, RESIDUALS)
+    res = db.simulate(sc, 4)
+    skip = res.t > 1.0  # past the (zero) start-up
+    est_idx = {"ay": 0, "yaw_rate": 1, "roll_rate": 2}
+    for name, (sensor, observer) in RESIDUALS.items():
+        j, i = est_idx[sensor], est_idx[observer]
+        signed = res.measured[sensor][:, skip] - res.estimates[:, skip, i, j]  # straight: zero mean
+        g = int(np.argmin(np.abs(bank.grid - 5.0)))
+        assert np.std(signed) == pytest.approx(predicted[name][g], rel=0.1), name
+    warn = noise_warnings(sc, bank)
+    assert {w.split(":")[0] for w in warn} == {"residual L1", "residual L2", "residual Y1", "residual Y2"}
+    assert noise_warnings(_straight("sedan", 5.0), bank) == []
