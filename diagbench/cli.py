@@ -50,12 +50,32 @@ def _cmd_check(args) -> int:
     return 0
 
 
+def _study_inputs(study) -> list:
+    """The study file, its base scenario and the base scenario's vehicle (when they resolve)."""
+    from .schema import load_yaml
+
+    out = [study]
+    try:
+        ref = load_yaml(Path(study), "study file").get("scenario")
+        base = Path(study).parent / str(ref)
+        if base.is_file():
+            out.append(base)
+            from vehicle_models.params import resolve_vehicle_path
+
+            out.append(resolve_vehicle_path(str(load_yaml(base, "scenario file").get("vehicle")), base.parent))
+    except (DiagbenchError, AttributeError, TypeError):
+        pass  # reported by the command itself
+    return out
+
+
 def _inputs(args) -> list:
     """Every file a command reads (an output folder must never hold one)."""
     from vehicle_models.params import resolve_vehicle_path
 
     out = [getattr(args, "scenario", None), *(getattr(args, "data", None) or []),
            *(getattr(args, "mapping", None) or [])]
+    if getattr(args, "study", None):
+        out += _study_inputs(args.study)
     for key in ("vehicle", "baseline"):
         ref = getattr(args, key, None)
         if ref:
@@ -72,6 +92,83 @@ def _inputs(args) -> list:
         except (DiagbenchError, AttributeError, TypeError):
             pass
     return [p for p in out if p]
+
+
+def _sweep(args):
+    """Load the study and run (or resume) its sweep with a progress bar.
+
+    Returns (study, summary, seconds), or None after Ctrl-C (the finished batches are kept).
+    """
+    import time
+
+    from .studies import load_study
+    from .studies.runner import Progress, run_sweep
+
+    study = load_study(args.study, runs=args.runs)
+    bar = Progress(study.runs)
+    t0 = time.monotonic()
+    try:
+        summary = run_sweep(study, args.out, force=args.force, batch_size=args.batch_size, progress=bar)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"diagbench: interrupted after {bar.done} of {study.runs} runs (kept in {args.out}); run the same "
+              "command again to continue", file=sys.stderr)
+        return None
+    bar.close()
+    return study, summary, time.monotonic() - t0
+
+
+def _cmd_sweep(args) -> int:
+    done = _sweep(args)
+    if done is None:
+        return 130
+    study, s, dt = done
+    rate = f", {s['simulated'] / dt:.0f} runs/s" if s["simulated"] and dt > 0 else ""
+    print(f"{study.name}: {s['runs']} runs ({s['simulated']} simulated{rate}): {s['fault_free_runs']} fault-free, "
+          f"{s['false_alarm_runs']} with a false alarm; {s['faulty_runs']} faulty, {s['detected_runs']} detected, "
+          f"{s['isolated_correctly']} isolated correctly -> {args.out}/results.csv")
+    return 0
+
+
+def _tune_option(text, dimension, option):
+    from .errors import ConfigError
+    from .units import parse_quantity
+
+    if text is None:
+        return None
+    v = parse_quantity(text, dimension, option)
+    if not v > 0:
+        raise ConfigError(f"{option}: must be > 0, got {text!r}")
+    return v
+
+
+def _cmd_tune(args) -> int:
+    from .errors import ConfigError
+    from .studies.report import write_tune_outputs
+    from .studies.runner import load_sweep
+    from .studies.tune import tune
+
+    opts = {"false_alarm_rate": _tune_option(args.false_alarm_rate, "frequency", "--false-alarm-rate"),
+            "detect_within": _tune_option(args.detect_within, "time", "--detect-within"),
+            "confidence": _tune_option(args.confidence, "dimensionless", "--confidence"),
+            "detection_probability": _tune_option(args.detection_probability, "dimensionless",
+                                                  "--detection-probability")}
+    for key in ("confidence", "detection_probability"):
+        if opts[key] is not None and not opts[key] < 1:
+            raise ConfigError(f"--{key.replace('_', '-')}: expected a value below 1 (e.g. 0.95 or '95 %')")
+    done = _sweep(args)
+    if done is None:
+        return 130
+    study = done[0]
+    r = tune(load_sweep(args.out, study.runs), study, **opts)
+    write_tune_outputs(r, args.out)
+    thr = ", ".join(f"{k} {v['value']:g} {v['unit']}" for k, v in r["recommended"].items())
+    sysr, t = r["system"], r["target"]
+    verdict = "demonstrated" if r["demonstrated"] else f"not demonstrated: {r['runs_needed']} fault-free runs needed"
+    print(f"{study.name}: thresholds {thr}: {sysr['false_alarm_runs']} false alarm(s) in {r['fault_free_runs']} "
+          f"fault-free runs (upper bound {sysr['upper_bound_per_hour']:.3g} /h, target "
+          f"{t['false_alarm_rate_per_hour']:g} /h: {verdict}) -> {args.out}/report.md")
+    return 0
 
 
 def _cmd_vehicles(args) -> int:
@@ -112,7 +209,7 @@ def _plain(text: str) -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The ``diagbench`` argument parser.
 
-    Sub-commands ``run``, ``check`` and ``vehicles``, plus ``compare``, ``fit``
+    Sub-commands ``run``, ``check``, ``vehicles``, ``sweep`` and ``tune``, plus ``compare``, ``fit``
     and ``explain`` from :mod:`diagbench.validation.cli` when that package
     imports.  Each sub-command sets ``func``, the handler :func:`main` calls.
 
@@ -132,6 +229,26 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=_cmd_check)
     v = sub.add_parser("vehicles", help="list the shipped vehicles")
     v.set_defaults(func=_cmd_vehicles)
+    for name, func, text in (
+            ("sweep", _cmd_sweep, "run a study's runs in batches into DIR/results.csv (resumable)"),
+            ("tune", _cmd_tune, "sweep a study, then recommend thresholds and write tune.json, "
+                                "thresholds.yaml and report.md")):
+        w = sub.add_parser(name, help=text)
+        w.add_argument("study", help="study YAML file (a base scenario plus axes)")
+        w.add_argument("--out", required=True,
+                       help="sweep folder: new, or one holding this study's sweep (it is continued)")
+        w.add_argument("--runs", type=int, default=None, help="number of runs (overrides the study's runs)")
+        w.add_argument("--batch-size", type=int, default=None,
+                       help="runs simulated at once (default the study's batch_size; results do not depend on it)")
+        w.add_argument("--force", action="store_true", help="start again in a folder that holds something else")
+        if name == "tune":
+            w.add_argument("--false-alarm-rate", default=None,
+                           help="target false alarms per time of fault-free driving, e.g. '0.1 /h'")
+            w.add_argument("--detect-within", default=None, help="detection deadline after a fault start, e.g. '100 ms'")
+            w.add_argument("--confidence", default=None, help="confidence level, e.g. 0.95")
+            w.add_argument("--detection-probability", default=None,
+                           help="detection probability of the minimal detectable fault, e.g. 0.95")
+        w.set_defaults(func=func)
     try:
         from .validation.cli import add_commands  # model vs. measurement (fit / compare / explain)
     except ImportError:
@@ -173,7 +290,9 @@ def main(argv=None) -> int:
         if hasattr(args, "out"):  # validated before any work
             from .report import check_output
 
-            check_output(args.out, _inputs(args), force=getattr(args, "force", False))
+            # a sweep folder may already hold the same study's sweep (it is continued): run_sweep decides
+            resumable = args.command in ("sweep", "tune")
+            check_output(args.out, _inputs(args), force=getattr(args, "force", False) or resumable)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("diagbench: interrupted; nothing written", file=sys.stderr)

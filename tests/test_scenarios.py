@@ -101,6 +101,8 @@ def test_batch_of_runs_equals_single_runs():
 
 def test_every_shipped_scenario_loads_and_round_trips():
     for p in sorted(SCEN.glob("*.yaml")):
+        if p.name.startswith("study_"):
+            continue  # a study file (diagbench sweep / tune), not a scenario
         sc = load_scenario(p)
         d = sc.to_dict()
         json.dumps(d)

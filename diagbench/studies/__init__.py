@@ -1,0 +1,24 @@
+"""Studies at scale: sweeps over scenario axes, threshold tuning, study reports.
+
+``diagbench sweep STUDY.yaml --out DIR`` and ``diagbench tune STUDY.yaml --out
+DIR`` are thin layers over :func:`load_study`, :func:`run_sweep` and
+:func:`tune`.
+"""
+from __future__ import annotations
+
+from .study import RunSpec, Study
+from .studyfile import load_study, study_from_dict
+
+__all__ = ["Study", "RunSpec", "load_study", "study_from_dict", "run_sweep", "tune", "load_sweep"]
+
+
+def __getattr__(name):
+    if name in ("run_sweep", "load_sweep"):
+        from . import runner
+
+        return getattr(runner, name)
+    if name == "tune":
+        from .tune import tune
+
+        return tune
+    raise AttributeError(name)

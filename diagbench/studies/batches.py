@@ -1,0 +1,200 @@
+"""Simulate a batch of study runs and reduce it to one CSV row and a few numbers per run.
+
+A batch holds runs of one design (:attr:`RunSpec.design_key`): one observer
+bank, one plant simulation per distinct plant vehicle, then sensors, faults,
+observers and residual evaluation batched over the runs.  Run ``i`` gets the
+sensor noise, faults and thresholds of its own :class:`RunSpec`, so its result
+does not depend on which runs share its batch.
+
+Reduced per run (what ``tune`` needs; no time series are kept):
+
+* ``ff_peak`` (6,): per residual, the largest value at a fault-free ECU step,
+  after persistence (the minimum over the last ``persistence`` steps), so the
+  run raises a false alarm at thresholds ``thr`` exactly when some residual
+  of sensor ``s`` has ``ff_peak > thr[s]`` (fault-free runs);
+* ``ff_time``: fault-free time [s] (ticks before the fault, a whole run's
+  duration when fault-free);
+* ``det`` and ``iso`` (H,): for a faulty run, the running maximum over the
+  ECU steps after the fault start of the faulty sensor's residual pair, its
+  larger (``det``: the sensor's residuals fire) and its smaller member
+  (``iso``: both fire, the signature row of that sensor); NaN after the end
+  of the run and for fault-free runs.  The fault is detected within ``j``
+  steps at threshold ``thr`` when ``det[j] > thr``.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from ..faults import fault_active_mask
+from ..metrics import run_metrics
+from ..residuals import RESIDUALS, SUMS, make_evaluator
+from ..sensors import SensorBank
+from ..signals import SENSORS
+from .plant import plant_signals, plant_vehicle
+
+__all__ = ["simulate_batch", "columns", "RESIDUAL_NAMES"]
+
+RESIDUAL_NAMES = tuple(RESIDUALS)
+_BANKS: OrderedDict = OrderedDict()
+_PLANTS: OrderedDict = OrderedDict()
+_BANK_CACHE = 8
+METRIC_COLUMNS = ("n_alarms", "first_alarm_time", "detection_delay", "isolated_sensor", "isolation_correct",
+                  "false_alarm", "max_lateral_accel")
+
+
+def columns(study) -> list:
+    """The CSV columns of a study's ``results.csv``, in order.
+
+    Parameters
+    ----------
+    study : Study
+
+    Returns
+    -------
+    list of str
+        ``run, scenario, maneuver, speed, duration, seed, fault_sensor,
+        fault_kind, fault_magnitude, fault_start, fault_end, threshold_<sensor>``,
+        one column per ``maneuver.*``, ``poles.*`` and ``vehicle.*`` axis (dots
+        written as ``_``), then the metrics ``n_alarms, first_alarm_time,
+        detection_delay, isolated_sensor, isolation_correct, false_alarm,
+        max_lateral_accel``, ``peak_<residual>`` (SI) and ``peak_margin_<residual>``.
+    """
+    extra = [n.replace(".", "_") for n in study.axes if n.startswith(("maneuver.", "poles.", "vehicle."))]
+    return (["run", "scenario", "maneuver", "speed", "duration", "seed", "fault_sensor", "fault_kind",
+             "fault_magnitude", "fault_start", "fault_end"] + [f"threshold_{s}" for s in SENSORS] + extra
+            + list(METRIC_COLUMNS) + [f"peak_{r}" for r in RESIDUAL_NAMES]
+            + [f"peak_margin_{r}" for r in RESIDUAL_NAMES])
+
+
+def _bank(key, scenario):
+    from ..batch import preflight
+
+    if key not in _BANKS:
+        _BANKS[key] = preflight(scenario)
+        while len(_BANKS) > _BANK_CACHE:
+            _BANKS.popitem(last=False)
+    _BANKS.move_to_end(key)
+    return _BANKS[key]
+
+
+def _nominal_plant(key, scenario):
+    """The nominal plant of a design, simulated once per process (a design spans several batches)."""
+    if key not in _PLANTS:
+        _PLANTS[key] = plant_signals(scenario)
+        while len(_PLANTS) > _BANK_CACHE:
+            _PLANTS.popitem(last=False)
+    _PLANTS.move_to_end(key)
+    return _PLANTS[key]
+
+
+def _windowed(r: np.ndarray, k: int) -> np.ndarray:
+    """min over the last k steps (axis 1), -inf for the first k-1 steps (a bit needs k steps)."""
+    if k <= 1:
+        return r
+    w = np.full_like(r, -np.inf)
+    w[:, k - 1:] = np.lib.stride_tricks.sliding_window_view(r, k, axis=1).min(axis=-1)
+    return w
+
+
+def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
+    """Simulate runs of one design and reduce them.
+
+    Parameters
+    ----------
+    study : Study
+    specs : list of RunSpec
+        Runs with one :attr:`~RunSpec.design_key`.
+    horizon_steps : int, optional
+        ECU steps kept after a fault start (``det``, ``iso``); default from
+        ``study.tune["horizon"]``.
+
+    Returns
+    -------
+    dict
+        ``rows`` (list of dict, :func:`columns`), ``run`` (n,), ``ff_peak``
+        (n, 6), ``ff_time`` (n,) fault-free time [s], ``det``, ``iso`` (n, H).
+    """
+    sc = study.design_scenario(specs[0])
+    bank = _bank(study.cache_key(specs[0]), sc)
+    dt = 1.0 / sc.diagnosis.ecu_rate
+    H = horizon_steps or max(1, int(round(study.tune["horizon"] * sc.diagnosis.ecu_rate)))
+    plants = sorted({s.vehicle for s in specs})
+    vehicles = None if plants == [()] else [plant_vehicle(sc.vehicle, p, study.source) for p in plants]
+    t, rec = _nominal_plant(study.cache_key(specs[0]), sc) if vehicles is None else plant_signals(sc, vehicles)
+    row_of = np.array([plants.index(s.vehicle) for s in specs])
+    from ..batch import sensor_frame_signals
+
+    frame = sensor_frame_signals(sc.vehicle, rec, dt)
+    sensors = SensorBank(sc.vehicle.sensors)
+    n, T = len(specs), t.size
+    y = np.empty((n, T, len(SENSORS)))
+    faults, active = [], np.zeros((n, T), dtype=bool)
+    for j, s in enumerate(specs):
+        p = row_of[j]
+        f = study.fault_of(s, sc.duration)
+        m = sensors.measure({k: frame[k][p:p + 1] for k in SENSORS}, [s.rng(study.seed)], faults=f, t=t)
+        y[j] = np.stack([m[k][0] for k in SENSORS], axis=-1)
+        faults.append(f)
+        active[j] = fault_active_mask(f, t)
+    steer, speed = rec["steer"][row_of], rec["speed"][row_of]
+    est = bank.run(y, steer, speed)
+    max_ay = np.max(np.abs(rec["ay"]), axis=1)[row_of]
+    d = sc.diagnosis
+    values = {}
+    metrics = [None] * n
+    groups: dict = {}
+    for j, s in enumerate(specs):
+        groups.setdefault(tuple(s.thresholds[k] for k in SENSORS), []).append(j)
+    for thr, idx in groups.items():
+        ev = make_evaluator(d.evaluator, thresholds=dict(zip(SENSORS, thr)), persistence=d.persistence)
+        res = ev.evaluate(y[idx], est[idx])
+        for a, j in enumerate(idx):
+            metrics[j] = run_metrics(t, res.decision[a], {k: res.sums[k][a] for k in SENSORS}, faults[j], active[j],
+                                     float(max_ay[j]))
+        for r, v in res.values.items():
+            values.setdefault(r, np.empty((n, T)))[idx] = v
+    out = _reduce(values, active, d.persistence, H, specs, faults, dt)
+    out["rows"] = [_row(study, sc, s, faults[j], metrics[j], {r: float(values[r][j].max()) for r in RESIDUAL_NAMES})
+                   for j, s in enumerate(specs)]
+    return out
+
+
+def _reduce(values, active, persistence, H, specs, faults, dt) -> dict:
+    n = active.shape[0]
+    w = {r: _windowed(v, persistence) for r, v in values.items()}
+    ff_peak = np.stack([np.where(~active, w[r], -np.inf).max(axis=1) for r in RESIDUAL_NAMES], axis=1)
+    ff_peak = np.maximum(ff_peak, 0.0)  # a run without fault-free steps
+    det = np.full((n, H), np.nan)
+    iso = np.full((n, H), np.nan)
+    for j, f in enumerate(faults):
+        if not f or not active[j].any():
+            continue
+        k0 = int(np.argmax(active[j]))
+        a, b = SUMS[f[0].sensor]  # the first fault's sensor (the one the CSV names)
+        seg_a, seg_b = w[a][j, k0:k0 + H], w[b][j, k0:k0 + H]
+        det[j, :seg_a.size] = np.maximum.accumulate(np.maximum(seg_a, seg_b))
+        iso[j, :seg_a.size] = np.maximum.accumulate(np.minimum(seg_a, seg_b))
+    return {"run": np.array([s.index for s in specs], dtype=np.int64), "ff_peak": ff_peak,
+            "ff_time": ((~active).sum(axis=1) - ~active[:, -1]) * dt, "det": det, "iso": iso}
+
+
+def _row(study, sc, s, faults, m, peaks) -> dict:
+    f = faults[0] if faults else None
+    row = {"run": s.index, "scenario": sc.name, "maneuver": sc.maneuver.kind,
+           "speed": float(np.asarray(sc.maneuver.speed(np.array([0.0])), dtype=float).ravel()[0]),
+           "duration": sc.duration, "seed": study.seed if s.noise_seed is None else s.noise_seed,
+           "fault_sensor": f.sensor if f else None, "fault_kind": f.kind if f else None,
+           "fault_magnitude": f.magnitude if f else None, "fault_start": f.start if f else None,
+           "fault_end": f.end if f else None}
+    row.update({f"threshold_{k}": s.thresholds[k] for k in SENSORS})
+    for name in study.axes:
+        if name.startswith(("maneuver.", "poles.")):
+            row[name.replace(".", "_")] = s.design.get(name)
+        elif name.startswith("vehicle."):
+            row[name.replace(".", "_")] = dict(s.vehicle).get(name.split(".", 1)[1])
+    row.update({"n_alarms": len(m["alarms"]), **{k: m[k] for k in METRIC_COLUMNS if k != "n_alarms"}})
+    row.update({f"peak_{r}": v for r, v in peaks.items()})
+    row.update({f"peak_margin_{r}": v / s.thresholds[RESIDUALS[r][0]] for r, v in peaks.items()})
+    return row

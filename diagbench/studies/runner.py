@@ -1,0 +1,371 @@
+"""A resumable sweep: a study's runs stepped as batches into an output folder.
+
+The folder (``--out DIR``)::
+
+    study.json     the study, its base scenario and vehicle (written first; a resume must match it)
+    .lock          held while a sweep runs (a second sweep into the folder is refused)
+    parts/         one file per finished batch: its runs' CSV rows and reduced arrays (atomic)
+    results.csv    one row per run (appended as batches finish; sorted by run when the sweep completes)
+    sweep.json     written when every run is done: counts of runs, faults, false alarms
+
+Resumption: running the same sweep again on its folder reads ``parts/``,
+skips the runs already done and continues; a batch in flight when the
+process stopped (Ctrl-C, a crash) is simply run again.  Each run's result
+depends only on the study and its index, and ``results.csv`` is rewritten in
+run order at the end, so an interrupted-and-resumed sweep gives the same
+bytes as an uninterrupted one, whatever the batch size.  ``--runs`` may change
+between calls (runs already done are reused); a call that adds runs removes
+the older ``tune`` outputs (:data:`TUNE_OUTPUTS`).  A folder that holds anything
+else (or a sweep of another study) is refused unless ``force``, which starts
+from nothing.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from .batches import columns, simulate_batch
+
+__all__ = ["run_sweep", "load_sweep", "plan_batches", "SweepData", "Progress"]
+
+MANIFEST, PARTS, RESULTS, SUMMARY, LOCK = "study.json", "parts", "results.csv", "sweep.json", ".lock"
+#: files ``tune`` writes into a sweep folder; a sweep that adds runs removes them (they would be stale)
+TUNE_OUTPUTS = ("tune.json", "thresholds.yaml", "report.md", "fig_roc.png", "fig_delay_vs_magnitude.png",
+                "fig_false_alarms_vs_speed.png", "fig_false_alarms_vs_lateral_accel.png")
+
+
+class Progress:
+    """Runs done, rate and time left on one terminal line (silent unless the stream is a TTY).
+
+    Parameters
+    ----------
+    total : int
+        Runs of the sweep.
+    done : int
+        Runs already done (a resumed sweep).
+    stream : file, optional
+        Default ``sys.stderr``.
+    """
+
+    def __init__(self, total: int, done: int = 0, stream=None):
+        self.stream = stream or sys.stderr
+        self.active = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.total, self.first, self.done = total, done, done
+        self.t0 = time.monotonic()
+
+    def __call__(self, done: int) -> None:
+        """Show ``done`` runs of :attr:`total`.
+
+        Parameters
+        ----------
+        done : int
+        """
+        self.done = done
+        if not self.active:
+            return
+        el = time.monotonic() - self.t0
+        rate = (done - self.first) / el if el > 0 else 0.0
+        left = (self.total - done) / rate if rate > 0 else float("nan")
+        width = 24
+        fill = int(width * done / max(self.total, 1))
+        eta = "?" if left != left else f"{int(left) // 60}:{int(left) % 60:02d}"
+        self.stream.write(f"\r\033[Ksweep [{'#' * fill}{'.' * (width - fill)}] {done}/{self.total} runs, "
+                          f"{rate:.1f} runs/s, {eta} left")
+        self.stream.flush()
+
+    def close(self) -> None:
+        """Clear the line."""
+        if self.active:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+
+
+def plan_batches(study, todo, batch_size: int | None = None) -> list:
+    """Group runs into batches of one design, at most ``batch_size`` runs each.
+
+    Parameters
+    ----------
+    study : Study
+    todo : iterable of int
+        Run indices to simulate.
+    batch_size : int, optional
+        Default ``study.batch_size``.
+
+    Returns
+    -------
+    list of list of RunSpec
+        Designs in the order of their first run; runs in index order.
+    """
+    size = batch_size or study.batch_size
+    groups: dict = {}
+    for i in todo:
+        spec = study.run(i)
+        groups.setdefault(spec.design_key, []).append(spec)
+    return [g[a:a + size] for g in groups.values() for a in range(0, len(g), size)]
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return str(bool(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v, default=str)
+    return str(v)
+
+
+def _csv_lines(cols, rows) -> list:
+    out = []
+    for r in rows:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow([_fmt(r.get(c)) for c in cols])
+        out.append(buf.getvalue())
+    return out
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _prepare(study, out: Path, force: bool) -> None:
+    manifest = json.dumps(study.manifest(), sort_keys=True, default=str)
+    mpath = out / MANIFEST
+    if out.is_dir() and any(out.iterdir()):
+        same = False
+        if mpath.is_file():
+            old = json.loads(mpath.read_text(encoding="utf-8"))
+            old.pop("runs", None)
+            new = json.loads(manifest)
+            new.pop("runs", None)
+            same = old == new
+        if force:
+            shutil.rmtree(out)
+        elif not mpath.is_file():
+            raise ConfigError(f"{out}: --out exists and is not empty and holds no sweep; choose a new folder, "
+                              "or --force to start again")
+        elif not same:
+            raise ConfigError(f"{out}: --out holds a sweep of another study (the study or its base scenario "
+                              "changed); choose a new folder, or --force to start again")
+        else:
+            if mpath.read_text(encoding="utf-8") != manifest + "\n":  # another --runs
+                _atomic_write(mpath, (manifest + "\n").encode())
+            return
+    (out / PARTS).mkdir(parents=True, exist_ok=True)
+    _atomic_write(mpath, (manifest + "\n").encode())
+
+
+def _read_parts(out: Path) -> list:
+    parts = []
+    for p in sorted((out / PARTS).glob("part-*.npz")):
+        with np.load(p, allow_pickle=False) as z:
+            parts.append({k: z[k] for k in z.files})
+    return parts
+
+
+def _write_results(out: Path, cols, parts, n_runs: int) -> None:
+    lines = {}
+    for p in parts:
+        for i, line in zip(p["run"], p["rows"]):
+            if i < n_runs:
+                lines[int(i)] = str(line)
+    text = ",".join(cols) + "\n" + "".join(lines[i] for i in sorted(lines))
+    _atomic_write(out / RESULTS, text.encode())
+
+
+def run_sweep(study, out, force: bool = False, batch_size: int | None = None, progress=None) -> dict:
+    """Run (or resume) a study's sweep into ``out``.
+
+    Parameters
+    ----------
+    study : Study
+        From :func:`~diagbench.studies.load_study`.
+    out : str or Path
+        The sweep folder (module docstring); a new or empty folder, or one
+        holding a sweep of the same study (resumed).
+    force : bool
+        Start from nothing in a folder that holds something else.
+    batch_size : int, optional
+        Runs simulated at once; default ``study.batch_size``.  The results do
+        not depend on it.
+    progress : callable, optional
+        Called as ``progress(done)`` after each batch (e.g. :class:`Progress`).
+
+    Returns
+    -------
+    dict
+        The ``sweep.json`` mapping: ``study``, ``runs``, ``simulated`` (runs
+        simulated by this call), ``fault_free_runs``, ``false_alarm_runs``,
+        ``faulty_runs``, ``detected_runs``, ``isolated_correctly``.
+
+    Raises
+    ------
+    ConfigError
+        A bad folder (see above) or a bad study value.
+    """
+    out = Path(out)
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1):
+        raise ConfigError(f"--batch-size: expected an integer >= 1, got {batch_size!r}")
+    study.check()
+    _prepare(study, out, force)
+    with _locked(out):
+        return _sweep(study, out, batch_size, progress)
+
+
+class _locked:
+    """An exclusive lock on the sweep folder for the process's lifetime (released if it dies)."""
+
+    def __init__(self, out: Path):
+        self.path = out / LOCK
+
+    def __enter__(self):
+        self.fh = open(self.path, "a+")
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return self
+        try:
+            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.close()
+            raise ConfigError(f"{self.path.parent}: another sweep is running in this folder") from None
+        return self
+
+    def __exit__(self, *exc):
+        self.fh.close()
+        return False
+
+
+def _sweep(study, out: Path, batch_size, progress) -> dict:
+    cols = columns(study)
+    parts = _read_parts(out)
+    done = {int(i) for p in parts for i in p["run"]}
+    todo = [i for i in range(study.runs) if i not in done]
+    _write_results(out, cols, parts, study.runs)  # a clean file to append to (drops a torn last batch)
+    n_done = study.runs - len(todo)
+    if todo:
+        for name in TUNE_OUTPUTS:
+            (out / name).unlink(missing_ok=True)
+    if progress:
+        progress(n_done)
+    with open(out / RESULTS, "a", encoding="utf-8", newline="") as fh:
+        for batch in plan_batches(study, todo, batch_size):
+            res = simulate_batch(study, batch)
+            lines = _csv_lines(cols, res.pop("rows"))
+            part = out / PARTS / f"part-{batch[0].index:09d}-{len(batch):06d}.npz"
+            buf = io.BytesIO()
+            np.savez(buf, rows=np.array(lines), **res)
+            _atomic_write(part, buf.getvalue())
+            fh.write("".join(lines))
+            fh.flush()
+            parts.append({"rows": np.array(lines), **res})
+            n_done += len(batch)
+            if progress:
+                progress(n_done)
+    _write_results(out, cols, parts, study.runs)
+    summary = _summary(study, load_sweep(out, study.runs), len(todo))
+    _atomic_write(out / SUMMARY, (json.dumps(summary, indent=2, sort_keys=False) + "\n").encode())
+    summary["simulated"] = len(todo)
+    return summary
+
+
+def _summary(study, data, simulated) -> dict:
+    rows = data.rows
+    ff = [r for r in rows if not r["fault_sensor"]]
+    faulty = [r for r in rows if r["fault_sensor"]]
+    return {"study": study.name, "runs": len(rows), "fault_free_runs": len(ff),
+            "false_alarm_runs": sum(r["false_alarm"] == "True" for r in ff),
+            "faulty_runs": len(faulty), "detected_runs": sum(r["detection_delay"] != "" for r in faulty),
+            "isolated_correctly": sum(r["isolation_correct"] == "True" for r in faulty)}
+
+
+@dataclass
+class SweepData:
+    """A sweep read back: CSV rows and the reduced arrays, in run order.
+
+    Parameters
+    ----------
+    rows : list of dict
+        ``results.csv`` rows (strings, as written).
+    run : (n,) int array
+    ff_peak : (n, 6) array
+        Fault-free peak of each residual (:data:`~diagbench.studies.batches.RESIDUAL_NAMES` order).
+    ff_time : (n,) array
+        Fault-free time of each run [s].
+    det, iso : (n, H) arrays
+        Running maxima after the fault start (module :mod:`~diagbench.studies.batches`).
+    """
+
+    rows: list
+    run: np.ndarray
+    ff_peak: np.ndarray
+    ff_time: np.ndarray
+    det: np.ndarray
+    iso: np.ndarray
+
+    def column(self, name: str, numeric: bool = True) -> np.ndarray:
+        """One CSV column as an array (empty cells are NaN when numeric).
+
+        Parameters
+        ----------
+        name : str
+        numeric : bool
+
+        Returns
+        -------
+        ndarray
+        """
+        vals = [r[name] for r in self.rows]
+        if not numeric:
+            return np.array(vals, dtype=object)
+        return np.array([float(v) if v not in ("", None) else np.nan for v in vals])
+
+
+def load_sweep(out, runs: int | None = None) -> SweepData:
+    """Read a sweep folder written by :func:`run_sweep`.
+
+    Parameters
+    ----------
+    out : str or Path
+    runs : int, optional
+        Keep runs ``< runs`` only.
+
+    Returns
+    -------
+    SweepData
+
+    Raises
+    ------
+    ConfigError
+        No sweep in the folder.
+    """
+    out = Path(out)
+    if not (out / MANIFEST).is_file():
+        raise ConfigError(f"{out}: no sweep here (no {MANIFEST})")
+    parts = _read_parts(out)
+    if not parts:
+        raise ConfigError(f"{out}: the sweep has no finished batch yet")
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in ("run", "ff_peak", "ff_time", "det", "iso", "rows")}
+    keep = np.ones(cat["run"].size, bool) if runs is None else cat["run"] < runs
+    order = np.argsort(cat["run"][keep], kind="stable")
+    sel = {k: v[keep][order] for k, v in cat.items()}
+    with open(out / RESULTS, encoding="utf-8", newline="") as fh:
+        header = next(csv.reader(fh))
+    rows = [dict(zip(header, next(csv.reader([str(line)])))) for line in sel["rows"]]
+    return SweepData(rows, sel["run"], sel["ff_peak"], sel["ff_time"], sel["det"], sel["iso"])

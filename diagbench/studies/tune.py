@@ -1,0 +1,414 @@
+"""Threshold tuning from a sweep: false-alarm rates, detection curves, recommended thresholds.
+
+No run is simulated again: residual values do not depend on thresholds, so
+each run's reduced residuals (:mod:`~diagbench.studies.batches`) answer
+every threshold at once.  Definitions:
+
+* A fault-free run raises a false alarm on sensor ``s`` at threshold ``thr``
+  when the fault-free peak of one of its two residuals exceeds ``thr``; on the
+  system when any sensor does (exact for fault-free runs: the decision leaves
+  ``none`` as soon as one residual bit is set).
+* Per-run false-alarm probability ``p = k / n`` (``k`` of ``n`` fault-free runs),
+  with a two-sided Clopper-Pearson interval at ``confidence`` and the
+  one-sided upper bound at ``confidence`` (what a demonstration uses).  The rate per
+  hour of fault-free driving is ``-ln(1 - p) / T`` (``T`` = mean fault-free
+  run length; a Poisson process), for the estimate and both bounds.
+* Recommended thresholds: each sensor's threshold at its ``k+1``-th largest
+  fault-free peak, for the largest ``k`` whose *system* false-alarm upper
+  bound is at most the target (:func:`recommend_threshold`), rounded up to 3
+  significant digits in the sensor's unit.  When even zero false alarms in
+  ``n`` runs cannot show the target (too few runs: about ``3 / p`` are needed
+  at 95 %), they are the largest fault-free peaks, flagged ``demonstrated:
+  false`` with the number of fault-free runs that would do.
+* A fault on sensor ``s`` is detected within ``d`` at threshold ``thr`` when
+  one of ``s``'s residuals exceeds ``thr`` at an ECU step no later than
+  ``start + d``; it is isolated when both do (its signature row).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..residuals import SUMS
+from ..signals import SENSORS
+from .batches import RESIDUAL_NAMES
+
+__all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_threshold", "tune", "false_alarms_by", "DISPLAY_UNITS", "GRID_POINTS"]
+
+#: sensor -> (unit text, SI per unit) for reports and the YAML snippet
+DISPLAY_UNITS = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", math.pi / 180), "roll_rate": ("deg/s", math.pi / 180)}
+GRID_POINTS = 120
+MAX_LEVELS = 12
+
+
+def clopper_pearson(k, n, confidence: float = 0.95):
+    """Two-sided Clopper-Pearson (exact binomial) interval of a proportion.
+
+    Parameters
+    ----------
+    k : int or array of int
+        Successes.
+    n : int or array of int
+        Trials (> 0).
+    confidence : float
+        Confidence level, e.g. 0.95.
+
+    Returns
+    -------
+    lo, hi : float or ndarray
+        Bounds of ``k / n``; 0 when ``k = 0`` and 1 when ``k = n``.
+
+    Examples
+    --------
+    >>> lo, hi = clopper_pearson(0, 100)
+    >>> round(float(hi), 4)
+    0.0362
+    """
+    from scipy.stats import beta
+
+    k, n = np.asarray(k, dtype=float), np.asarray(n, dtype=float)
+    a = 1.0 - confidence
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lo = np.where(k > 0, beta.ppf(a / 2, k, n - k + 1), 0.0)
+        hi = np.where(k < n, beta.ppf(1 - a / 2, k + 1, n - k), 1.0)
+    return (float(lo), float(hi)) if lo.ndim == 0 else (lo, hi)
+
+
+def rate_per_hour(p, run_time: float):
+    """Events per hour from a per-run probability (Poisson: ``p = 1 - exp(-rate T)``).
+
+    Parameters
+    ----------
+    p : float or ndarray
+        Probability of at least one event in a run.
+    run_time : float
+        Run length ``T`` [s].
+
+    Returns
+    -------
+    float or ndarray
+        Rate [1/h]; ``inf`` for ``p = 1``.
+    """
+    with np.errstate(divide="ignore"):
+        return -np.log1p(-np.asarray(p, dtype=float)) / run_time * 3600.0
+
+
+def _per_run(rate_si: float, run_time: float) -> float:
+    return float(-np.expm1(-rate_si * run_time))
+
+
+def upper_bound(k, n, confidence: float = 0.95):
+    """One-sided Clopper-Pearson upper bound of a proportion (``k`` of ``n``) at ``confidence``.
+
+    Parameters
+    ----------
+    k : int or array of int
+    n : int or array of int
+    confidence : float
+
+    Returns
+    -------
+    float or ndarray
+        1 when ``k = n``.
+    """
+    from scipy.stats import beta
+
+    k, n = np.asarray(k, dtype=float), np.asarray(n, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        hi = np.where(k < n, beta.ppf(confidence, k + 1, n - k), 1.0)
+    return float(hi) if hi.ndim == 0 else hi
+
+
+def recommend_threshold(peaks, p_max: float, confidence: float = 0.95) -> dict:
+    """Smallest thresholds whose false-alarm upper bound is at most ``p_max``.
+
+    One threshold per column (sensor); the family searched puts each
+    sensor's threshold at its ``k+1``-th largest fault-free peak (``k`` false
+    alarms per sensor), and a run alarms when any sensor's peak exceeds its
+    threshold.  The largest ``k`` whose one-sided Clopper-Pearson upper bound
+    of the alarming runs is at most ``p_max`` is taken.
+
+    Parameters
+    ----------
+    peaks : (n,) or (n, m) array
+        Fault-free peak of each statistic (column) in each fault-free run.
+    p_max : float
+        Largest acceptable false-alarm probability per run.
+    confidence : float
+        Level of the upper bound.
+
+    Returns
+    -------
+    dict
+        ``thresholds`` (m,) list, ``false_alarm_runs`` (runs alarming at
+        them), ``runs``, ``demonstrated`` and ``runs_needed`` (fault-free runs
+        that would demonstrate ``p_max`` with no false alarm; None when
+        demonstrated).  When not demonstrated the thresholds are the largest peaks.
+
+    Raises
+    ------
+    ConfigError
+        No fault-free run.
+    """
+    P = np.asarray(peaks, dtype=float)
+    P = P[:, None] if P.ndim == 1 else P
+    n = P.shape[0]
+    if n == 0:
+        raise ConfigError("tune: the study has no fault-free run: add none to the fault.sensor choices")
+    S = -np.sort(-P, axis=0)
+
+    def alarms(k):
+        return int(np.sum(np.any(P > S[k], axis=1)))
+
+    need = math.ceil(math.log(1 - confidence) / math.log1p(-p_max))
+    if upper_bound(alarms(0), n, confidence) > p_max:
+        return {"thresholds": S[0].tolist(), "false_alarm_runs": alarms(0), "runs": n, "demonstrated": False,
+                "runs_needed": need}
+    lo, hi = 0, n - 1  # upper_bound(alarms(k)) is non-decreasing in k: bisect for the last k that passes
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if upper_bound(alarms(mid), n, confidence) <= p_max:
+            lo = mid
+        else:
+            hi = mid - 1
+    return {"thresholds": S[lo].tolist(), "false_alarm_runs": alarms(lo), "runs": n, "demonstrated": True,
+            "runs_needed": None}
+
+
+def _round_up(value_si: float, sensor: str):
+    unit, scale = DISPLAY_UNITS[sensor]
+    v = value_si / scale
+    if v <= 0:
+        return 0.0, unit
+    e = math.floor(math.log10(v)) - 2
+    return math.ceil(v / 10.0 ** e - 1e-9) * 10.0 ** e, unit
+
+
+def _levels(mag: np.ndarray):
+    """Group labels for magnitudes: the values themselves, or 6 equal-count bins (median label)."""
+    vals = np.unique(mag)
+    if vals.size <= MAX_LEVELS:
+        return mag.copy()
+    edges = np.quantile(mag, np.linspace(0, 1, 7))
+    b = np.clip(np.searchsorted(edges, mag, side="right") - 1, 0, 5)
+    labels = np.array([np.median(mag[b == i]) if np.any(b == i) else np.nan for i in range(6)])
+    return labels[b]
+
+
+def _first_onset(start, rate):
+    return np.ceil((start - 1e-9) * rate - 1e-6)
+
+
+def tune(data, study, false_alarm_rate: float | None = None, confidence: float | None = None,
+         detect_within: float | None = None, detection_probability: float | None = None) -> dict:
+    """Analyse a sweep: everything ``tune.json`` holds.
+
+    Parameters
+    ----------
+    data : SweepData
+        From :func:`~diagbench.studies.load_sweep`.
+    study : Study
+        The study that produced it (targets default to its ``tune`` section).
+    false_alarm_rate : float, optional
+        Target false alarms per second of fault-free driving (SI; ``0.1 /h`` = 2.78e-5).
+    confidence : float, optional
+    detect_within : float, optional
+        Detection deadline after the fault start [s].
+    detection_probability : float, optional
+        Probability that defines the minimal detectable fault.
+
+    Returns
+    -------
+    dict
+        ``target``; ``demonstrated``, ``runs_needed``; ``recommended.<sensor>``
+        (``threshold`` SI, ``value`` and ``unit`` as written in
+        ``thresholds.yaml``, ``false_alarm_runs``, ``probability``,
+        ``rate_per_hour``, ``ci_per_hour``, ``upper_bound_per_hour``);
+        ``system`` and ``baseline`` (the same for any residual, at the
+        recommended and at the base scenario's thresholds);
+        ``sensors.<sensor>``: ``thresholds`` (grid, SI), ``false_alarm_probability``
+        and ``false_alarm_rate_per_hour`` on it, ``detection`` (per fault kind and
+        magnitude: ``probability_within`` and ``median_delay`` on the grid),
+        ``at_recommended`` (per kind and magnitude: ``detected_within``,
+        ``probability``, ``ci``, ``isolated_within``, ``median_delay``,
+        ``p90_delay``), ``minimal_detectable`` (kind -> magnitude or None);
+        ``residuals.<name>.false_alarm_probability`` on its sensor's grid;
+        ``false_alarms_by.<column>.<baseline|recommended>`` (:func:`false_alarms_by`).
+        SI values, rates per hour.
+
+    Raises
+    ------
+    ConfigError
+        No fault-free run, or a deadline beyond the stored horizon.
+    """
+    cfg = dict(study.tune)
+    for k, v in (("false_alarm_rate", false_alarm_rate), ("confidence", confidence),
+                 ("detect_within", detect_within), ("detection_probability", detection_probability)):
+        if v is not None:
+            cfg[k] = float(v)
+    conf = cfg["confidence"]
+    rate = study.base.diagnosis.ecu_rate
+    H = data.det.shape[1]
+    if cfg["detect_within"] > (H - 1) / rate + 1e-9:
+        raise ConfigError(f"--detect-within: {cfg['detect_within']:g} s is beyond the horizon the sweep kept "
+                          f"({(H - 1) / rate:g} s, the study's tune.horizon)")
+    sensor_col = data.column("fault_sensor", numeric=False)
+    ff = sensor_col == ""
+    n_ff = int(ff.sum())
+    if n_ff == 0:
+        raise ConfigError(f"{study.source}: the study has no fault-free run: tune needs some "
+                          "(add none to the fault.sensor choices)")
+    T = float(np.mean(data.ff_time[ff]))
+    p_target = _per_run(cfg["false_alarm_rate"], T)
+    idx = {r: i for i, r in enumerate(RESIDUAL_NAMES)}
+    M = {s: np.maximum(data.ff_peak[:, idx[a]], data.ff_peak[:, idx[b]]) for s, (a, b) in SUMS.items()}
+
+    def fa(k):
+        lo, hi = clopper_pearson(k, n_ff, conf)
+        return {"false_alarm_runs": int(k), "probability": k / n_ff, "rate_per_hour": float(rate_per_hour(k / n_ff, T)),
+                "ci_per_hour": [float(rate_per_hour(lo, T)), float(rate_per_hour(hi, T))],
+                "upper_bound_per_hour": float(rate_per_hour(upper_bound(k, n_ff, conf), T))}
+
+    rec = recommend_threshold(np.stack([M[s][ff] for s in SENSORS], axis=1), p_target, conf)
+    recommended, thr_rec = {}, {}
+    for j, s in enumerate(SENSORS):
+        value, unit = _round_up(rec["thresholds"][j], s)
+        thr_rec[s] = value * DISPLAY_UNITS[s][1]
+        recommended[s] = {"threshold": thr_rec[s], "value": value, "unit": unit,
+                          **fa(int(np.sum(M[s][ff] > thr_rec[s])))}
+
+    def system(thr):
+        hit = np.zeros(n_ff, dtype=bool)
+        for s in SENSORS:
+            hit |= M[s][ff] > thr[s]
+        return {"thresholds": dict(thr), **fa(int(hit.sum()))}
+
+    base_thr = dict(study.base.diagnosis.thresholds)
+    start = data.column("fault_start")
+    mag = data.column("fault_magnitude")
+    kind = data.column("fault_kind", numeric=False)
+    onset = _first_onset(start, rate)
+    sensors = {}
+    for s in SENSORS:
+        a, b = SUMS[s]
+        hi = max(float(np.max(M[s])), float(np.nanmax(data.det[sensor_col == s], initial=0.0)))
+        lo = max(float(np.min(M[s][ff])) * 0.5, hi * 1e-4)
+        grid = np.unique(np.concatenate([np.geomspace(lo, hi * 1.05, GRID_POINTS), [thr_rec[s], base_thr[s]]]))
+        k_grid = np.array([int(np.sum(M[s][ff] > g)) for g in grid])
+        sensors[s] = {"thresholds": grid.tolist(), "false_alarm_probability": (k_grid / n_ff).tolist(),
+                      "false_alarm_rate_per_hour": rate_per_hour(k_grid / n_ff, T).tolist(),
+                      **_detection(data, sensor_col == s, kind, mag, start, onset, rate, grid, thr_rec[s], cfg)}
+    residuals = {}
+    for r in RESIDUAL_NAMES:
+        s = next(x for x, pair in SUMS.items() if r in pair)
+        grid = np.asarray(sensors[s]["thresholds"])
+        pk = data.ff_peak[ff, idx[r]]
+        residuals[r] = {"sensor": s, "false_alarm_probability": [float(np.mean(pk > g)) for g in grid]}
+    by = {c: {"baseline": false_alarms_by(data, ff, M, base_thr, c, conf),
+              "recommended": false_alarms_by(data, ff, M, thr_rec, c, conf)} for c in ("speed", "max_lateral_accel")}
+    return {"study": study.name, "runs": len(data.rows), "fault_free_runs": n_ff, "fault_free_hours": n_ff * T / 3600,
+            "run_time": T,
+            "target": {"false_alarm_rate_per_hour": cfg["false_alarm_rate"] * 3600, "per_run_probability": p_target,
+                       "confidence": conf,
+                       "detect_within": cfg["detect_within"], "detection_probability": cfg["detection_probability"]},
+            "demonstrated": rec["demonstrated"], "runs_needed": rec["runs_needed"],
+            "recommended": recommended, "system": system(thr_rec), "baseline": system(base_thr),
+            "sensors": sensors, "residuals": residuals, "false_alarms_by": by}
+
+
+def false_alarms_by(data, ff, M, thresholds, column: str, confidence: float = 0.95, bins: int = 6) -> dict:
+    """Share of fault-free runs with a false alarm, per value (or bin) of a CSV column.
+
+    Parameters
+    ----------
+    data : SweepData
+    ff : (n,) bool array
+        Fault-free runs.
+    M : dict sensor -> (n,) array
+        Fault-free peak of each sensor's residual pair.
+    thresholds : dict sensor -> float
+    column : str
+        ``speed`` or ``max_lateral_accel`` (any numeric column).
+    confidence : float
+    bins : int
+        Equal-width bins when the column has more distinct values than this.
+
+    Returns
+    -------
+    dict
+        ``column``, ``centers``, ``runs``, ``false_alarm_runs``, ``probability``,
+        ``ci_low``, ``ci_high`` (lists, one entry per value or bin).
+    """
+    x = data.column(column)[ff]
+    hit = np.zeros(x.size, dtype=bool)
+    for s in SENSORS:
+        hit |= M[s][ff] > thresholds[s]
+    vals = np.unique(x)
+    if vals.size <= bins:
+        lab, centers = np.searchsorted(vals, x), vals
+    else:
+        edges = np.linspace(vals[0], vals[-1], bins + 1)
+        lab = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+        centers = 0.5 * (edges[:-1] + edges[1:])
+    runs = np.bincount(lab, minlength=len(centers))
+    k = np.bincount(lab, weights=hit, minlength=len(centers)).astype(int)
+    keep = runs > 0
+    lo, hi = clopper_pearson(k[keep], runs[keep], confidence)
+    return {"column": column, "centers": np.asarray(centers)[keep].tolist(), "runs": runs[keep].tolist(),
+            "false_alarm_runs": k[keep].tolist(), "probability": (k[keep] / runs[keep]).tolist(),
+            "ci_low": np.atleast_1d(lo).tolist(), "ci_high": np.atleast_1d(hi).tolist()}
+
+
+def _detection(data, sel, kind, mag, start, onset, rate, grid, thr, cfg) -> dict:
+    """Detection curves of the faults on one sensor, per fault kind and magnitude level."""
+    out, at_rec = [], []
+    rows = np.flatnonzero(sel)
+    if rows.size == 0:
+        return {"detection": [], "at_recommended": [], "minimal_detectable": None}
+    levels = _levels(mag[rows])
+    H = data.det.shape[1]
+    conf = cfg["confidence"]
+    for kd in sorted(set(kind[rows])):
+        for lv in sorted(set(levels[kind[rows] == kd].tolist()), key=abs):
+            idx = rows[(kind[rows] == kd) & (levels == lv)]
+            det = data.det[idx]
+            # last step index (after the onset) that is still within the deadline, per run
+            jmax = np.floor((start[idx] + cfg["detect_within"]) * rate + 1e-6) - onset[idx]
+            jmax = np.clip(jmax, 0, H - 1).astype(int)
+            within = det[np.arange(idx.size), jmax]
+            p_grid = [float(np.mean(within > g)) for g in grid]
+            delays = _delays(det, thr, onset[idx], start[idx], rate)
+            k = int(np.sum(within > thr))
+            lo, hi = clopper_pearson(k, idx.size, conf)
+            iso_within = data.iso[idx][np.arange(idx.size), jmax]
+            med = [np.median(_delays(det, g, onset[idx], start[idx], rate)) for g in grid]
+            out.append({"kind": kd, "magnitude": float(lv), "runs": int(idx.size), "probability_within": p_grid,
+                        "median_delay": [float(m) if np.isfinite(m) else None for m in med]})
+            fin = delays[np.isfinite(delays)]
+            at_rec.append({"kind": kd, "magnitude": float(lv), "runs": int(idx.size), "detected_within": k,
+                           "probability": k / idx.size, "ci": [lo, hi],
+                           "isolated_within": int(np.sum(iso_within > thr)),
+                           "median_delay": float(np.median(fin)) if fin.size else None,
+                           "p90_delay": float(np.quantile(fin, 0.9)) if fin.size else None,
+                           "detected_in_horizon": int(fin.size)})
+    minimal = {}
+    for kd in sorted({e["kind"] for e in at_rec}):
+        entries = [e for e in at_rec if e["kind"] == kd]
+        best = None
+        for e in reversed(entries):  # from the largest magnitude down
+            if e["probability"] >= cfg["detection_probability"]:
+                best = e["magnitude"]
+            else:
+                break
+        minimal[kd] = best
+    return {"detection": out, "at_recommended": at_rec, "minimal_detectable": minimal}
+
+
+def _delays(det, thr, onset, start, rate):
+    """Detection delay [s] of each run at threshold ``thr`` (inf when not within the horizon)."""
+    hit = det > thr
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+    d = (onset + first) / rate - start
+    return np.where(first >= 0, np.maximum(d, 0.0), np.inf)
