@@ -25,11 +25,12 @@ from vehicle_models.plant import LinearPlant, NonlinearPlant
 from vehicle_models.response import CG_SIGNALS, simulate_models
 from observers.bank import ObserverBank
 
+from .diagnosis import evaluate, run_diagnosis
 from .driver import PathFollower
 from .errors import ConfigError
 from .faults import fault_active_mask
 from .metrics import run_metrics
-from .residuals import RESIDUALS, ResidualResult, make_evaluator
+from .residuals import RESIDUALS, ResidualResult
 from .signals import SENSORS
 from .sensors import SensorBank, run_generators
 
@@ -73,7 +74,10 @@ class BatchResult:
     observers : dict
         The observer bank that ran: ``speed_range`` [m/s] and, per sensor,
         ``poles`` and ``low_speed_kalman_below`` (the speed [m/s] below which
-        its gain is the steady-state Kalman gain, None if never).
+        its gain is the steady-state Kalman gain, None if never); for the
+        robust method the EKF bank's ``kind`` and noise settings.
+    std : (n, T, 3, 3) array or None
+        The estimates' standard deviation (robust method), None for the paper's.
 
     Examples
     --------
@@ -97,6 +101,7 @@ class BatchResult:
     position: dict = field(default_factory=dict)
     linear: dict | None = None
     observers: dict = field(default_factory=dict)
+    std: np.ndarray | None = None
 
     @property
     def n_runs(self) -> int:
@@ -135,8 +140,10 @@ class BatchResult:
         """
         sc = self.scenario.replace(thresholds=thresholds, persistence=persistence,
                                    evaluator=evaluator if isinstance(evaluator, str) else None)
-        ev = evaluator if evaluator is not None and not isinstance(evaluator, str) else _evaluator(sc)
-        res = ev.evaluate(self.measured_array(), self.estimates)
+        if evaluator is not None and not isinstance(evaluator, str):
+            res = evaluator.evaluate(self.measured_array(), self.estimates)
+        else:
+            res = evaluate(sc.diagnosis, self.measured_array(), self.estimates, self.std)
         return dataclasses.replace(self, scenario=sc, residuals=res,
                                    metrics=_metrics(self.t, res, self.faults, self.fault_active, self.true))
 
@@ -345,11 +352,6 @@ def _fault_text(f) -> str:
     return f"{f.kind}{mag} on {f.sensor} from {f.start:g} s{end}"
 
 
-def _evaluator(scenario):
-    d = scenario.diagnosis
-    return make_evaluator(d.evaluator, thresholds=d.thresholds, persistence=d.persistence)
-
-
 def _metrics(t, res: ResidualResult, faults, active, true) -> list:
     return [run_metrics(t, res.decision[i], {s: res.sums[s][i] for s in SENSORS}, faults, active[i],
                         float(np.max(np.abs(true["ay"][i])))) for i in range(res.decision.shape[0])]
@@ -395,7 +397,9 @@ def preflight(scenario) -> ObserverBank:
         i = int(np.argmax(speed < MIN_SPEED))
         raise ConfigError(f"{scenario.source}: the speed falls to {lo:.2f} m/s (below {MIN_SPEED:g} m/s from "
                           f"t = {t[i]:.1f} s): the model is not defined near standstill; shorten the duration")
-    return ObserverBank(v, scenario.diagnosis.poles, 1.0 / scenario.diagnosis.ecu_rate, speed_range=(lo, hi))
+    from .diagnosis import make_bank
+
+    return make_bank(v, scenario.diagnosis, (lo, hi))
 
 
 def noise_warnings(scenario, bank: ObserverBank, sigmas: float = 5.0) -> list:
@@ -472,18 +476,20 @@ def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResul
                                faults=faults, t=t)
     active = np.broadcast_to(fault_active_mask(faults, t), (n_runs, t.size))
     y = np.stack([measured[s] for s in SENSORS], axis=-1)
-    est = bank.run(y, rec["steer"], rec["speed"])
-    res = _evaluator(scenario).evaluate(y, est)
+    diag = run_diagnosis(scenario.vehicle, scenario.diagnosis, rec["steer"], rec["speed"], y, bank=bank)
+    est, res = diag.estimates, diag.residuals
     metrics = _metrics(t, res, faults, active, true)
     linear = replay_linear(scenario, steer_plant, speed_plant, ratio) if with_linear else None
     return BatchResult(scenario=scenario, t=t, steer=rec["steer"], speed=rec["speed"], true=true,
                        measured=measured, estimates=est, residuals=res, fault_active=np.asarray(active),
                        faults=faults, metrics=metrics, position={k: rec[k] for k in ("X", "Y", "yaw")},
-                       linear=linear, observers=observer_info(bank))
+                       linear=linear, observers=observer_info(bank), std=diag.std)
 
 
-def observer_info(bank: ObserverBank) -> dict:
+def observer_info(bank) -> dict:
     """What :attr:`BatchResult.observers` records of the bank that ran."""
+    if not isinstance(bank, ObserverBank):  # the robust method's EKF bank
+        return {"speed_range": list(bank.speed_range) if bank.speed_range else None, **bank.to_dict()}
     d = bank.to_dict()
     return {"speed_range": list(bank.speed_range) if bank.speed_range else None,
             **{s: {"poles": d["poles"][s], "low_speed_kalman_below": bank.observers[s].switch_speed}

@@ -233,7 +233,8 @@ def residual_margin_plot(result, i: int = 0, ax=None):
         if finite.size:
             peak = max(peak, float(finite.max()))
         ax.plot(result.t, np.maximum(y, MARGIN_FLOOR), lw=1.0, label=k)
-    ax.axhline(1.0, color="k", ls="--", lw=0.9, label="threshold = 1")
+    what = "threshold" if result.residuals.limits is None else "adaptive limit"
+    ax.axhline(1.0, color="k", ls="--", lw=0.9, label=f"{what} = 1")
     _shade_faults(ax, result)
     ax.set_yscale("log")
     top = 10 ** np.ceil(np.log10(peak * 1.2) + 1e-9)
@@ -242,9 +243,9 @@ def residual_margin_plot(result, i: int = 0, ax=None):
     ax.yaxis.set_major_locator(FixedLocator([t for t in ticks if MARGIN_FLOOR <= t <= top * 1.001]))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
     ax.yaxis.set_minor_locator(NullLocator())
-    ax.set_ylabel("residual / threshold")
+    ax.set_ylabel(f"residual / {what}")
     ax.set_xlabel("time [s]")
-    ax.set_title("Residuals relative to their thresholds (above 1 = residual bit set)")
+    ax.set_title(f"Residuals relative to their {what}s (above 1 = residual bit set)")
     ax.legend(**OUTSIDE)
     ax.grid(alpha=0.3)
     return ax
@@ -421,7 +422,7 @@ class atomic_output_dir:
         return False
 
 
-def _markdown(summary: dict, result, figs: dict) -> str:
+def _markdown(summary: dict, result, figs: dict, i: int = 0) -> str:
     sc = result.scenario
     v = summary["validity"]
     lines = [f"# diagbench run: {sc.name}", ""]
@@ -431,8 +432,10 @@ def _markdown(summary: dict, result, figs: dict) -> str:
     lines += [
         f"- vehicle: **{sc.vehicle.name}**; maneuver: **{man.get('kind')}** at {man.get('speed', 0) * 3.6:.1f} km/h; "
         f"duration {sc.duration:g} s; seed {sc.seed}",
-        f"- plant: {sc.plant_model} at {sc.plant_rate:g} Hz; ECU {sc.diagnosis.ecu_rate:g} Hz; thresholds: "
-        + ", ".join(f"{s} {_threshold_text(s, sc.diagnosis.thresholds[s])}" for s in SENSORS),
+        f"- plant: {sc.plant_model} at {sc.plant_rate:g} Hz; ECU {sc.diagnosis.ecu_rate:g} Hz; diagnosis method: "
+        f"**{sc.diagnosis.method}**; "
+        + ("thresholds: " + ", ".join(f"{s} {_threshold_text(s, sc.diagnosis.thresholds[s])}" for s in SENSORS)
+           if sc.diagnosis.method == "paper" else "adaptive limits (see *Robust diagnosis* below)"),
         *_low_speed_lines(result.observers),
         "",
         "## Outcome",
@@ -470,8 +473,12 @@ def _markdown(summary: dict, result, figs: dict) -> str:
         if len(summary["alarms"]) > 20:
             lines.append(f"| ... {len(summary['alarms']) - 20} more | | | | |")
         lines.append("")
+    if result.residuals.limits is not None:
+        from .report_robust import robust_lines
+
+        lines += robust_lines(result, i)
     peaks = summary["residual_peaks_fault_free"]
-    lines += ["## Fault-free residual peaks (residual / threshold)", "",
+    lines += [f"## Fault-free residual peaks (residual / {'threshold' if result.residuals.limits is None else 'limit'})", "",
               "| " + " | ".join(peaks) + " |", "|" + "---|" * len(peaks),
               "| " + " | ".join("-" if x is None else f"{x:.2f}" for x in peaks.values()) + " |", ""]
     lines += ["## Figures", ""]
@@ -558,5 +565,12 @@ def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False) 
         fig, ax = plt.subplots(figsize=(8, 3))
         trajectory_plot(result, i, ax)
         _save(fig, tmp / figs["Trajectory"])
-        (tmp / "report.md").write_text(_markdown(summary, result, figs), encoding="utf-8")
+        if result.residuals.limits is not None:
+            from .report_robust import limits_plot
+
+            figs["Residuals and their adaptive limits"] = "fig_adaptive_limits.png"
+            fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+            limits_plot(result, i, axes)
+            _save(fig, tmp / figs["Residuals and their adaptive limits"])
+        (tmp / "report.md").write_text(_markdown(summary, result, figs, i), encoding="utf-8")
     return summary

@@ -118,6 +118,9 @@ class ResidualResult:
         Decision codes, indices into :data:`DECISIONS`.
     thresholds : dict sensor -> float
         Thresholds used, in SI; needed by :meth:`margin`.
+    limits : dict name -> ndarray (n, T), optional
+        Time-varying limit of each residual [SI] (the robust method's adaptive
+        thresholds); None for fixed thresholds.
     """
 
     values: dict  # name -> (n, T) absolute residual
@@ -125,15 +128,18 @@ class ResidualResult:
     sums: dict  # sensor -> (n, T) int 0..2
     decision: np.ndarray  # (n, T) codes into DECISIONS
     thresholds: dict = field(default_factory=dict)
+    limits: dict | None = None
 
     def margin(self) -> dict:
-        """Residual / threshold, per residual (1.0 = on the threshold).
+        """Residual / its limit, per residual (1.0 = on the threshold or adaptive limit).
 
         Returns
         -------
         dict name -> ndarray (n, T)
-            Dimensionless; needs :attr:`thresholds` for every sensor.
+            Dimensionless; needs :attr:`thresholds` for every sensor, or :attr:`limits`.
         """
+        if self.limits is not None:
+            return {k: v / self.limits[k] for k, v in self.values.items()}
         return {k: v / self.thresholds[RESIDUALS[k][0]] for k, v in self.values.items()}
 
 

@@ -37,7 +37,7 @@ PLANT_FIELDS = {
 #: default thresholds, SI (see the README for how they were chosen)
 DEFAULT_THRESHOLDS = {"ay": 1.2, "yaw_rate": 0.07, "roll_rate": 0.07}
 
-_DIAG_KEYS = ("ecu_rate", "thresholds", "poles", "persistence", "evaluator")
+_DIAG_KEYS = ("ecu_rate", "thresholds", "poles", "persistence", "evaluator", "method", "robust")
 _THRESH_FIELDS = {
     "ay": Field("acceleration", default=DEFAULT_THRESHOLDS["ay"], positive=True),
     "yaw_rate": Field("angular_rate", default=DEFAULT_THRESHOLDS["yaw_rate"], positive=True),
@@ -54,10 +54,15 @@ class Diagnosis:
     poles: dict | None = None  # sensor -> list of continuous poles; None = bank defaults
     persistence: int = 1
     evaluator: str = "threshold"
+    method: str = "paper"  # 'paper' or 'robust' (diagbench.diagnosis.METHODS)
+    robust: dict = field(default_factory=dict)  # the robust method's settings (diagbench.robust.ROBUST_FIELDS), SI
 
     def to_dict(self) -> dict:
         out = {"ecu_rate": self.ecu_rate, "thresholds": dict(self.thresholds), "persistence": self.persistence,
                "evaluator": self.evaluator}
+        if self.method != "paper":
+            out["method"] = self.method
+            out["robust"] = {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.robust.items()}
         if self.poles is not None:
             out["poles"] = {s: [_pole_out(p) for p in ps] for s, ps in self.poles.items()}
         return out
@@ -85,7 +90,18 @@ def _read_diagnosis(data, where: str) -> Diagnosis:
     from .residuals import EVALUATORS
 
     ev = choice(data.get("evaluator", "threshold"), tuple(EVALUATORS), f"{where}.evaluator")
-    return Diagnosis(ecu_rate=rate["ecu_rate"], thresholds=thr, poles=poles, persistence=pers, evaluator=ev)
+    from .diagnosis import METHODS
+    from .robust import read_robust
+
+    method = choice(data.get("method", "paper"), METHODS, f"{where}.method")
+    if data.get("robust") is not None and method != "robust":
+        raise ConfigError(f"{where}.robust: settings of the robust method, but method is '{method}'; "
+                          "add 'method: robust' or remove them")
+    robust = read_robust(data.get("robust"), f"{where}.robust") if method == "robust" else {}
+    if method == "robust" and "persistence" not in data:
+        pers = robust["persistence"]
+    return Diagnosis(ecu_rate=rate["ecu_rate"], thresholds=thr, poles=poles, persistence=pers, evaluator=ev,
+                     method=method, robust=robust)
 
 
 @dataclass(frozen=True)
@@ -135,7 +151,8 @@ class Scenario:
     base_dir: Path | None = field(default=None, repr=False, compare=False)
 
     def replace(self, *, thresholds=None, speed=None, faults=None, seed=None, duration=None, poles=None,
-                persistence=None, evaluator=None, vehicle=None, maneuver=None, name=None) -> "Scenario":
+                persistence=None, evaluator=None, vehicle=None, maneuver=None, name=None,
+                method=None) -> "Scenario":
         """A variant of this scenario, validated exactly as a file would be.
 
         Every argument left at ``None`` keeps the scenario's value.  Values may
@@ -158,6 +175,8 @@ class Scenario:
         evaluator : str, optional
         vehicle : VehicleParams or str, optional
             A vehicle object, a path or a shipped vehicle name.
+        method : str, optional
+            The diagnosis method, ``"paper"`` or ``"robust"`` (:data:`diagbench.diagnosis.METHODS`).
         maneuver : mapping, optional
             Keys merged into the ``maneuver:`` mapping (``{"kind": ...}`` replaces the kind).
         name : str, optional
@@ -183,9 +202,11 @@ class Scenario:
             diag["thresholds"] = {**(diag.get("thresholds") or {}), **dict(thresholds)}
         if poles is not None:
             diag["poles"] = {**(diag.get("poles") or {}), **dict(poles)}
-        for key, val in (("persistence", persistence), ("evaluator", evaluator)):
+        for key, val in (("persistence", persistence), ("evaluator", evaluator), ("method", method)):
             if val is not None:
                 diag[key] = val
+        if method is not None and method != "robust":
+            diag.pop("robust", None)
         if maneuver is not None:
             data["maneuver"] = {**data["maneuver"], **dict(maneuver)}
         if speed is not None:

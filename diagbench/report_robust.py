@@ -1,0 +1,88 @@
+"""What the run report adds for the robust method: each residual next to its adaptive limit."""
+from __future__ import annotations
+
+import numpy as np
+
+from .residuals import RESIDUALS, SUMS
+from .signals import SENSORS
+
+__all__ = ["limits_plot", "robust_lines"]
+
+_UNIT = {"ay": (1.0, "m/s²"), "yaw_rate": (180.0 / np.pi, "deg/s"), "roll_rate": (180.0 / np.pi, "deg/s")}
+
+
+def limits_plot(result, i: int = 0, axes=None):
+    """Per sensor: its two residuals and their adaptive limits in the sensor's unit.
+
+    Parameters
+    ----------
+    result : BatchResult
+        A robust-method batch (``result.residuals.limits`` set).
+    i : int
+        Index of the run.
+    axes : sequence of 3 matplotlib Axes, optional
+        ``None`` = a new pyplot figure.
+
+    Returns
+    -------
+    sequence of matplotlib Axes
+    """
+    import matplotlib.pyplot as plt
+
+    from .report import OUTSIDE, _shade_faults
+
+    if axes is None:
+        _, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    lim = result.residuals.limits
+    for ax, sensor in zip(axes, SENSORS):
+        scale, unit = _UNIT[sensor]
+        for name, color in zip(SUMS[sensor], ("C0", "C1")):
+            ax.plot(result.t, result.residuals.values[name][i] * scale, color=color, lw=1.0, label=name)
+            ax.plot(result.t, lim[name][i] * scale, color=color, lw=1.0, ls="--", label=f"{name} limit")
+        _shade_faults(ax, result)
+        ax.set_ylabel(f"|residual| [{unit}]")
+        ax.set_title(f"{sensor} residuals (measured - other observers' estimate) and their adaptive limits",
+                     fontsize=9)
+        ax.legend(**OUTSIDE)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    return axes
+
+
+def robust_lines(result, i: int = 0) -> list:
+    """Markdown section: the method and, per residual, why it did or did not fire.
+
+    Parameters
+    ----------
+    result : BatchResult
+        A robust-method batch.
+    i : int
+        Index of the run.
+
+    Returns
+    -------
+    list of str
+        Markdown lines.
+    """
+    sc = result.scenario
+    rb = sc.diagnosis.robust
+    free = ~np.asarray(result.fault_active[i])
+    lines = ["## Robust diagnosis: why each residual did or did not fire", "",
+             f"Method `robust`: one extended Kalman filter per sensor on the nonlinear model (Magic Formula tyres), "
+             f"and adaptive limits `{rb.get('k_sigma', 4):g} x std + floor` (std: the residual's own standard "
+             "deviation, estimate uncertainty plus sensor noise), a bit "
+             f"after {sc.diagnosis.persistence} samples above. The limit grows where the model's own uncertainty "
+             "grows (at the tyre limit, in transients).", "",
+             "| residual | limit: median, 99th percentile, max | peak residual / limit (fault-free) | first above limit [s] |",
+             "|---|---|---|---|"]
+    for name, (sensor, _) in RESIDUALS.items():
+        scale, unit = _UNIT[sensor]
+        v, lim = result.residuals.values[name][i], result.residuals.limits[name][i]
+        m = v / lim
+        peak = float(m[free].max()) if free.any() else float("nan")
+        above = np.flatnonzero(m > 1.0)
+        first = f"{result.t[above[0]]:.2f}" if above.size else "never"
+        q = np.percentile(lim, [50, 99]) * scale
+        lines.append(f"| {name} | {q[0]:.3g}, {q[1]:.3g}, {lim.max() * scale:.3g} {unit} | {peak:.2f} | {first} |")
+    lines.append("")
+    return lines

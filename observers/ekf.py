@@ -1,0 +1,250 @@
+"""The robust method's observers: one extended Kalman filter per sensor on the nonlinear model.
+
+The paper's observers rest on the linear 3-DOF model, so at the tyre limit
+their estimates drift from what the sensors read and the residuals fire
+without a fault.  :class:`EKFBank` keeps the paper's *structure* (observer
+``i`` is driven by the steer, the speed and sensor ``i`` only, and estimates
+all three outputs) but its model is the nonlinear plant of
+:mod:`vehicle_models.plant` (load-sensitive Magic Formula tyres, load
+transfer, the same code the simulation steps), and each filter carries its
+own covariance, so every estimate comes with its standard deviation: the
+adaptive thresholds of :mod:`diagbench.robust` are built from it.
+
+Filter, batched over runs and the three observers, at ECU step ``k``
+(current-estimator form, like the paper's bank)::
+
+    z-[k] = RK4(z[k-1], u[k-1], dt)                     body state [v_y, r, p, phi]
+    P-[k] = Ad P[k-1] Ad^T + Q                          Ad: 4th-order series of exp(A dt),
+                                                        A = df/dz at z[k-1] (finite differences)
+    z[k]  = z-[k] + K (y_i[k] - h_i(z-[k], u[k]))       K = P- H_i^T / (H_i P- H_i^T + R_i)
+    P[k]  = (I - K H_i) P-[k]  (Joseph form)
+    y_hat[k] = h(z[k], u[k]),  std[k] = sqrt(diag(H P[k] H^T) + R)   (of the residual y - y_hat)
+
+with ``h = [dv_y/dt + v_x r, r, p]`` (a_y from the model's own lateral
+force balance) and ``H`` its Jacobian.  ``R_i`` is the sensor's noise
+(:func:`observers.lowspeed.design_noise`), ``Q`` the model's uncertainty
+(:data:`PROCESS_NOISE`).  The kinematic states ``psi, X, Y`` of the plant
+do not enter ``h`` and are not estimated.  Model effects other than those the
+plant itself carries (steer path, sensor chain) are not in the filter.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from diagbench.errors import ConfigError, DataError
+from diagbench.signals import SENSORS
+from vehicle_models.plant import NonlinearPlant
+
+from .lowspeed import design_noise
+
+__all__ = ["PROCESS_NOISE", "EKFBank"]
+
+#: Continuous process-noise densities of the body states [SI / sqrt(s)]: v_y, r, p, phi.
+PROCESS_NOISE = (0.05, 0.01, 0.02, 0.0005)
+#: Relative 1-sigma uncertainty of the model's parameters the filters account for.
+UNCERTAINTY = {"cornering_stiffness_front": 0.03, "cornering_stiffness_rear": 0.03, "friction": 0.03, "izz": 0.03}
+#: Correlation time [s] of the model error those uncertainties cause (it is not white).
+MODEL_ERROR_TIME = 0.1
+#: Relative finite-difference step of the Jacobian.
+FD_STEP = 1e-6
+N_BODY = 4
+
+
+class EKFBank:
+    """Three extended Kalman filters (one per sensor) on the nonlinear plant, batched over runs.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The vehicle the filters model (its tyres, mass, inertias, sensors).
+    dt_ecu : float
+        ECU period [s].
+    speed_range : (float, float), optional
+        Speeds [m/s] the signals reach (kept for the record; the model needs no schedule).
+    settings : mapping, optional
+        ``process_noise`` (4 densities, SI) to override :data:`PROCESS_NOISE`.
+    linear : ObserverBank, optional
+        The paper's bank of the same vehicle; its steady state for the first
+        steer is the filters' prior.
+
+    Attributes
+    ----------
+    kind : str
+        ``"ekf"``.
+    dt : float
+        ECU period [s].
+    """
+
+    kind = "ekf"
+
+    def __init__(self, vehicle, dt_ecu: float, speed_range=None, settings=None, linear=None):
+        from vehicle_models.effects import EffectChain
+
+        self.vehicle = vehicle
+        self.dt = float(dt_ecu)
+        self.speed_range = None if speed_range is None else (float(speed_range[0]), float(speed_range[1]))
+        self.linear = linear
+        chain = EffectChain.of(vehicle)
+        self.plant = NonlinearPlant(chain.vehicle(vehicle))
+        q = np.asarray((settings or {}).get("process_noise", PROCESS_NOISE), dtype=float)
+        if q.shape != (N_BODY,) or np.any(~np.isfinite(q)) or np.any(q < 0):
+            raise ConfigError(f"diagnosis.robust.process_noise: expected 4 densities >= 0 (v_y, r, p, phi), got {q!r}")
+        self.Q = np.diag(q ** 2 * self.dt)
+        self.R = design_noise(vehicle.sensors, SENSORS) ** 2
+        unc = dict((settings or {}).get("uncertainty", UNCERTAINTY))
+        base = chain.vehicle(vehicle)
+        self._perturbed = []
+        for name, rel in unc.items():
+            if not hasattr(base, name) or not np.isfinite(rel) or rel < 0:
+                raise ConfigError(f"diagnosis.robust.uncertainty.{name}: expected a vehicle parameter and a "
+                                  f"relative uncertainty >= 0, e.g. 0.1")
+            if rel > 0:
+                self._perturbed.append(NonlinearPlant(base.replace(**{name: getattr(base, name) * (1.0 + rel)})))
+        self.uncertainty = unc
+        self._n_corr = max(float((settings or {}).get("model_error_time", MODEL_ERROR_TIME)) / self.dt, 1.0)
+
+    # ------------------------------------------------------------------ model
+    def _f(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Body-state derivatives ``(..., 4)`` of the plant at body states ``z (..., 4)``."""
+        x = np.zeros(z.shape[:-1] + (self.plant.n_states,))
+        x[..., :N_BODY] = z
+        return self.plant.derivatives(0.0, x, u)[..., :N_BODY]
+
+    def _model_error(self, z, u, f0):
+        """Body-derivative errors ``(k, ..., 4)`` of the parameter uncertainties at ``z``."""
+        x = np.zeros(z.shape[:-1] + (self.plant.n_states,))
+        x[..., :N_BODY] = z
+        return np.stack([p.derivatives(0.0, x, u)[..., :N_BODY] - f0 for p in self._perturbed]) \
+            if self._perturbed else np.zeros((0,) + z.shape)
+
+    def _rk4(self, z, u, f0):
+        h = self.dt
+        k2 = self._f(z + 0.5 * h * f0, u)
+        k3 = self._f(z + 0.5 * h * k2, u)
+        k4 = self._f(z + h * k3, u)
+        return z + h / 6.0 * (f0 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _linearise(self, z, u):
+        """``f(z)`` (..., 4) and ``A = df/dz`` (..., 4, 4) by forward differences in one plant call."""
+        eps = FD_STEP * np.maximum(1.0, np.abs(z))  # (..., 4)
+        pts = np.repeat(z[..., None, :], N_BODY + 1, axis=-2)  # (..., 5, 4)
+        idx = np.arange(N_BODY)
+        pts[..., idx + 1, idx] += eps
+        uu = np.broadcast_to(u[..., None, :], pts.shape[:-1] + (u.shape[-1],))
+        fs = self._f(pts, uu)
+        f0 = fs[..., 0, :]
+        A = np.swapaxes((fs[..., 1:, :] - f0[..., None, :]) / eps[..., :, None], -1, -2)
+        return f0, A
+
+    @staticmethod
+    def _outputs(z, f0, vx):
+        """``h = [a_y, r, p]`` (..., 3) from the body state and its derivative."""
+        return np.stack([f0[..., 0] + vx * z[..., 1], z[..., 1], z[..., 2]], axis=-1)
+
+    @staticmethod
+    def _H(A, vx):
+        """Output Jacobian ``dh/dz`` (..., 3, 4)."""
+        H = np.zeros(A.shape[:-2] + (3, N_BODY))
+        H[..., 0, :] = A[..., 0, :]
+        H[..., 0, 1] += vx
+        H[..., 1, 1] = 1.0
+        H[..., 2, 2] = 1.0
+        return H
+
+    def _discrete(self, A):
+        Ah = A * self.dt
+        out = np.eye(N_BODY) + Ah
+        term = Ah
+        for k in (2, 3, 4):
+            term = term @ Ah / k
+            out = out + term
+        return out
+
+    # ------------------------------------------------------------------ run
+    def run(self, y, steer, speed):
+        """Filter whole time series.
+
+        Parameters
+        ----------
+        y : array_like (n, T, 3)
+            Measurements [SI], :data:`SENSORS` order.
+        steer, speed : array_like (n, T)
+            Front road-wheel angle [rad] and speed [m/s].
+
+        Returns
+        -------
+        estimates : ndarray (n, T, 3, 3)
+            ``[run, step, observer, output]`` [SI].
+        std : ndarray (n, T, 3, 3)
+            Standard deviation [SI] of each residual ``y_j - y_hat_ij``: the
+            estimate's uncertainty (the filter's covariance and, for a_y, the
+            model's own error) plus sensor ``j``'s noise.
+
+        Raises
+        ------
+        DataError
+            Shapes do not match.
+        """
+        y = np.asarray(y, dtype=float)
+        steer = np.asarray(steer, dtype=float)
+        speed = np.asarray(speed, dtype=float)
+        if y.ndim != 3 or y.shape[2] != 3 or steer.shape != y.shape[:2] or speed.shape != y.shape[:2]:
+            raise DataError(f"EKF bank: expected y (n, T, 3), steer and speed (n, T); got {y.shape}, "
+                            f"{steer.shape}, {speed.shape}")
+        n, T = steer.shape
+        est = np.empty((n, T, 3, 3))
+        std = np.empty((n, T, 3, 3))
+        if T == 0:
+            return est, std
+        z = np.zeros((n, 3, N_BODY))
+        if self.linear is not None:
+            z = self.linear.steady_state(steer[:, 0], speed[:, 0])[..., :N_BODY].copy()
+        P = np.broadcast_to(np.diag([0.1, 0.01, 0.01, 1e-4]), (n, 3, N_BODY, N_BODY)).copy()
+        obs = np.arange(3)
+        eye = np.eye(N_BODY)
+        f_post = A_post = u_prev = None
+        for k in range(T):
+            u = np.empty((n, 3, 2))
+            u[..., 0] = steer[:, k, None]
+            u[..., 1] = speed[:, k, None]
+            vx = u[..., 1]
+            if k:
+                Ad = self._discrete(A_post)
+                z = self._rk4(z, u_prev, f_post)
+                Qm = np.einsum("k...i,k...j->...ij", d_post, d_post) * (self.dt ** 2 * self._n_corr)
+                P = Ad @ P @ np.swapaxes(Ad, -1, -2) + self.Q + Qm
+            f_pri = self._f(z, u)
+            h_pri = self._outputs(z, f_pri, vx)
+            # the model's a_y is uncertain too: its error adds to the a_y observer's measurement noise
+            r_ay = np.sum(self._model_error(z[:, :1], u[:, :1], f_pri[:, :1])[..., 0] ** 2, axis=0)[:, 0]
+            A_pri = A_post if k else self._linearise(z, u)[1]
+            Hi = self._H(A_pri, vx)[:, obs, obs, :]  # (n, 3, 4): observer i's own sensor row
+            PH = np.einsum("noij,noj->noi", P, Hi)
+            Rk = np.broadcast_to(self.R, (n, 3)).copy()
+            Rk[:, 0] += r_ay
+            S = np.einsum("noi,noi->no", Hi, PH) + Rk
+            K = PH / S[..., None]
+            innov = y[:, k, :] - h_pri[:, obs, obs]
+            z = z + K * innov[..., None]
+            IKH = eye - K[..., :, None] * Hi[..., None, :]
+            P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K[..., :, None] * K[..., None, :] * Rk[..., None, None]
+            f_post, A_post = self._linearise(z, u)
+            d_post = self._model_error(z, u, f_post)
+            est[:, k] = self._outputs(z, f_post, vx)
+            H = self._H(A_post, vx)
+            var = np.einsum("noji,noik,nojk->noj", H, P, H)
+            var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
+            std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise
+            u_prev = u
+        return est, std
+
+    def to_dict(self) -> dict:
+        """Plain mapping of the bank's settings.
+
+        Returns
+        -------
+        dict
+            ``kind``, ``dt`` [s], ``process_noise`` (SI densities), ``measurement_noise`` (SI std per sensor).
+        """
+        return {"kind": self.kind, "dt": self.dt, "process_noise": np.sqrt(np.diag(self.Q) / self.dt).tolist(),
+                "measurement_noise": {s: float(np.sqrt(r)) for s, r in zip(SENSORS, self.R)}}
