@@ -131,3 +131,23 @@ def test_reevaluate_keeps_the_adaptive_limits():
     assert np.array_equal(again.residuals.decision, r.residuals.decision)
     strict = r.reevaluate(persistence=1)
     assert strict.metrics[0]["detection_delay"] <= r.metrics[0]["detection_delay"]
+
+
+def test_a_sweep_of_a_robust_study_gives_the_runs_of_simulate_and_tune_refuses_it(tmp_path):
+    import csv
+
+    from diagbench.studies import load_study, run_sweep
+    from diagbench.studies.runner import load_sweep
+    from diagbench.studies.tune import tune
+
+    p = tmp_path / "study.yaml"
+    p.write_text(f"name: robust_small\nscenario: {SCEN / 'robust_yaw_rate_fault_120kmh.yaml'}\nruns: 3\nseed: 1\n"
+                 "axes:\n  duration: [4 s]\n")
+    study = load_study(p)
+    run_sweep(study, tmp_path / "out")
+    rows = list(csv.DictReader((tmp_path / "out" / "results.csv").open()))
+    direct = db.simulate(db.load_scenario(SCEN / "robust_yaw_rate_fault_120kmh.yaml").replace(duration="4 s"), 3)
+    assert [r["isolated_sensor"] for r in rows] == [m["isolated_sensor"] for m in direct.metrics] == ["yaw_rate"] * 3
+    assert [float(r["detection_delay"]) for r in rows] == pytest.approx([m["detection_delay"] for m in direct.metrics])
+    with pytest.raises(ConfigError, match="limits adapt"):
+        tune(load_sweep(tmp_path / "out", study.runs), study)

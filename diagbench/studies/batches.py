@@ -23,13 +23,15 @@ Reduced per run (what ``tune`` needs; no time series are kept):
 """
 from __future__ import annotations
 
+import dataclasses
 from collections import OrderedDict
 
 import numpy as np
 
 from ..faults import fault_active_mask
 from ..metrics import run_metrics
-from ..residuals import RESIDUALS, SUMS, make_evaluator
+from ..diagnosis import evaluate
+from ..residuals import RESIDUALS, SUMS
 from ..sensors import SensorBank
 from ..signals import SENSORS
 from .plant import plant_signals, plant_vehicle
@@ -139,25 +141,28 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
         faults.append(f)
         active[j] = fault_active_mask(f, t)
     steer, speed = rec["steer"][row_of], rec["speed"][row_of]
-    est = bank.run(y, steer, speed)
+    out = bank.run(y, steer, speed)
+    est, std = out if isinstance(out, tuple) else (out, None)  # the robust method's EKF bank gives both
     max_ay = np.max(np.abs(rec["ay"]), axis=1)[row_of]
     d = sc.diagnosis
-    values = {}
+    values, margins = {}, {}
     metrics = [None] * n
     groups: dict = {}
     for j, s in enumerate(specs):
         groups.setdefault(tuple(s.thresholds[k] for k in SENSORS), []).append(j)
     for thr, idx in groups.items():
-        ev = make_evaluator(d.evaluator, thresholds=dict(zip(SENSORS, thr)), persistence=d.persistence)
-        res = ev.evaluate(y[idx], est[idx])
+        res = evaluate(dataclasses.replace(d, thresholds=dict(zip(SENSORS, thr))), y[idx], est[idx],
+                       None if std is None else std[idx])
         for a, j in enumerate(idx):
             metrics[j] = run_metrics(t, res.decision[a], {k: res.sums[k][a] for k in SENSORS}, faults[j], active[j],
                                      float(max_ay[j]))
         for r, v in res.values.items():
             values.setdefault(r, np.empty((n, T)))[idx] = v
+        for r, v in res.margin().items():
+            margins.setdefault(r, np.empty(n))[idx] = v.max(axis=1)
     out = _reduce(values, active, d.persistence, H, specs, faults, dt)
-    out["rows"] = [_row(study, sc, s, faults[j], metrics[j], {r: float(values[r][j].max()) for r in RESIDUAL_NAMES})
-                   for j, s in enumerate(specs)]
+    out["rows"] = [_row(study, sc, s, faults[j], metrics[j], {r: float(values[r][j].max()) for r in RESIDUAL_NAMES},
+                        {r: float(margins[r][j]) for r in RESIDUAL_NAMES}) for j, s in enumerate(specs)]
     return out
 
 
@@ -180,7 +185,7 @@ def _reduce(values, active, persistence, H, specs, faults, dt) -> dict:
             "ff_time": ((~active).sum(axis=1) - ~active[:, -1]) * dt, "det": det, "iso": iso}
 
 
-def _row(study, sc, s, faults, m, peaks) -> dict:
+def _row(study, sc, s, faults, m, peaks, margins) -> dict:
     f = faults[0] if faults else None
     row = {"run": s.index, "scenario": sc.name, "maneuver": sc.maneuver.kind,
            "speed": float(np.asarray(sc.maneuver.speed(np.array([0.0])), dtype=float).ravel()[0]),
@@ -196,5 +201,5 @@ def _row(study, sc, s, faults, m, peaks) -> dict:
             row[name.replace(".", "_")] = dict(s.vehicle).get(name.split(".", 1)[1])
     row.update({"n_alarms": len(m["alarms"]), **{k: m[k] for k in METRIC_COLUMNS if k != "n_alarms"}})
     row.update({f"peak_{r}": v for r, v in peaks.items()})
-    row.update({f"peak_margin_{r}": v / s.thresholds[RESIDUALS[r][0]] for r, v in peaks.items()})
+    row.update({f"peak_margin_{r}": v for r, v in margins.items()})  # residual / threshold or adaptive limit
     return row

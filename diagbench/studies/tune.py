@@ -241,8 +241,13 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
     Raises
     ------
     ConfigError
-        No fault-free run, or a deadline beyond the stored horizon.
+        No fault-free run, a deadline beyond the stored horizon, or a study of
+        the robust method (its limits adapt; there is no fixed threshold to tune).
     """
+    if getattr(study.base.diagnosis, "method", "paper") != "paper":
+        raise ConfigError(f"{study.source}: tune recommends the fixed thresholds of the paper's method; this study's "
+                          f"scenario uses method '{study.base.diagnosis.method}', whose limits adapt: run "
+                          "`diagbench sweep` for its false-alarm and detection figures")
     cfg = dict(study.tune)
     for k, v in (("false_alarm_rate", false_alarm_rate), ("confidence", confidence),
                  ("detect_within", detect_within), ("detection_probability", detection_probability)):
