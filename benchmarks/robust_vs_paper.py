@@ -46,12 +46,12 @@ def _cell(metrics) -> str:
     d = [m["detection_delay"] for m in metrics if m["detection_delay"] is not None]
     iso = [m["isolation_correct"] for m in metrics if m["isolation_correct"] is not None]
     delay = f"{np.median(d) * 1000:.0f} ms" if d else "-"
-    return f"{fa}/{len(metrics)} | {delay} | {sum(iso)}/{len(iso) if iso else 0}" if iso or d else f"{fa}/{len(metrics)} | - | -"
+    return f"{fa}/{len(metrics)}, {delay}, {f'{sum(iso)}/{len(iso)}' if iso else '-'}"
 
 
 def table(runs: int) -> None:
     base = db.load_scenario(BASE)
-    print(f"{runs} noise seeds per row; cells: false-alarm runs | median detection delay | correctly isolated\n")
+    print(f"{runs} noise seeds per row; cells: false-alarm runs, median detection delay, correctly isolated\n")
     print("| scenario | peak a_y [m/s²] | paper: FA, delay, iso | robust: FA, delay, iso |")
     print("|---|---|---|---|")
     for label, change, faults in CASES:

@@ -24,8 +24,13 @@ with ``h = [dv_y/dt + v_x r, r, p]`` (a_y from the model's own lateral
 force balance) and ``H`` its Jacobian.  ``R_i`` is the sensor's noise
 (:func:`observers.lowspeed.design_noise`), ``Q`` the model's uncertainty
 (:data:`PROCESS_NOISE`).  The kinematic states ``psi, X, Y`` of the plant
-do not enter ``h`` and are not estimated.  Model effects other than those the
-plant itself carries (steer path, sensor chain) are not in the filter.
+do not enter ``h`` and are not estimated.  The vehicle's model effects enter
+as in the simulation: parameter effects through the plant, the steer path
+(dead time, lags) on the steer input, the measurement chain on ``h``
+(offsets, accelerometer height, roll gravity) and the sensor latencies by
+time alignment: filter ``i`` runs on inputs delayed by sensor ``i``'s latency,
+and its estimate of sensor ``j`` is shifted by the difference of the two
+latencies (the chain's effect on the Jacobian is ignored).
 """
 from __future__ import annotations
 
@@ -85,6 +90,7 @@ class EKFBank:
         self.speed_range = None if speed_range is None else (float(speed_range[0]), float(speed_range[1]))
         self.linear = linear
         chain = EffectChain.of(vehicle)
+        self.chain = chain
         self.plant = NonlinearPlant(chain.vehicle(vehicle))
         q = np.asarray((settings or {}).get("process_noise", PROCESS_NOISE), dtype=float)
         if q.shape != (N_BODY,) or np.any(~np.isfinite(q)) or np.any(q < 0):
@@ -136,10 +142,19 @@ class EKFBank:
         A = np.swapaxes((fs[..., 1:, :] - f0[..., None, :]) / eps[..., :, None], -1, -2)
         return f0, A
 
-    @staticmethod
-    def _outputs(z, f0, vx):
-        """``h = [a_y, r, p]`` (..., 3) from the body state and its derivative."""
-        return np.stack([f0[..., 0] + vx * z[..., 1], z[..., 1], z[..., 2]], axis=-1)
+    def _outputs(self, z, f0, vx):
+        """What the sensors read, ``h = [a_y, r, p]`` (..., 3), from the body state and its derivative.
+
+        The CG signals with the vehicle's instantaneous measurement-chain
+        effects (sensor offsets, accelerometer height, roll gravity: the
+        effects' ``nonlinear_output``); latencies are applied to whole series in
+        :meth:`run`.
+        """
+        sig = {"ay": f0[..., 0] + vx * z[..., 1], "yaw_rate": z[..., 1], "roll_rate": z[..., 2], "roll": z[..., 3],
+               "yaw_acc": f0[..., 1], "roll_acc": f0[..., 2]}
+        for e in self.chain.effects:
+            e.nonlinear_output(sig)
+        return np.stack([sig["ay"], sig["yaw_rate"], sig["roll_rate"]], axis=-1)
 
     @staticmethod
     def _H(A, vx):
@@ -192,6 +207,19 @@ class EKFBank:
             raise DataError(f"EKF bank: expected y (n, T, 3), steer and speed (n, T); got {y.shape}, "
                             f"{steer.shape}, {speed.shape}")
         n, T = steer.shape
+        if self.chain.steer_delay or self.chain.steer_lags:  # the steer path: what the tyres see
+            steer = np.stack([self.chain.steer_series(s, self.dt) for s in steer]) if T else steer
+        # sensor latencies: filter i runs on inputs delayed by its sensor's latency, so its model time is the
+        # time its sensor reports; its estimate of sensor j is then shifted by (latency_j - latency_i)
+        lat = np.array([self.chain.sensor_delays.get(s, 0.0) for s in SENSORS])
+        steer_o = np.repeat(steer[..., None], 3, axis=-1)
+        speed_o = np.repeat(speed[..., None], 3, axis=-1)
+        if lat.any() and T:
+            from vehicle_models.lti import DeadTime
+
+            for i in np.flatnonzero(lat):
+                steer_o[..., i] = DeadTime.shift(steer, lat[i], self.dt)
+                speed_o[..., i] = DeadTime.shift(speed, lat[i], self.dt)
         est = np.empty((n, T, 3, 3))
         std = np.empty((n, T, 3, 3))
         if T == 0:
@@ -202,11 +230,12 @@ class EKFBank:
         P = np.broadcast_to(np.diag([0.1, 0.01, 0.01, 1e-4]), (n, 3, N_BODY, N_BODY)).copy()
         obs = np.arange(3)
         eye = np.eye(N_BODY)
+
         f_post = A_post = u_prev = None
         for k in range(T):
             u = np.empty((n, 3, 2))
-            u[..., 0] = steer[:, k, None]
-            u[..., 1] = speed[:, k, None]
+            u[..., 0] = steer_o[:, k]
+            u[..., 1] = speed_o[:, k]
             vx = u[..., 1]
             if k:
                 Ad = self._discrete(A_post)
@@ -236,6 +265,15 @@ class EKFBank:
             var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
             std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise
             u_prev = u
+        if lat.any():
+            from vehicle_models.lti import DeadTime
+
+            for i in range(3):
+                for j in range(3):
+                    d = lat[j] - lat[i]
+                    if abs(d) > 1e-12:
+                        est[:, :, i, j] = DeadTime.shift(est[:, :, i, j], d, self.dt)
+                        std[:, :, i, j] = DeadTime.shift(std[:, :, i, j], d, self.dt)
         return est, std
 
     def to_dict(self) -> dict:

@@ -151,3 +151,27 @@ def test_a_sweep_of_a_robust_study_gives_the_runs_of_simulate_and_tune_refuses_i
     assert [float(r["detection_delay"]) for r in rows] == pytest.approx([m["detection_delay"] for m in direct.metrics])
     with pytest.raises(ConfigError, match="limits adapt"):
         tune(load_sweep(tmp_path / "out", study.runs), study)
+
+
+def test_the_filters_carry_the_vehicles_model_effects():
+    """Steer dead time and lag, sensor latencies, accelerometer height and offsets: modelled as in the plant."""
+    from vehicle_models.params import load_vehicle
+
+    fx = {"steering_dead_time": {"dead_time": 0.06}, "steering_lag": {"time_constant": 0.05},
+          "sensor_delay": {"ay": 0.03, "roll_rate": 0.02}, "accel_height": {"z": 0.4},
+          "sensor_bias": {"ay": 0.2, "yaw_rate": 0.005, "roll_rate": -0.004}}
+    veh = load_vehicle("sedan").replace(effects=fx)
+    sc = db.load_scenario(SCEN / "robust_dlc_100kmh.yaml").replace(vehicle=veh, speed="110 km/h")
+    assert [m["alarms"] for m in db.simulate(sc, 2).metrics] == [[], []]
+    hit = db.simulate(sc.replace(faults=[YAW5]), 2)
+    for m in hit.metrics:
+        assert m["isolated_sensor"] == "yaw_rate" and m["detection_delay"] <= 0.1 and not m["false_alarm"]
+    # without the effects in its model, the same filters false-alarm on that vehicle's signals
+    plain = EKFBank(load_vehicle("sedan"), 0.01)
+    r = db.simulate(sc, 1)
+    est, std = plain.run(r.measured_array(), r.steer, r.speed)
+    off = ~np.eye(3, dtype=bool)  # the cross estimates the residuals use
+    assert np.any((np.abs(r.measured_array()[:, :, None, :] - est) > 4 * std + 0.12)[..., off])
+
+
+YAW5 = {"sensor": "yaw_rate", "kind": "bias", "start": "3 s", "magnitude": "5 deg/s"}
