@@ -5,8 +5,11 @@ The integrators are independent of the models: ``f`` takes a state of shape
 :func:`run_plant` is the one loop that steps a vehicle plant (scenario runs
 with a driver in the loop, and the validation model on measured inputs).  The
 input is held constant over each step (zero-order hold), as an ECU or a
-driver model would output it.  The loop runs over time only; the batch is
-handled by numpy.
+driver model would output it.  Its steps run in the compiled loop of
+:mod:`vehicle_models.kernel` (numba, optional) where that supports the plant,
+else in :func:`rk4_step` on numpy arrays (the loop runs over time, numpy
+handles the batch); both evaluate the same right-hand side and agree to
+rounding.
 """
 from __future__ import annotations
 
@@ -101,12 +104,13 @@ def simulate(f: Callable, x0, t_grid, u) -> np.ndarray:
     return out
 
 
-def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None):
+def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel=None):
     """Step a vehicle plant with RK4 over a time grid; the one plant loop of diagbench.
 
     At step ``k`` the input ``u = [steer_k, speed_k]`` is held over
-    ``[t_k, t_{k+1})``; outputs are evaluated at the recorded steps from the
-    state and the input of that step.
+    ``[t_k, t_{k+1})``.  The state and input of each recorded step are kept
+    and the outputs are evaluated from them once, after the loop (the same
+    numbers as evaluating them step by step).
 
     Parameters
     ----------
@@ -120,7 +124,12 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None):
     steer : (n, N) array or callable
         The road-wheel angle at the tyres [rad] per run and step, or
         ``steer(k, t_k, x) -> (n,)`` called once per step in order (closed loop:
-        a driver and an actuator).
+        a driver and an actuator).  ``x`` (n, nx) is the state at ``t_k``,
+        read-only and valid during the call only (copy it to keep it).  The
+        callable may also return a block ``(n, m)``: the steer of steps
+        ``k .. k+m-1``, integrated in one go; the next call is then at step
+        ``k + m`` (a driver that updates every ``m`` steps needs the state only
+        there; a block past the grid's end is cut).
     x0 : (n, nx) array, optional
         Initial state; default ``plant.x0(n)`` (rest).  ``n`` is taken from
         ``x0``, else from an array ``steer``, else (callable ``steer``) from
@@ -130,6 +139,11 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None):
     signals : sequence of str, optional
         Outputs (keys of ``plant.outputs``) or state names to record; default
         all outputs and states.
+    kernel : {None, 'numba', 'numpy'}, optional
+        How to step: the compiled loop of :mod:`vehicle_models.kernel` or
+        numpy's :func:`rk4_step`.  Default: the compiled loop when it is
+        :func:`~vehicle_models.kernel.available` and supports the plant
+        (the two agree to rounding, ~1e-13 relative).
 
     Returns
     -------
@@ -137,40 +151,93 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None):
         Times of the recorded steps [s].
     rec : dict name -> (n, R) array
         The recorded outputs and states (SI).
+
+    Raises
+    ------
+    ConfigError
+        ``kernel='numba'`` where the compiled loop is not available or does not support the plant.
     """
     t = np.asarray(t, dtype=float)
-    speed = np.asarray(speed, dtype=float)
+    speed = np.array(np.broadcast_to(np.asarray(speed, dtype=float), t.shape))  # own, writable, contiguous
     N = t.size
-    if callable(steer):
-        steer_of = steer
-        n = None
-    else:
-        steer_arr = np.asarray(steer, dtype=float)
-        n = steer_arr.shape[0]
-
-        def steer_of(k, tk, x):
-            return steer_arr[:, k]
-    if x0 is None:
-        x = plant.x0(n)
-    else:
-        x = np.array(x0, dtype=float)
-    n = x.shape[0]
+    steer_arr = None if callable(steer) else np.asarray(steer, dtype=float)
+    n = None if steer_arr is None else steer_arr.shape[0]
+    x = plant.x0(n) if x0 is None else np.array(x0, dtype=float)
+    n, nx = x.shape
     rec_idx = np.arange(N) if record is None else np.asarray(record, dtype=int)
+    slot = np.full(N, -1, dtype=np.int64)
+    slot[rec_idx] = np.arange(rec_idx.size)
+    x_rec, u_rec = np.empty((n, rec_idx.size, nx)), np.empty((n, rec_idx.size, 2))
+    advance = _stepper(plant, kernel)
+    if steer_arr is None:
+        buf = np.empty((n, N))
+        view = x.view()
+        view.flags.writeable = False
+        k = 0
+        while k < N:
+            s = np.asarray(steer(k, t[k], view), dtype=float)
+            m = 1 if s.ndim < 2 else min(s.shape[1], N - k)  # (n,): this step; (n, m): a block of steps
+            if s.ndim < 2:
+                buf[:, k] = s
+            else:
+                buf[:, k:k + m] = s[:, :m]
+            x_new = advance(x, t, speed, buf, k, k + m, slot, x_rec, u_rec)
+            k += m
+            if x_new is not x:  # the numpy loop returns a new state, the compiled one updates it in place
+                x, view = x_new, x_new.view()
+                view.flags.writeable = False
+    else:
+        buf = np.array(np.broadcast_to(steer_arr, (n, N)))
+        advance(x, t, speed, buf, 0, N, slot, x_rec, u_rec)
+    return t[rec_idx], _recorded_outputs(plant, t[rec_idx], x_rec, u_rec, signals)
+
+
+#: recorded samples per ``plant.outputs`` call (chunks along time: cache-sized temporaries)
+_CHUNK = 16384
+
+
+def _recorded_outputs(plant, t_rec, x_rec, u_rec, signals) -> dict:
+    """``plant.outputs`` of the recorded states and inputs (n, R, .), in chunks along time."""
+    n, R = x_rec.shape[:2]
     names = list(plant.state_names)
+    step = max(1, _CHUNK // max(n, 1))
     rec: dict = {}
-    u = np.empty((n, 2))
-    r = 0
-    for k in range(N):
-        u[:, 0] = steer_of(k, t[k], x)
-        u[:, 1] = speed[k]
-        if r < rec_idx.size and k == rec_idx[r]:
-            out = plant.outputs(t[k], x, u)
-            if not rec:
-                keys = list(out) + names if signals is None else list(signals)
-                rec = {key: np.empty((n, rec_idx.size)) for key in keys}
-            for key in rec:
-                rec[key][:, r] = out[key] if key in out else x[:, names.index(key)]
-            r += 1
-        if k < N - 1:
-            x = rk4_step(plant.derivatives, t[k], x, u, t[k + 1] - t[k])
-    return t[rec_idx], rec
+    for a in range(0, max(R, 1), step):
+        b = min(a + step, R)
+        out = plant.outputs(t_rec[a:b], x_rec[:, a:b], u_rec[:, a:b])
+        if not rec:
+            keys = list(out) + names if signals is None else list(signals)
+            rec = {key: np.empty((n, R)) for key in keys}
+        for key, arr in rec.items():
+            arr[:, a:b] = out[key] if key in out else x_rec[:, a:b, names.index(key)]
+    return rec
+
+
+def _stepper(plant, kernel):
+    """``advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> x``: the compiled or the numpy loop."""
+    from . import kernel as _kernel
+
+    if kernel not in (None, "numba", "numpy"):
+        raise ConfigError(f"run_plant: kernel must be None, 'numba' or 'numpy', got {kernel!r}")
+    if kernel == "numba" and not _kernel.supports(plant):
+        raise ConfigError(f"run_plant: the compiled kernel supports NonlinearPlant, not {type(plant).__name__}")
+    compiled = None if kernel == "numpy" else _kernel.plant_kernel(plant)
+    if kernel == "numba" and compiled is None:
+        raise ConfigError("run_plant: the compiled kernel is not available (install numba: pip install "
+                          "'diagbench[fast]'; or DIAGBENCH_KERNEL=numpy is set)")
+    if compiled is not None:
+        def advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec):
+            compiled.advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec)
+            return x
+        return advance
+
+    def advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec):
+        u = np.empty((x.shape[0], 2))
+        for k in range(k0, k1):
+            u[:, 0], u[:, 1] = steer[:, k], speed[k]
+            if slot[k] >= 0:
+                x_rec[:, slot[k]], u_rec[:, slot[k]] = x, u
+            if k < t.size - 1:
+                x = rk4_step(plant.derivatives, t[k], x, u, t[k + 1] - t[k])
+        return x
+    return advance

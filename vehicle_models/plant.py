@@ -56,7 +56,8 @@ import numpy as np
 from diagbench.errors import ConfigError
 from .linear import linear_matrices, mass_matrix
 from .params import G, VehicleParams
-from .tyres import static_wheel_loads, wheel_force
+from .kernel_rhs import nonlinear_rhs, wheel_loads
+from .tyres import static_wheel_loads
 
 __all__ = ["STATES", "RELAXATION_STATES", "MIN_RELAXATION", "INPUTS", "PlantParams", "NonlinearPlant",
            "LinearPlant"]
@@ -222,7 +223,6 @@ class PlantParams:
 
 
 _TYRE_KEYS = ("friction", "shape", "curvature", "stiffness_load_sensitivity", "friction_load_sensitivity")
-
 
 def _vehicles(vehicles) -> tuple[list[VehicleParams], int | None]:
     if isinstance(vehicles, VehicleParams):
@@ -412,66 +412,25 @@ class NonlinearPlant(_PlantBase):
 
     def _evaluate(self, x, u, params):
         p = self._prm(x, params)
-        vy, r, pr, phi = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
-        delta, vx = u[..., 0], u[..., 1]
-        kin_f = delta - np.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
-        kin_r = p.roll_steer_rear * phi - np.arctan((vy - p.lr * r) / vx)
-        alpha_f, alpha_r, lag = kin_f, kin_r, False
-        if self.relaxation_length is not None:
+        relax = self.relaxation_length is not None
+        lag, rate, lag_f, lag_r = False, 0.0, 0.0, 0.0
+        if relax:
             lag, rate = self._relaxation(x)
             lag_f, lag_r = x[..., 7], x[..., 8]
-            alpha_f, alpha_r = np.where(lag, lag_f, kin_f), np.where(lag, lag_r, kin_r)
-        roll_moment = p.roll_stiffness * phi + p.roll_damping * pr
-        ay_approx = vx * r
-        dfz_f = (p.share_front * roll_moment + p.m_front * ay_approx * p.transfer_arm) / p.track
-        dfz_r = ((1.0 - p.share_front) * roll_moment + p.m_rear * ay_approx * p.transfer_arm) / p.track
-        # the four wheels (FL, FR, RL, RR) in one tyre call along a last axis
-        shape = x.shape[:-1] + (4,)
-        dfz = np.empty(shape)
-        dfz[..., 0], dfz[..., 1], dfz[..., 2], dfz[..., 3] = -dfz_f, dfz_f, -dfz_r, dfz_r
-        fz = np.maximum(p.wheel_fz0 + dfz, 0.0)
-        alpha = np.empty(shape)
-
-        def tyres(a_f):
-            alpha[..., 0] = alpha[..., 1] = a_f
-            alpha[..., 2] = alpha[..., 3] = alpha_r
-            return wheel_force(alpha, fz, p.wheel_fz0, p.wheel_c, p.tyre.friction, p.tyre)
-
-        if self.compliant:
-            # the front tyre sees delta - k_c F_yf: solve a = kin - k_c F(a) from the linear solution
-            # (exact for linear tyres) with two fixed-point steps (contraction k_c dF/da << 1)
-            free = ~lag
-            a_f = np.where(free, kin_f / (1.0 + p.compliance * p.cf), alpha_f)
-            for _ in range(2):
-                fy = tyres(a_f)
-                a_f = np.where(free, kin_f - p.compliance * (fy[..., 0] + fy[..., 1]), a_f)
-            alpha_f = a_f
-        fy = tyres(alpha_f)
-        fyf, fyr = fy[..., 0] + fy[..., 1], fy[..., 2] + fy[..., 3]
-        lag_rates, kinematic = (), {}
-        if self.relaxation_length is not None:
-            if self.compliant:
-                kin_f = kin_f - p.compliance * fyf
-            kinematic = {"slip_front_kinematic": kin_f, "slip_rear_kinematic": kin_r}
-            lag_rates = (rate * vx * (kin_f - lag_f), rate * vx * (kin_r - lag_r))
-        fyf_c = fyf * np.cos(delta)
-        f1 = fyf_c + fyr - p.mass * vx * r
-        f2 = p.lf * fyf_c - p.lr * fyr
-        f3 = p.mh * vx * r + (p.roll_gravity - p.roll_stiffness) * phi - p.roll_damping * pr
-        body = (
-            p.q00 * f1 + p.q01 * f2 + p.q02 * f3,
-            p.q01 * f1 + p.q11 * f2 + p.q12 * f3,
-            p.q02 * f1 + p.q12 * f2 + p.q22 * f3,
-        )
+        rates, (alpha_f, alpha_r, fyf, fyr, kin_f, kin_r, dfz_f, dfz_r) = nonlinear_rhs(
+            x[..., 0], x[..., 1], x[..., 2], x[..., 3], x[..., 4], lag_f, lag_r, u[..., 0], u[..., 1],
+            p, lag, rate, relax, self.compliant)
+        fz = wheel_loads(dfz_f, dfz_r, p)
         aux = {
             "slip_front": alpha_f, "slip_rear": alpha_r,
             "force_front": fyf, "force_rear": fyr,
             "force_front_linear": p.cf * alpha_f, "force_rear_linear": p.cr * alpha_r,
             "fz_front_left": fz[..., 0], "fz_front_right": fz[..., 1],
             "fz_rear_left": fz[..., 2], "fz_rear_right": fz[..., 3],
-            **kinematic,
         }
-        return self._stack(body, x, vx, lag_rates), aux
+        if relax:
+            aux.update(slip_front_kinematic=kin_f, slip_rear_kinematic=kin_r)
+        return self._stack(rates[:3], x, u[..., 1], rates[7:] if relax else ()), aux
 
 
 class LinearPlant(_PlantBase):

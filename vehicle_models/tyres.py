@@ -30,6 +30,7 @@ __all__ = [
     "wheel_friction",
     "wheel_cornering_stiffness",
     "wheel_force",
+    "tyre_force",
     "axle_force",
     "static_wheel_loads",
     "load_transfer_per_ay",
@@ -111,15 +112,38 @@ def wheel_force(alpha, fz, fz0, c_axle, friction, tyre):
         Lateral force [N], broadcast shape of the inputs.
     """
     alpha = np.asarray(alpha, dtype=float)
-    fz = np.maximum(np.asarray(fz, dtype=float), 0.0)
+    fz = np.asarray(fz, dtype=float)
+    return tyre_force(alpha, fz, fz0, c_axle, friction, tyre.shape, tyre.curvature,
+                      tyre.stiffness_load_sensitivity, tyre.friction_load_sensitivity)
+
+
+def tyre_force(alpha, fz, fz0, c_axle, friction, shape, curvature, eps_c, eps_mu):
+    """:func:`wheel_force` with the tyre parameters as numbers: the one source of the tyre law.
+
+    Written with numpy ufuncs only, so it runs on arrays (broadcast) and on
+    scalars alike; :mod:`vehicle_models.kernel` compiles this same function.
+
+    Parameters
+    ----------
+    alpha, fz, fz0, c_axle, friction : float or ndarray
+        As for :func:`wheel_force`.
+    shape, curvature : float or ndarray
+        Magic Formula ``C`` and ``E`` [-].
+    eps_c, eps_mu : float or ndarray
+        Stiffness and friction load sensitivities [-].
+
+    Returns
+    -------
+    float or ndarray
+        Lateral force [N].
+    """
+    fz = np.maximum(fz, 0.0)
     r = fz / fz0
-    mu = friction * _factor(r, tyre.friction_load_sensitivity)
-    c_shape = tyre.shape
-    e = tyre.curvature
+    mu = friction * np.maximum(1.0 - eps_mu * (r - 1.0), 0.0)
     # B = Cw/(C D) with Fz cancelled: finite for a lifted wheel (and D = 0 if mu = 0)
-    b = 0.5 * c_axle * _factor(r, tyre.stiffness_load_sensitivity) / (c_shape * np.maximum(mu, 1e-12) * fz0)
+    b = 0.5 * c_axle * np.maximum(1.0 - eps_c * (r - 1.0), 0.0) / (shape * np.maximum(mu, 1e-12) * fz0)
     ba = b * alpha
-    return mu * fz * np.sin(c_shape * np.arctan(ba - e * (ba - np.arctan(ba))))
+    return mu * fz * np.sin(shape * np.arctan(ba - curvature * (ba - np.arctan(ba))))
 
 
 def axle_force(alpha, fz_left, fz_right, fz0, c_axle, friction, tyre):

@@ -1,0 +1,145 @@
+"""The nonlinear plant's right-hand side: one source for numpy batches and the compiled kernel.
+
+:func:`make_nonlinear_rhs` holds the physics of :mod:`vehicle_models.plant`
+(its module docstring gives the equations) as one function of numpy ufuncs:
+:class:`~vehicle_models.plant.NonlinearPlant` evaluates it on arrays of any
+shape (:data:`nonlinear_rhs`), :mod:`vehicle_models.kernel` compiles the same
+function with numba for one run's scalars.  Only two helpers differ: how a
+per-run choice is made (``numpy.where`` or ``a if c else b``) and how the four
+wheels are batched (one tyre call along a last axis, or four scalar calls of
+:func:`~vehicle_models.tyres.tyre_force`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .tyres import wheel_force
+
+__all__ = ["make_nonlinear_rhs", "nonlinear_rhs", "wheel_loads"]
+
+
+def make_nonlinear_rhs(where, axle_forces):
+    """The nonlinear plant's right-hand side, written once for numpy arrays and compiled scalars.
+
+    The returned function uses numpy ufuncs only, so it evaluates a whole
+    batch of any shape (numpy, :meth:`NonlinearPlant.derivatives`) and one
+    run's scalars (:mod:`vehicle_models.kernel` compiles it with numba).  The
+    two differ only in the helpers given here.
+
+    Parameters
+    ----------
+    where : callable
+        ``where(cond, a, b)``: ``numpy.where``, or a scalar ``a if cond else b``.
+    axle_forces : callable
+        ``axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, p) -> (F_yf, F_yr)``: the
+        four wheels of :func:`~vehicle_models.tyres.tyre_force` at the loads
+        ``fz0 -+ dfz`` (left, right), summed per axle.
+
+    Returns
+    -------
+    callable
+        ``rhs(vy, r, p_roll, phi, psi, lag_f, lag_r, delta, vx, p, lag, rate, relax, compliant)``
+        returning ``(rates, aux)``: the nine state rates (the last two, the
+        lagged slips', are 0 without ``relax``) and ``(alpha_f, alpha_r, F_yf,
+        F_yr, kin_f, kin_r, dfz_f, dfz_r)``.  ``p`` has the attributes of
+        :class:`PlantParams`; ``lag``/``rate`` are the relaxation mask and
+        ``1/sigma``; ``relax``/``compliant`` say whether the plant has lag
+        states / steering compliance.
+    """
+
+    def rhs(vy, r, pr, phi, psi, lag_f, lag_r, delta, vx, p, lag, rate, relax, compliant):
+        """State rates and tyre quantities of the nonlinear plant (ISO 8855, SI).
+
+        Parameters
+        ----------
+        vy, r, pr, phi, psi : float or ndarray
+            Lateral velocity, yaw rate, roll rate, roll angle, yaw angle.
+        lag_f, lag_r : float or ndarray
+            The lagged slips (used only with ``relax``).
+        delta, vx : float or ndarray
+            Road-wheel angle [rad] and forward speed [m/s].
+        p : PlantParams or KernelParams
+            Parameters, broadcastable against the states.
+        lag : bool or ndarray of bool
+            Runs whose tyres see the lagged slips.
+        rate : float or ndarray
+            ``1 / sigma`` [1/m] of those runs.
+        relax, compliant : bool
+            The plant has relaxation states / steering compliance.
+
+        Returns
+        -------
+        rates : tuple of 9
+            ``vy', r', p', phi', psi', X', Y'`` and the two lagged slips' rates.
+        aux : tuple of 8
+            ``alpha_f, alpha_r, F_yf, F_yr, kin_f, kin_r, dfz_f, dfz_r``.
+        """
+        kin_f = delta - np.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
+        kin_r = p.roll_steer_rear * phi - np.arctan((vy - p.lr * r) / vx)
+        alpha_f, alpha_r = kin_f, kin_r
+        if relax:  # the tyres see the lagged slips (runs with sigma <= MIN_RELAXATION: the kinematic ones)
+            alpha_f, alpha_r = where(lag, lag_f, kin_f), where(lag, lag_r, kin_r)
+        roll_moment = p.roll_stiffness * phi + p.roll_damping * pr
+        ay_approx = vx * r
+        dfz_f = (p.share_front * roll_moment + p.m_front * ay_approx * p.transfer_arm) / p.track
+        dfz_r = ((1.0 - p.share_front) * roll_moment + p.m_rear * ay_approx * p.transfer_arm) / p.track
+        if compliant:
+            # the front tyre sees delta - k_c F_yf: solve a = kin - k_c F(a) from the linear solution
+            # (exact for linear tyres) with two fixed-point steps (contraction k_c dF/da << 1)
+            a_f = where(lag, alpha_f, kin_f / (1.0 + p.compliance * p.cf))
+            for _ in range(2):
+                fyf, _fyr = axle_forces(a_f, alpha_r, dfz_f, dfz_r, p)
+                a_f = where(lag, a_f, kin_f - p.compliance * fyf)
+            alpha_f = a_f
+        fyf, fyr = axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, p)
+        lag_rate_f = lag_rate_r = 0.0 * vx
+        if relax:
+            if compliant:
+                kin_f = kin_f - p.compliance * fyf
+            lag_rate_f, lag_rate_r = rate * vx * (kin_f - lag_f), rate * vx * (kin_r - lag_r)
+        fyf_c = fyf * np.cos(delta)
+        f1 = fyf_c + fyr - p.mass * vx * r
+        f2 = p.lf * fyf_c - p.lr * fyr
+        f3 = p.mh * vx * r + (p.roll_gravity - p.roll_stiffness) * phi - p.roll_damping * pr
+        c, s = np.cos(psi), np.sin(psi)
+        rates = (p.q00 * f1 + p.q01 * f2 + p.q02 * f3,
+                 p.q01 * f1 + p.q11 * f2 + p.q12 * f3,
+                 p.q02 * f1 + p.q12 * f2 + p.q22 * f3,
+                 pr, r, vx * c - vy * s, vx * s + vy * c, lag_rate_f, lag_rate_r)
+        return rates, (alpha_f, alpha_r, fyf, fyr, kin_f, kin_r, dfz_f, dfz_r)
+
+    return rhs
+
+
+def wheel_loads(dfz_f, dfz_r, p) -> np.ndarray:
+    """Wheel loads FL, FR, RL, RR from the per-axle load transfer, clipped at zero.
+
+    Parameters
+    ----------
+    dfz_f, dfz_r : ndarray
+        Load moved to the right (outer in a left turn) wheel of each axle [N].
+    p : PlantParams
+        Uses ``wheel_fz0``.
+
+    Returns
+    -------
+    ndarray (..., 4)
+        Loads [N].
+    """
+    """Wheel loads (..., 4) (FL, FR, RL, RR) [N], clipped at zero; outer = right in a left turn."""
+    dfz = np.empty(np.shape(dfz_f) + (4,))
+    dfz[..., 0], dfz[..., 1], dfz[..., 2], dfz[..., 3] = -dfz_f, dfz_f, -dfz_r, dfz_r
+    return np.maximum(p.wheel_fz0 + dfz, 0.0)
+
+
+def _axle_forces_numpy(alpha_f, alpha_r, dfz_f, dfz_r, p):
+    """The four wheels in one tyre call along a last axis (numpy batches)."""
+    alpha = np.empty(np.shape(dfz_f) + (4,))
+    alpha[..., 0] = alpha[..., 1] = alpha_f
+    alpha[..., 2] = alpha[..., 3] = alpha_r
+    fy = wheel_force(alpha, wheel_loads(dfz_f, dfz_r, p), p.wheel_fz0, p.wheel_c, p.tyre.friction, p.tyre)
+    return fy[..., 0] + fy[..., 1], fy[..., 2] + fy[..., 3]
+
+
+#: the right-hand side on numpy arrays (what :meth:`NonlinearPlant.derivatives` evaluates)
+nonlinear_rhs = make_nonlinear_rhs(np.where, _axle_forces_numpy)
