@@ -42,11 +42,18 @@ def _cmd_check(args) -> int:
     from .batch import preflight
     from .scenario import load_scenario
 
+    from observers.bank import ObserverBank
+
+    from .batch import noise_warnings
+
     sc = load_scenario(args.scenario)
     bank = preflight(sc)  # everything `run` checks, observers over the speeds the manoeuvre reaches included
     lo, hi = bank.speed_range
+    if isinstance(bank, ObserverBank):  # the paper's fixed thresholds against the predicted residual noise
+        for w in noise_warnings(sc, bank):
+            print(f"warning: {w}", file=sys.stderr)
     print(f"{args.scenario}: ok ({sc.maneuver.kind}, vehicle {sc.vehicle.name}, {len(sc.faults)} fault(s); "
-          f"observers designed for {lo * 3.6:.0f}-{hi * 3.6:.0f} km/h)")
+          f"method {sc.diagnosis.method}; observers designed for {lo * 3.6:.0f}-{hi * 3.6:.0f} km/h)")
     return 0
 
 
@@ -73,7 +80,7 @@ def _inputs(args) -> list:
     from vehicle_models.params import resolve_vehicle_path
 
     out = [getattr(args, "scenario", None), *(getattr(args, "data", None) or []),
-           *(getattr(args, "mapping", None) or [])]
+           *(getattr(args, "mapping", None) or []), getattr(args, "faults", None), getattr(args, "diagnosis", None)]
     if getattr(args, "study", None):
         out += _study_inputs(args.study)
     for key in ("vehicle", "baseline"):
@@ -101,14 +108,19 @@ def _sweep(args):
     """
     import time
 
+    from .errors import ConfigError
     from .studies import load_study
     from .studies.runner import Progress, run_sweep
 
     study = load_study(args.study, runs=args.runs)
+    if args.scheduler is not None and args.workers is not None:
+        raise ConfigError("--workers and --scheduler: give one of them (the cluster's workers run the batches)")
+    workers = 1 if args.scheduler is not None else ("auto" if args.workers is None else args.workers)
     bar = Progress(study.runs)
     t0 = time.monotonic()
     try:
-        summary = run_sweep(study, args.out, force=args.force, batch_size=args.batch_size, progress=bar)
+        summary = run_sweep(study, args.out, force=args.force, batch_size=args.batch_size, progress=bar,
+                            workers=workers, scheduler=args.scheduler)
     except KeyboardInterrupt:
         bar.close()
         print(f"diagbench: interrupted after {bar.done} of {study.runs} runs (kept in {args.out}); run the same "
@@ -156,6 +168,10 @@ def _cmd_tune(args) -> int:
     for key in ("confidence", "detection_probability"):
         if opts[key] is not None and not opts[key] < 1:
             raise ConfigError(f"--{key.replace('_', '-')}: expected a value below 1 (e.g. 0.95 or '95 %')")
+    from .studies import load_study
+    from .studies.tune import check_tunable
+
+    check_tunable(load_study(args.study, runs=args.runs))  # before any run is simulated
     done = _sweep(args)
     if done is None:
         return 130
@@ -241,6 +257,12 @@ def build_parser() -> argparse.ArgumentParser:
         w.add_argument("--batch-size", type=int, default=None,
                        help="runs simulated at once (default the study's batch_size; results do not depend on it)")
         w.add_argument("--force", action="store_true", help="start again in a folder that holds something else")
+        w.add_argument("--workers", default=None, metavar="N",
+                       help="local worker processes (default auto: one per core, one process for a small sweep; "
+                            "1 = in this process; results do not depend on it)")
+        w.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run the batches on a dask.distributed scheduler, e.g. tcp://host:8786 "
+                            '(pip install "diagbench[dask]")')
         if name == "tune":
             w.add_argument("--false-alarm-rate", default=None,
                            help="target false alarms per time of fault-free driving, e.g. '0.1 /h'")
@@ -249,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
             w.add_argument("--detection-probability", default=None,
                            help="detection probability of the minimal detectable fault, e.g. 0.95")
         w.set_defaults(func=func)
+    from .diagnose import add_parser as add_diagnose
+
+    add_diagnose(sub)
     try:
         from .validation.cli import add_commands  # model vs. measurement (fit / compare / explain)
     except ImportError:

@@ -86,3 +86,20 @@ def test_the_predicted_residual_noise_matches_the_simulated_one_and_check_warns_
     warn = noise_warnings(sc, bank)
     assert {w.split(":")[0] for w in warn} == {"residual L1", "residual L2", "residual Y1", "residual Y2"}
     assert noise_warnings(_straight("sedan", 5.0), bank) == []
+
+
+def test_check_warns_when_sensor_noise_alone_would_cross_a_threshold(tmp_path, capsys):
+    import yaml
+
+    from diagbench.cli import main
+
+    p = tmp_path / "tight.yaml"
+    p.write_text(yaml.safe_dump({"name": "tight", "vehicle": "sedan", "maneuver": {"kind": "straight", "speed": "5 m/s"},
+                                 "duration": "5 s", "diagnosis": {"thresholds": {"yaw_rate": "0.5 deg/s"}}}))
+    assert main(["check", str(p)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: residual Y1" in err and "false alarms per hour" in err
+    ok = tmp_path / "ok.yaml"
+    ok.write_text(yaml.safe_dump({"name": "ok", "vehicle": "sedan", "maneuver": {"kind": "straight", "speed": "5 m/s"},
+                                  "duration": "5 s"}))
+    assert main(["check", str(ok)]) == 0 and "warning" not in capsys.readouterr().err

@@ -175,3 +175,14 @@ def test_the_filters_carry_the_vehicles_model_effects():
 
 
 YAW5 = {"sensor": "yaw_rate", "kind": "bias", "start": "3 s", "magnitude": "5 deg/s"}
+
+
+def test_tune_refuses_a_robust_study_before_simulating(tmp_path, capsys, monkeypatch):
+    import diagbench.studies.batches as batches
+    from diagbench.cli import main
+
+    monkeypatch.setattr(batches, "simulate_batch", lambda *a, **k: pytest.fail("simulated"))
+    p = tmp_path / "study.yaml"
+    p.write_text(f"name: r\nscenario: {SCEN / 'robust_dlc_100kmh.yaml'}\nruns: 4\nseed: 1\naxes:\n  duration: [2 s]\n")
+    assert main(["tune", str(p), "--out", str(tmp_path / "o"), "--workers", "1"]) == 2
+    assert "limits adapt" in capsys.readouterr().err

@@ -9,15 +9,19 @@ The folder (``--out DIR``)::
     sweep.json     written when every run is done: counts of runs, faults, false alarms
 
 Resumption: running the same sweep again on its folder reads ``parts/``,
-skips the runs already done and continues; a batch in flight when the
-process stopped (Ctrl-C, a crash) is simply run again.  Each run's result
-depends only on the study and its index, and ``results.csv`` is rewritten in
+skips the runs already done and continues; the batches in flight when the
+process stopped (Ctrl-C, a crash; one per worker) are simply run again.  Each
+run's result depends only on the study and its index, and ``results.csv`` is rewritten in
 run order at the end, so an interrupted-and-resumed sweep gives the same
 bytes as an uninterrupted one, whatever the batch size.  ``--runs`` may change
 between calls (runs already done are reused); a call that adds runs removes
 the older ``tune`` outputs (:data:`TUNE_OUTPUTS`).  A folder that holds anything
 else (or a sweep of another study) is refused unless ``force``, which starts
 from nothing.
+
+Where the batches run (``workers``, ``scheduler``; :mod:`~diagbench.studies.executors`):
+in this process, in local worker processes, or on a ``dask.distributed``
+cluster.  Only this process writes the folder, each batch as it arrives.
 """
 from __future__ import annotations
 
@@ -35,6 +39,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .batches import columns, simulate_batch
+from .executors import LocalPool, check_workers, resolve_workers, run_batches
 
 __all__ = ["run_sweep", "load_sweep", "plan_batches", "SweepData", "Progress"]
 
@@ -189,7 +194,8 @@ def _write_results(out: Path, cols, parts, n_runs: int) -> None:
     _atomic_write(out / RESULTS, text.encode())
 
 
-def run_sweep(study, out, force: bool = False, batch_size: int | None = None, progress=None) -> dict:
+def run_sweep(study, out, force: bool = False, batch_size: int | None = None, progress=None, workers=1,
+              scheduler=None) -> dict:
     """Run (or resume) a study's sweep into ``out``.
 
     Parameters
@@ -206,6 +212,14 @@ def run_sweep(study, out, force: bool = False, batch_size: int | None = None, pr
         not depend on it.
     progress : callable, optional
         Called as ``progress(done)`` after each batch (e.g. :class:`Progress`).
+    workers : int or "auto"
+        Local worker processes (:class:`~diagbench.studies.executors.LocalPool`);
+        1 (default) simulates in this process; ``"auto"``:
+        :func:`~diagbench.studies.executors.resolve_workers`.  The results do
+        not depend on it.
+    scheduler : str or distributed.Client, optional
+        Run the batches on a ``dask.distributed`` cluster instead
+        (``tcp://host:8786``, or a connected client); ``workers`` must then be 1.
 
     Returns
     -------
@@ -217,15 +231,30 @@ def run_sweep(study, out, force: bool = False, batch_size: int | None = None, pr
     Raises
     ------
     ConfigError
-        A bad folder (see above) or a bad study value.
+        A bad folder (see above), a bad study value, bad ``workers``, or a
+        scheduler that cannot be reached (or dask is not installed).
+    WorkerError
+        A worker process died (the finished batches are kept).
     """
     out = Path(out)
+    workers = check_workers(workers)
+    if scheduler is not None and workers != 1:
+        raise ConfigError("--workers and --scheduler: give one of them (the cluster's workers run the batches)")
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1):
         raise ConfigError(f"--batch-size: expected an integer >= 1, got {batch_size!r}")
     study.check()
-    _prepare(study, out, force)
-    with _locked(out):
-        return _sweep(study, out, batch_size, progress)
+    pool = None
+    if scheduler is not None:  # reached before anything is written
+        from .dask_pool import DaskPool
+
+        pool = DaskPool(study, scheduler)
+    try:
+        _prepare(study, out, force)
+        with _locked(out):
+            return _sweep(study, out, batch_size, progress, workers, pool)
+    finally:
+        if pool is not None:
+            pool.close()
 
 
 class _locked:
@@ -252,7 +281,7 @@ class _locked:
         return False
 
 
-def _sweep(study, out: Path, batch_size, progress) -> dict:
+def _sweep(study, out: Path, batch_size, progress, workers, pool) -> dict:
     cols = columns(study)
     parts = _read_parts(out)
     done = {int(i) for p in parts for i in p["run"]}
@@ -264,10 +293,12 @@ def _sweep(study, out: Path, batch_size, progress) -> dict:
             (out / name).unlink(missing_ok=True)
     if progress:
         progress(n_done)
+    batches = plan_batches(study, todo, batch_size)
+    n = 1 if pool is not None else resolve_workers(workers, study, batches)
     with open(out / RESULTS, "a", encoding="utf-8", newline="") as fh:
-        for batch in plan_batches(study, todo, batch_size):
-            res = simulate_batch(study, batch)
-            lines = _csv_lines(cols, res.pop("rows"))
+        def keep(batch, result):  # in this process, as each batch finishes (in any order)
+            nonlocal n_done
+            lines, res = result
             part = out / PARTS / f"part-{batch[0].index:09d}-{len(batch):06d}.npz"
             buf = io.BytesIO()
             np.savez(buf, rows=np.array(lines), **res)
@@ -278,11 +309,23 @@ def _sweep(study, out: Path, batch_size, progress) -> dict:
             n_done += len(batch)
             if progress:
                 progress(n_done)
+
+        if pool is None and n == 1:
+            for batch in batches:
+                keep(batch, _batch_result(study, batch, cols))
+        elif batches:
+            run_batches(pool or LocalPool(study, n), batches, lambda b: study.cache_key(b[0]), keep)
     _write_results(out, cols, parts, study.runs)
     summary = _summary(study, load_sweep(out, study.runs), len(todo))
     _atomic_write(out / SUMMARY, (json.dumps(summary, indent=2, sort_keys=False) + "\n").encode())
     summary["simulated"] = len(todo)
     return summary
+
+
+def _batch_result(study, batch, cols=None) -> tuple:
+    """Simulate one batch (here or in a worker): its CSV lines and reduced arrays."""
+    res = simulate_batch(study, batch)
+    return _csv_lines(cols or columns(study), res.pop("rows")), res
 
 
 def _summary(study, data, simulated) -> dict:

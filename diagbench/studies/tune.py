@@ -35,7 +35,8 @@ from ..residuals import SUMS
 from ..signals import SENSORS
 from .batches import RESIDUAL_NAMES
 
-__all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_threshold", "tune", "false_alarms_by", "DISPLAY_UNITS", "GRID_POINTS"]
+__all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_threshold", "check_tunable", "tune", "false_alarms_by",
+           "DISPLAY_UNITS", "GRID_POINTS"]
 
 #: sensor -> (unit text, SI per unit) for reports and the YAML snippet
 DISPLAY_UNITS = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", math.pi / 180), "roll_rate": ("deg/s", math.pi / 180)}
@@ -201,6 +202,24 @@ def _first_onset(start, rate):
     return np.ceil((start - 1e-9) * rate - 1e-6)
 
 
+def check_tunable(study) -> None:
+    """Refuse a study whose diagnosis has no fixed thresholds to tune (the robust method).
+
+    Parameters
+    ----------
+    study : Study
+
+    Raises
+    ------
+    ConfigError
+        The study's scenario uses ``method: robust``.
+    """
+    if getattr(study.base.diagnosis, "method", "paper") != "paper":
+        raise ConfigError(f"{study.source}: tune recommends the fixed thresholds of the paper's method; this study's "
+                          f"scenario uses method '{study.base.diagnosis.method}', whose limits adapt: run "
+                          "`diagbench sweep` for its false-alarm and detection figures")
+
+
 def tune(data, study, false_alarm_rate: float | None = None, confidence: float | None = None,
          detect_within: float | None = None, detection_probability: float | None = None) -> dict:
     """Analyse a sweep: everything ``tune.json`` holds.
@@ -244,10 +263,7 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
         No fault-free run, a deadline beyond the stored horizon, or a study of
         the robust method (its limits adapt; there is no fixed threshold to tune).
     """
-    if getattr(study.base.diagnosis, "method", "paper") != "paper":
-        raise ConfigError(f"{study.source}: tune recommends the fixed thresholds of the paper's method; this study's "
-                          f"scenario uses method '{study.base.diagnosis.method}', whose limits adapt: run "
-                          "`diagbench sweep` for its false-alarm and detection figures")
+    check_tunable(study)
     cfg = dict(study.tune)
     for k, v in (("false_alarm_rate", false_alarm_rate), ("confidence", confidence),
                  ("detect_within", detect_within), ("detection_probability", detection_probability)):
