@@ -223,7 +223,8 @@ def _make_plant(model: str, vehicle, chain: EffectChain):
     return LinearPlant(vehicle)
 
 
-def simulate_plant(scenario, n_runs: int = 1, record_every: int | None = None, model: str | None = None):
+def simulate_plant(scenario, n_runs: int = 1, record_every: int | None = None, model: str | None = None,
+                   vehicles=None):
     """Closed-loop plant + driver + steering actuator + the vehicle's steer-path effects.
 
     Parameters
@@ -235,6 +236,10 @@ def simulate_plant(scenario, n_runs: int = 1, record_every: int | None = None, m
         Record every this many plant steps; default the ECU period.
     model : {'nonlinear', 'linear'}, optional
         Plant model; default the scenario's ``plant.model``.
+    vehicles : sequence of VehicleParams, optional
+        One plant vehicle per run (a study's parameter spread; ``n_runs`` is
+        then their number); the driver and the actuator keep the scenario's
+        vehicle.  Default: the scenario's vehicle for every run.
 
     Returns
     -------
@@ -255,7 +260,10 @@ def simulate_plant(scenario, n_runs: int = 1, record_every: int | None = None, m
     n_steps = int(round(scenario.duration / dt))
     t_plant = np.arange(n_steps + 1) * dt
     speed = np.broadcast_to(np.asarray(man.speed(t_plant), dtype=float), (n_steps + 1,))
-    plant = _make_plant(model or scenario.plant_model, chain.vehicle(v), chain)
+    if vehicles:
+        n_runs = len(vehicles)
+    plant_vehicle = [chain.vehicle(x) for x in vehicles] if vehicles else chain.vehicle(v)
+    plant = _make_plant(model or scenario.plant_model, plant_vehicle, chain)
     act = SteeringActuator(v.steering, dt, n_runs)
     act.reset(0.0)
     path = chain.steer_stream(dt, n_runs)

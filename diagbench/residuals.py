@@ -33,6 +33,7 @@ __all__ = [
     "ResidualResult",
     "EVALUATORS",
     "signature_matches",
+    "residuals_against",
 ]
 
 #: residual name -> (measured sensor, observer whose estimate it is compared with)
@@ -191,16 +192,44 @@ class ThresholdEvaluator:
         ResidualResult
             Values, bits, sums and decisions, each (n, T).
         """
-        idx = {s: i for i, s in enumerate(SENSORS)}
-        values, bits = {}, {}
-        for name, (sensor, observer) in RESIDUALS.items():
-            j, i = idx[sensor], idx[observer]
-            r = np.abs(measured[..., j] - estimates[..., i, j])
-            values[name] = r
-            raw = (r > self.thresholds[sensor]).astype(np.int32)
-            bits[name] = raw if self.persistence == 1 else _persist(raw, self.persistence)
-        sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
-        return ResidualResult(values, bits, sums, signature_matches(sums), dict(self.thresholds))
+        limits = {name: self.thresholds[sensor] for name, (sensor, _) in RESIDUALS.items()}
+        return residuals_against(measured, estimates, limits, self.persistence, self.thresholds)
+
+
+def residuals_against(measured: np.ndarray, estimates: np.ndarray, limits: dict, persistence: int,
+                      thresholds: dict, time_varying: bool = False) -> ResidualResult:
+    """Residual values, bits (after persistence), sums and decisions against given limits.
+
+    Parameters
+    ----------
+    measured : (n, T, 3) array
+        Sensor values in :data:`SENSORS` order.
+    estimates : (n, T, 3, 3) array
+        ``estimates[..., i, j]``: observer driven by sensor i, estimate of output j.
+    limits : dict name -> float or (n, T) array
+        The limit of each residual of :data:`RESIDUALS` [SI].
+    persistence : int
+        Consecutive samples above the limit before a bit is set.
+    thresholds : dict sensor -> float
+        The thresholds to record in the result.
+    time_varying : bool
+        Record ``limits`` in :attr:`ResidualResult.limits` (adaptive limits).
+
+    Returns
+    -------
+    ResidualResult
+    """
+    idx = {s: i for i, s in enumerate(SENSORS)}
+    values, bits = {}, {}
+    for name, (sensor, observer) in RESIDUALS.items():
+        j, i = idx[sensor], idx[observer]
+        r = np.abs(measured[..., j] - estimates[..., i, j])
+        values[name] = r
+        raw = (r > limits[name]).astype(np.int32)
+        bits[name] = raw if persistence == 1 else _persist(raw, persistence)
+    sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
+    return ResidualResult(values, bits, sums, signature_matches(sums), dict(thresholds),
+                          limits=dict(limits) if time_varying else None)
 
 
 def _persist(raw: np.ndarray, k: int) -> np.ndarray:

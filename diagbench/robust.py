@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import ConfigError
-from .residuals import RESIDUALS, SUMS, ResidualResult, _persist, signature_matches
+from .residuals import RESIDUALS, ResidualResult, residuals_against
 from .schema import Field, read_mapping
 from .signals import SENSORS
 
@@ -166,14 +166,5 @@ class AdaptiveEvaluator:
         if std is None:
             raise ConfigError("diagnosis.method robust: the adaptive evaluator needs the estimates' standard "
                               "deviation (the EKF bank); the paper's observers give none")
-        idx = {s: i for i, s in enumerate(SENSORS)}
-        lim = self.limits(std)
-        values, bits = {}, {}
-        for name, (sensor, observer) in RESIDUALS.items():
-            j, i = idx[sensor], idx[observer]
-            r = np.abs(measured[..., j] - estimates[..., i, j])
-            values[name] = r
-            raw = (r > lim[name]).astype(np.int32)
-            bits[name] = raw if self.persistence == 1 else _persist(raw, self.persistence)
-        sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
-        return ResidualResult(values, bits, sums, signature_matches(sums), dict(self.thresholds), limits=lim)
+        return residuals_against(measured, estimates, self.limits(std), self.persistence, self.thresholds,
+                                 time_varying=True)
