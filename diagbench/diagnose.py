@@ -32,29 +32,6 @@ SETTLE = 0.5
 
 
 # ------------------------------------------------------------------ input files
-def _read_yaml(path, what: str):
-    """Any YAML document (a list too) with the same safe loader and one-line errors as :func:`load_yaml`."""
-    import yaml
-
-    from .schema import MAX_YAML_BYTES, _line, _Refused, _SafeLoader
-
-    path = Path(path)
-    if not path.is_file() or path.stat().st_size > MAX_YAML_BYTES:
-        raise ConfigError(f"{path}: {what} not found" if not path.is_file() else f"{path}: {what} is larger than "
-                          f"the {MAX_YAML_BYTES} bytes limit for YAML files")
-    try:
-        return yaml.load(path.read_text(encoding="utf-8"), Loader=_SafeLoader)  # noqa: S506 - a SafeLoader
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text (UTF-8) YAML file") from None
-    except _Refused as err:
-        raise ConfigError(f"{path}:{_line(err.mark)} {err.message}") from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        line = f" line {mark.line + 1}" if mark is not None else ""
-        problem = " ".join(str(getattr(err, "problem", None) or "parse error").split())
-        raise ConfigError(f"{path}:{line} is not valid YAML ({problem})") from None
-
-
 def read_faults_file(path) -> list:
     """The faults of a ``--faults`` file: a YAML list in the scenario's ``faults:`` format (or a scenario).
 
@@ -73,13 +50,14 @@ def read_faults_file(path) -> list:
         Missing file, bad YAML, not a list, or a bad entry (named ``FILE[i].key``).
     """
     from .faults import parse_faults
+    from .schema import load_yaml
 
-    data = _read_yaml(path, "faults file")
+    data = load_yaml(path, "faults file", allow_list=True)
     where = str(path)
     if isinstance(data, dict) and "faults" in data:
         data, where = data["faults"], f"{path}: faults"
     if not isinstance(data, list):
-        got = "an empty file" if data is None else type(data).__name__
+        got = "an empty file" if data in (None, {}) else type(data).__name__
         raise ConfigError(f"{where}: expected a list of faults (the scenario's faults: format, e.g. "
                           f"'- {{sensor: yaw_rate, kind: bias, start: 20 s, magnitude: 5 deg/s}}'), got {got}")
     return parse_faults(data, where)

@@ -92,7 +92,7 @@ class Field:
     doc: str = ""
 
 
-def load_yaml(path: str | Path, what: str = "file") -> dict:
+def load_yaml(path: str | Path, what: str = "file", allow_list: bool = False) -> dict:
     """Read a YAML mapping, with one-line errors for missing or malformed files.
 
     Parameters
@@ -101,11 +101,13 @@ def load_yaml(path: str | Path, what: str = "file") -> dict:
         The YAML file (UTF-8).
     what : str
         What the file is, for the "not found" message (``"scenario"``, ...).
+    allow_list : bool
+        Also accept a list at the top level (e.g. a faults file).
 
     Returns
     -------
-    dict
-        The top-level mapping; ``{}`` for an empty file.
+    dict or list
+        The top-level mapping (or list, with ``allow_list``); ``{}`` for an empty file.
 
     Raises
     ------
@@ -142,7 +144,7 @@ def load_yaml(path: str | Path, what: str = "file") -> dict:
         raise ConfigError(f"{path}:{line} is not valid YAML ({problem})") from None
     if data is None:
         data = {}
-    if not isinstance(data, dict):
+    if not isinstance(data, dict) and not (allow_list and isinstance(data, list)):
         raise ConfigError(f"{path}: expected a mapping of keys at the top level, got {type(data).__name__}")
     return data
 
