@@ -15,8 +15,9 @@ no meaningful detectable fault (NaN).
 
 This assumes the faulty sensor does not feed back into its own residual pair,
 which holds by construction of the observer structure; it ignores the
-persistence (a bias held for a few samples) and the observer ``j``'s own
-reaction (which only matters for the ``X`` entries of the signature table).
+persistence for the bias itself (a bias is held for many samples) and the
+observer ``j``'s own reaction (which only matters for the ``X`` entries of the
+signature table).
 """
 from __future__ import annotations
 
@@ -49,6 +50,8 @@ def minimal_detectable_bias(result, sensor: str, quantile: float = 0.95, start: 
     if sensor not in SENSORS:
         raise ValueError(f"unknown sensor {sensor!r}")
     keep = result.t >= start
+    if not keep.any():
+        raise ValueError(f"start {start:g} s is after the end of the record ({result.t[-1]:g} s)")
     y = result.measured_array()
     idx = {s: i for i, s in enumerate(SENSORS)}
     need = None
@@ -57,7 +60,7 @@ def minimal_detectable_bias(result, sensor: str, quantile: float = 0.95, start: 
         r0 = np.abs(y[..., idx[meas]] - result.estimates[..., idx[obs], idx[meas]])[:, keep]
         lim = (result.residuals.limits[name][:, keep] if result.residuals.limits is not None
                else np.full(r0.shape, result.scenario.diagnosis.thresholds[meas]))
-        if np.any(r0 > lim):
+        if result.residuals.bits[name][:, keep].any():  # a bit set without a fault (persistence counted)
             return float("nan")
         b = lim + r0
         need = b if need is None else np.maximum(need, b)

@@ -30,7 +30,10 @@ as in the simulation: parameter effects through the plant, the steer path
 (offsets, accelerometer height, roll gravity) and the sensor latencies by
 time alignment: filter ``i`` runs on inputs delayed by sensor ``i``'s latency,
 and its estimate of sensor ``j`` is shifted by the difference of the two
-latencies (the chain's effect on the Jacobian is ignored).
+latencies.  ``H`` differentiates the whole output map, chain included.  With
+tyre relaxation the two lagged slips are filter states too.  Inputs must be
+finite and at least the model's minimum speed (gaps are the caller's: diagnose
+gap-free pieces).
 """
 from __future__ import annotations
 
@@ -46,6 +49,8 @@ __all__ = ["PROCESS_NOISE", "EKFBank"]
 
 #: Continuous process-noise densities of the body states [SI / sqrt(s)]: v_y, r, p, phi.
 PROCESS_NOISE = (0.05, 0.01, 0.02, 0.0005)
+#: Process-noise density of the lagged tyre slips [rad / sqrt(s)] (tyre relaxation).
+LAG_NOISE = 1e-3
 #: Relative 1-sigma uncertainty of the model's parameters the filters account for.
 UNCERTAINTY = {"cornering_stiffness_front": 0.03, "cornering_stiffness_rear": 0.03, "friction": 0.03, "izz": 0.03}
 #: Correlation time [s] of the model error those uncertainties cause (it is not white).
@@ -91,37 +96,48 @@ class EKFBank:
         self.linear = linear
         chain = EffectChain.of(vehicle)
         self.chain = chain
-        self.plant = NonlinearPlant(chain.vehicle(vehicle))
+        sigma = chain.relaxation_length
+        relax = sigma if sigma > 0 else None  # tyre relaxation: its two lagged slips are filter states too
+        self.plant = NonlinearPlant(chain.vehicle(vehicle), relaxation_length=relax)
+        #: plant-state indices the filters estimate (the body, then the lagged slips)
+        self.sel = np.array(list(range(N_BODY)) + ([7, 8] if relax is not None else []))
+        self.nz = self.sel.size
         q = np.asarray((settings or {}).get("process_noise", PROCESS_NOISE), dtype=float)
         if q.shape != (N_BODY,) or np.any(~np.isfinite(q)) or np.any(q < 0):
             raise ConfigError(f"diagnosis.robust.process_noise: expected 4 densities >= 0 (v_y, r, p, phi), got {q!r}")
+        q = np.concatenate([q, np.full(self.nz - N_BODY, LAG_NOISE)])
         self.Q = np.diag(q ** 2 * self.dt)
         self.R = design_noise(vehicle.sensors, SENSORS) ** 2
         unc = dict((settings or {}).get("uncertainty", UNCERTAINTY))
         base = chain.vehicle(vehicle)
         self._perturbed = []
         for name, rel in unc.items():
-            if not hasattr(base, name) or not np.isfinite(rel) or rel < 0:
-                raise ConfigError(f"diagnosis.robust.uncertainty.{name}: expected a vehicle parameter and a "
+            value = getattr(base, name, None)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(rel) or rel < 0:
+                raise ConfigError(f"diagnosis.robust.uncertainty.{name}: expected a numeric vehicle parameter and a "
                                   f"relative uncertainty >= 0, e.g. 0.1")
             if rel > 0:
-                self._perturbed.append(NonlinearPlant(base.replace(**{name: getattr(base, name) * (1.0 + rel)})))
+                self._perturbed.append(NonlinearPlant(base.replace(**{name: value * (1.0 + rel)}),
+                                                      relaxation_length=relax))
         self.uncertainty = unc
         self._n_corr = max(float((settings or {}).get("model_error_time", MODEL_ERROR_TIME)) / self.dt, 1.0)
 
     # ------------------------------------------------------------------ model
-    def _f(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Body-state derivatives ``(..., 4)`` of the plant at body states ``z (..., 4)``."""
+    def _state(self, z):
         x = np.zeros(z.shape[:-1] + (self.plant.n_states,))
-        x[..., :N_BODY] = z
-        return self.plant.derivatives(0.0, x, u)[..., :N_BODY]
+        x[..., self.sel] = z
+        return x
+
+    def _f(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Derivatives ``(..., nz)`` of the filter states ``z (..., nz)`` (plant states :attr:`sel`)."""
+        return self.plant.derivatives(0.0, self._state(z), u)[..., self.sel]
 
     def _model_error(self, z, u, f0):
-        """Body-derivative errors ``(k, ..., 4)`` of the parameter uncertainties at ``z``."""
-        x = np.zeros(z.shape[:-1] + (self.plant.n_states,))
-        x[..., :N_BODY] = z
-        return np.stack([p.derivatives(0.0, x, u)[..., :N_BODY] - f0 for p in self._perturbed]) \
-            if self._perturbed else np.zeros((0,) + z.shape)
+        """Derivative errors ``(k, ..., nz)`` of the parameter uncertainties at ``z``."""
+        if not self._perturbed:
+            return np.zeros((0,) + z.shape)
+        x = self._state(z)
+        return np.stack([p.derivatives(0.0, x, u)[..., self.sel] - f0 for p in self._perturbed])
 
     def _rk4(self, z, u, f0):
         h = self.dt
@@ -131,16 +147,23 @@ class EKFBank:
         return z + h / 6.0 * (f0 + 2.0 * k2 + 2.0 * k3 + k4)
 
     def _linearise(self, z, u):
-        """``f(z)`` (..., 4) and ``A = df/dz`` (..., 4, 4) by forward differences in one plant call."""
-        eps = FD_STEP * np.maximum(1.0, np.abs(z))  # (..., 4)
-        pts = np.repeat(z[..., None, :], N_BODY + 1, axis=-2)  # (..., 5, 4)
-        idx = np.arange(N_BODY)
+        """``f(z)`` (..., nz), ``A = df/dz`` (..., nz, nz) and ``H = dh/dz`` (..., 3, nz).
+
+        Forward differences in one plant call; ``H`` differentiates the whole
+        output map :meth:`_outputs` (measurement chain included) on the same points.
+        """
+        nz = self.nz
+        eps = FD_STEP * np.maximum(1.0, np.abs(z))  # (..., nz)
+        pts = np.repeat(z[..., None, :], nz + 1, axis=-2)  # (..., nz + 1, nz)
+        idx = np.arange(nz)
         pts[..., idx + 1, idx] += eps
         uu = np.broadcast_to(u[..., None, :], pts.shape[:-1] + (u.shape[-1],))
         fs = self._f(pts, uu)
-        f0 = fs[..., 0, :]
+        hs = self._outputs(pts, fs, uu[..., 1])
+        f0, h0 = fs[..., 0, :], hs[..., 0, :]
         A = np.swapaxes((fs[..., 1:, :] - f0[..., None, :]) / eps[..., :, None], -1, -2)
-        return f0, A
+        H = np.swapaxes((hs[..., 1:, :] - h0[..., None, :]) / eps[..., :, None], -1, -2)
+        return f0, A, H
 
     def _outputs(self, z, f0, vx):
         """What the sensors read, ``h = [a_y, r, p]`` (..., 3), from the body state and its derivative.
@@ -156,19 +179,9 @@ class EKFBank:
             e.nonlinear_output(sig)
         return np.stack([sig["ay"], sig["yaw_rate"], sig["roll_rate"]], axis=-1)
 
-    @staticmethod
-    def _H(A, vx):
-        """Output Jacobian ``dh/dz`` (..., 3, 4)."""
-        H = np.zeros(A.shape[:-2] + (3, N_BODY))
-        H[..., 0, :] = A[..., 0, :]
-        H[..., 0, 1] += vx
-        H[..., 1, 1] = 1.0
-        H[..., 2, 2] = 1.0
-        return H
-
     def _discrete(self, A):
         Ah = A * self.dt
-        out = np.eye(N_BODY) + Ah
+        out = np.eye(self.nz) + Ah
         term = Ah
         for k in (2, 3, 4):
             term = term @ Ah / k
@@ -198,7 +211,7 @@ class EKFBank:
         Raises
         ------
         DataError
-            Shapes do not match.
+            Shapes do not match, a non-finite value, or a speed below the model's minimum.
         """
         y = np.asarray(y, dtype=float)
         steer = np.asarray(steer, dtype=float)
@@ -207,6 +220,13 @@ class EKFBank:
             raise DataError(f"EKF bank: expected y (n, T, 3), steer and speed (n, T); got {y.shape}, "
                             f"{steer.shape}, {speed.shape}")
         n, T = steer.shape
+        from vehicle_models.linear import MIN_SPEED
+
+        for name, a in (("measurements", y), ("steer", steer), ("speed", speed)):
+            if not np.all(np.isfinite(a)):
+                raise DataError(f"EKF bank: {name} hold non-finite values; diagnose gap-free pieces only")
+        if T and np.min(speed) < MIN_SPEED:
+            raise DataError(f"EKF bank: speed {np.min(speed):.3g} m/s is below the model's minimum {MIN_SPEED:g} m/s")
         if self.chain.steer_delay or self.chain.steer_lags:  # the steer path: what the tyres see
             steer = np.stack([self.chain.steer_series(s, self.dt) for s in steer]) if T else steer
         # sensor latencies: filter i runs on inputs delayed by its sensor's latency, so its model time is the
@@ -224,14 +244,16 @@ class EKFBank:
         std = np.empty((n, T, 3, 3))
         if T == 0:
             return est, std
-        z = np.zeros((n, 3, N_BODY))
+        nz = self.nz
+        z = np.zeros((n, 3, nz))
         if self.linear is not None:
-            z = self.linear.steady_state(steer[:, 0], speed[:, 0])[..., :N_BODY].copy()
-        P = np.broadcast_to(np.diag([0.1, 0.01, 0.01, 1e-4]), (n, 3, N_BODY, N_BODY)).copy()
+            z[..., :N_BODY] = self.linear.steady_state(steer[:, 0], speed[:, 0])[..., :N_BODY]
+        P0 = np.diag([0.1, 0.01, 0.01, 1e-4] + [1e-4] * (nz - N_BODY))
+        P = np.broadcast_to(P0, (n, 3, nz, nz)).copy()
         obs = np.arange(3)
-        eye = np.eye(N_BODY)
+        eye = np.eye(nz)
 
-        f_post = A_post = u_prev = None
+        f_post = A_post = H_post = u_prev = None
         for k in range(T):
             u = np.empty((n, 3, 2))
             u[..., 0] = steer_o[:, k]
@@ -246,8 +268,8 @@ class EKFBank:
             h_pri = self._outputs(z, f_pri, vx)
             # the model's a_y is uncertain too: its error adds to the a_y observer's measurement noise
             r_ay = np.sum(self._model_error(z[:, :1], u[:, :1], f_pri[:, :1])[..., 0] ** 2, axis=0)[:, 0]
-            A_pri = A_post if k else self._linearise(z, u)[1]
-            Hi = self._H(A_pri, vx)[:, obs, obs, :]  # (n, 3, 4): observer i's own sensor row
+            H_pri = H_post if k else self._linearise(z, u)[2]
+            Hi = H_pri[:, obs, obs, :]  # (n, 3, nz): observer i's own sensor row
             PH = np.einsum("noij,noj->noi", P, Hi)
             Rk = np.broadcast_to(self.R, (n, 3)).copy()
             Rk[:, 0] += r_ay
@@ -257,11 +279,10 @@ class EKFBank:
             z = z + K * innov[..., None]
             IKH = eye - K[..., :, None] * Hi[..., None, :]
             P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K[..., :, None] * K[..., None, :] * Rk[..., None, None]
-            f_post, A_post = self._linearise(z, u)
+            f_post, A_post, H_post = self._linearise(z, u)
             d_post = self._model_error(z, u, f_post)
             est[:, k] = self._outputs(z, f_post, vx)
-            H = self._H(A_post, vx)
-            var = np.einsum("noji,noik,nojk->noj", H, P, H)
+            var = np.einsum("noji,noik,nojk->noj", H_post, P, H_post)
             var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
             std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise
             u_prev = u

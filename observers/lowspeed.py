@@ -30,7 +30,8 @@ Between ``v_b`` and ``v_b (1 + BLEND)`` the current-estimator gains are blended
 with a smooth step (:func:`blend_weights`); the bank checks the stability of
 the result between grid speeds.  Above :data:`LOW_SPEED_LIMIT` the user's
 placement is always kept (a noisy design there is the user's choice, and the
-residual evaluator suspends residuals that the noise alone would fire).
+predicted residual noise, :func:`residual_noise`, lets ``diagbench check`` warn
+about thresholds the noise alone would cross).
 """
 from __future__ import annotations
 

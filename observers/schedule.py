@@ -356,11 +356,12 @@ def build_scheduled_observer(vehicle: VehicleParams, sensor: str, poles, dt: flo
 
 
 def _kept(model: dict, sensor: str, n: int) -> np.ndarray:
-    """Indices of the states an observer of ``sensor`` corrects.
+    """Indices of the states an observer of ``sensor`` places poles on.
 
     The delay states of the *other* sensors' outputs do not reach this sensor:
-    unobservable but stable, they keep their own pole (zero gain); placement
-    and the checks use the remaining states.
+    unobservable but stable, they keep their own pole (zero predictor gain
+    ``L``; the current-estimator gain ``M = Ad^-1 L`` is not zero there);
+    placement and the observability checks use the remaining states.
     """
     passive = sorted(j for s, j in model.get("output_states", {}).items() if s != sensor)
     return np.array([j for j in range(n) if j not in passive])
@@ -410,10 +411,13 @@ def unhealthy_speed(vehicle: VehicleParams, sensor: str, poles, dt: float, effec
     others = [j for j in range(len(OUTPUTS)) if j != i]
     worst = None
     for g, v in enumerate(ref):
-        Ad, C = model["Ad"][g][np.ix_(keep, keep)], model["C"][g][:, keep]
-        try:
-            M = _placed_gain(Ad, C[i : i + 1], poles, dt, sensor, float(v))
-            F = (np.eye(keep.size) - M @ C[i : i + 1]) @ Ad
+        Ad, C = model["Ad"][g], model["C"][g]
+        try:  # judged on the observer as built: L zero on the passive states, M = Ad^-1 L on all of them
+            L = np.zeros((n, 1))
+            L[keep] = _placed_gain(Ad[np.ix_(keep, keep)], C[i : i + 1][:, keep], poles, dt, sensor, float(v),
+                                   form="L")
+            M = np.linalg.solve(Ad, L)
+            F = (np.eye(n) - M @ C[i : i + 1]) @ Ad
             ratio = cross_noise(F, M, C, i, sigma)[others] / sigma[others]
             healthy = bool(np.all(ratio <= HEALTHY_NOISE_RATIO))
         except (ObservabilityError, np.linalg.LinAlgError):

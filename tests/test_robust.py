@@ -84,9 +84,7 @@ def test_the_filter_algebra_matches_filterpy():
     ekf.x = np.zeros(N_BODY)
     ekf.P = np.diag([0.1, 0.01, 0.01, 1e-4])
     ekf.R = np.array([[f.R[i]]])
-    H = np.zeros((1, N_BODY))
-    H[0, i] = 1.0
-    A_prev = None
+    A_prev = H = None
     for k in range(y.size):
         u = np.array([steer[k], speed[k]])
         if k:
@@ -96,8 +94,12 @@ def test_the_filter_algebra_matches_filterpy():
             ekf.Q = f.Q
             ekf.predict_x = lambda _u=0, z=ekf.x.copy(), up=up, f0=f0: setattr(ekf, "x", f._rk4(z, up, f0))
             ekf.predict()
-        ekf.update(np.array([y[k]]), lambda x: H, lambda x: H @ x)
-        f_post, A_prev = f._linearise(ekf.x, u)
+        if H is None:
+            H = f._linearise(ekf.x, u)[2][i:i + 1]  # the yaw-rate row: e_1 up to rounding
+        Hk = H
+        ekf.update(np.array([y[k]]), lambda x: Hk, lambda x: np.array([x[i]]))
+        f_post, A_prev, H_all = f._linearise(ekf.x, u)
+        H = H_all[i:i + 1]
         mine = est[0, k, i, i]
         assert mine == pytest.approx(ekf.x[i], abs=1e-9)
         assert std[0, k, i, i] == pytest.approx(np.sqrt(ekf.P[i, i] + f.R[i]), rel=1e-6)
@@ -186,3 +188,24 @@ def test_tune_refuses_a_robust_study_before_simulating(tmp_path, capsys, monkeyp
     p.write_text(f"name: r\nscenario: {SCEN / 'robust_dlc_100kmh.yaml'}\nruns: 4\nseed: 1\naxes:\n  duration: [2 s]\n")
     assert main(["tune", str(p), "--out", str(tmp_path / "o"), "--workers", "1"]) == 2
     assert "limits adapt" in capsys.readouterr().err
+
+
+def test_tyre_relaxation_is_modelled_and_bad_inputs_are_refused():
+    from diagbench.errors import DataError
+    from vehicle_models.params import load_vehicle
+
+    veh = load_vehicle("sedan").replace(effects={"tire_relaxation": {"relaxation_length": 0.8}})
+    sc = db.load_scenario(SCEN / "robust_dlc_100kmh.yaml").replace(vehicle=veh)
+    r = db.simulate(sc, 2)
+    assert [m["alarms"] for m in r.metrics] == [[], []]  # the lagged slips are filter states (6 of them)
+    bank = EKFBank(veh, 0.01)
+    assert bank.nz == 6
+    y, steer, speed = r.measured_array()[:1, :50].copy(), r.steer[:1, :50], r.speed[:1, :50].copy()
+    y[0, 20, 1] = np.nan
+    with pytest.raises(DataError, match="non-finite"):
+        bank.run(y, steer, speed)
+    speed[0, 10] = 0.0
+    with pytest.raises(DataError, match="below the model's minimum"):
+        bank.run(r.measured_array()[:1, :50], steer, speed)
+    with pytest.raises(ConfigError, match="numeric vehicle parameter"):
+        EKFBank(veh, 0.01, settings={"uncertainty": {"sensors": 0.1}})
