@@ -271,32 +271,24 @@ def simulate_plant(scenario, n_runs: int = 1, record_every: int | None = None, m
     steer_plant = np.empty((n_runs, n_steps + 1))
     si = plant.state_names
     iX, iY, iyaw = si.index("X"), si.index("Y"), si.index("yaw")
+    rec_idx = np.arange(0, n_steps + 1, ratio)
+    signals = TRUE_SIGNALS + ("X", "Y", "yaw", "yaw_acc", "roll_acc")
     if man.closed_loop:
         driver_every = max(1, int(round(scenario.plant_rate / scenario.driver.rate)))
         driver = PathFollower(man.path, scenario.driver, v.wheelbase, v.understeer_gradient, dt * driver_every,
                               n_runs)
         driver.reset()
         x[:, iX], x[:, iY], x[:, iyaw] = man.path.X[0], man.path.Y[0], man.path.heading[0]
-        cmd = np.zeros(n_runs)
 
-        def command(k, t, xk):
-            nonlocal cmd
-            if k % driver_every == 0:  # the command is held between driver updates
-                cmd = driver.command(t, xk[:, iX], xk[:, iY], xk[:, iyaw], np.full(n_runs, speed[k]))
-            return cmd
+        def command(k, t, xk):  # called every driver_every plant steps; the command is held in between
+            return driver.command(t, xk[:, iX], xk[:, iY], xk[:, iyaw], np.full(n_runs, speed[k]))
     else:
-        cmd_ol = np.asarray(man.steer(t_plant), dtype=float)
-
-        def command(k, t, xk):
-            return np.full(n_runs, cmd_ol[k])
-
-    def steer_at_tyres(k, t, xk):
-        steer_plant[:, k] = act.step(command(k, t, xk))
-        return path.step(steer_plant[:, k])
-
-    rec_idx = np.arange(0, n_steps + 1, ratio)
-    t_rec, rec = run_plant(plant, t_plant, speed, steer_at_tyres, x0=x, record=rec_idx,
-                           signals=TRUE_SIGNALS + ("X", "Y", "yaw", "yaw_acc", "roll_acc"))
+        driver_every = 1
+        command = np.broadcast_to(np.asarray(man.steer(t_plant), dtype=float), (n_runs, n_steps + 1))
+    # the actuator and the steer path run inside the plant loop (compiled with numba: Python is called
+    # only by the driver)
+    t_rec, rec = run_plant(plant, t_plant, speed, command, x0=x, record=rec_idx, signals=signals, actuator=act,
+                           steer_path=path, every=driver_every, actuator_angle=steer_plant)
     rec["steer"] = steer_plant[:, rec_idx]
     rec["speed"] = np.broadcast_to(speed[rec_idx], (n_runs, rec_idx.size)).copy()
     return t_rec, rec, steer_plant, speed

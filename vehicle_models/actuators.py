@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from diagbench.errors import ConfigError
+from .kernel_steer import actuator_step
 from .lti import DeadTime, FirstOrderLag
 from .params import SteeringParams
 
@@ -75,10 +76,32 @@ class SteeringActuator:
         return self._lag.value.copy()
 
     def step(self, cmd) -> np.ndarray:
-        """Advance by ``dt`` with command ``cmd`` (shape ``(n_batch,)``) held; return the angle."""
-        p = self.params
-        delayed = self._delay.step(cmd)
-        angle = self._lag.value
-        filtered = self._lag.step(np.clip(delayed, -p.max_angle, p.max_angle))
-        self._lag.reset(angle + np.clip(filtered - angle, -self.max_step, self.max_step))
+        """Advance by ``dt`` with command ``cmd`` (shape ``(n_batch,)``) held; return the angle.
+
+        The update is :func:`~vehicle_models.kernel_steer.actuator_step`, the
+        function the compiled loop of :mod:`vehicle_models.kernel` runs.
+        """
+        cmd = np.broadcast_to(np.asarray(cmd, dtype=float), (self.n_batch,))
+        d = self._delay
+        angle = actuator_step(d.buf, self._lag.value, d.k, d.whole, d.frac, float(self.params.max_angle),
+                              self.alpha, self.max_step, cmd)
+        d.k += 1
+        self._lag.reset(angle)
         return self._lag.value.copy()
+
+    def kernel_state(self):
+        """The state and parameters the compiled loop steps (arrays shared with this actuator, not copies).
+
+        Returns
+        -------
+        delay : DeadTime
+            The dead time (its ``buf`` is written and its ``k`` must be advanced by the caller).
+        angle : ndarray (n_batch,)
+            The road-wheel angle (written in place).
+        params : tuple
+            ``(whole, frac, max_angle, alpha, max_step)`` of
+            :func:`~vehicle_models.kernel_steer.actuator_step`.
+        """
+        d = self._delay
+        return d, self._lag.value, (d.whole, d.frac, float(self.params.max_angle), float(self.alpha),
+                                    float(self.max_step))

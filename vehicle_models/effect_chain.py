@@ -17,6 +17,7 @@ from diagbench.errors import ConfigError
 from diagbench.signals import SENSORS
 from . import effect_catalogue  # noqa: F401 - registers the catalogue in EFFECTS
 from .effect_registry import Effect, effects_of  # noqa: F401 - Effect: for the docs
+from .kernel_steer import steer_path_step
 from .linear import body_matrices, output_rows
 from .lti import DeadTime, FirstOrderLag, append_input_filter, append_output_filter, pade_filter
 
@@ -59,9 +60,11 @@ class SteerPath:
     """The steer between the actuator and the tyres, streamed per plant step: dead time, then lags.
 
     Before the dead time has passed the first value is held (no invented
-    step).  Each lag is :class:`~vehicle_models.lti.FirstOrderLag` driven by
+    step).  Each lag is a :class:`~vehicle_models.lti.FirstOrderLag` driven by
     the value upstream of it at the previous step, so that the stream equals
-    :meth:`EffectChain.steer_series` sample for sample.
+    :meth:`EffectChain.steer_series` sample for sample; the state (``z``: the
+    dead time's last output, then the lags') is stepped by
+    :func:`~vehicle_models.kernel_steer.steer_path_step`, also in the compiled loop.
 
     Parameters
     ----------
@@ -77,11 +80,16 @@ class SteerPath:
 
     def __init__(self, delay: float, lags, dt: float, n: int):
         self.dead_time = DeadTime(delay, dt, n)
-        self.lags = [FirstOrderLag(tau, dt, n) for tau in lags]
-        self._prev = None
+        self.lags = [FirstOrderLag(tau, dt, n) for tau in lags]  # the lags' parameters; their state is ``z``
+        # the lags' coefficients (L,) and the state (L + 1, n) of kernel_steer.steer_path_step
+        self.alpha = np.array([lag.alpha for lag in self.lags], dtype=float)
+        self.z = np.zeros((len(self.lags) + 1, int(n)))
 
     def step(self, steer) -> np.ndarray:
         """Push the actuator's steer (n,) of this step; return the steer at the tyres (n,).
+
+        The update is :func:`~vehicle_models.kernel_steer.steer_path_step`, the
+        function the compiled loop of :mod:`vehicle_models.kernel` runs.
 
         Parameters
         ----------
@@ -93,20 +101,11 @@ class SteerPath:
         (n,) array
             Road-wheel angle at the tyres [rad].
         """
-        d = self.dead_time.step(steer)
-        if not self.lags:
-            return d
-        if self._prev is None:
-            for lag in self.lags:
-                lag.reset(d)
-            self._prev = d
-        inp = self._prev
-        for lag in self.lags:
-            old = lag.value.copy()
-            lag.step(inp)
-            inp = old
-        self._prev = d
-        return self.lags[-1].value.copy()
+        d = self.dead_time
+        u = np.broadcast_to(np.asarray(steer, dtype=float), (d.n,))
+        out = steer_path_step(d.buf, self.z, d.k, d.whole, d.frac, self.alpha, u)
+        d.k += 1
+        return np.array(out)
 
 
 class EffectChain:

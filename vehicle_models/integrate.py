@@ -9,7 +9,10 @@ driver model would output it.  Its steps run in the compiled loop of
 :mod:`vehicle_models.kernel` (numba, optional) where that supports the plant,
 else in :func:`rk4_step` on numpy arrays (the loop runs over time, numpy
 handles the batch); both evaluate the same right-hand side and agree to
-rounding.
+rounding.  With a steering actuator (and the vehicle's steer path) between a
+driver and the plant (``run_plant(..., actuator=...)``), the compiled loop
+also steps those (:mod:`vehicle_models.kernel_steer`), and Python is called
+only when the driver updates its command.
 """
 from __future__ import annotations
 
@@ -104,7 +107,8 @@ def simulate(f: Callable, x0, t_grid, u) -> np.ndarray:
     return out
 
 
-def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel=None):
+def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel=None, actuator=None,
+              steer_path=None, every=1, actuator_angle=None):
     """Step a vehicle plant with RK4 over a time grid; the one plant loop of diagbench.
 
     At step ``k`` the input ``u = [steer_k, speed_k]`` is held over
@@ -144,6 +148,23 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
         numpy's :func:`rk4_step`.  Default: the compiled loop when it is
         :func:`~vehicle_models.kernel.available` and supports the plant
         (the two agree to rounding, ~1e-13 relative).
+    actuator : SteeringActuator, optional
+        A steering actuator (built for the ``n`` runs) between ``steer`` and
+        the plant: ``steer`` is then the actuator's *command*, an ``(n, N)``
+        array or a callable ``steer(k, t_k, x) -> (n,)`` called at the steps
+        ``k = 0, every, 2 every, ...`` only (a driver), its command held until
+        the next call; at each step the road-wheel angle at the tyres is
+        ``steer_path.step(actuator.step(command))``.  With the compiled loop,
+        the actuator and the steer path run inside it (the same functions,
+        :mod:`vehicle_models.kernel_steer`, the same numbers), so Python is
+        called only every ``every`` steps.  Both objects are advanced.
+    steer_path : SteerPath, optional
+        With ``actuator``: the steer path between it and the tyres (built for
+        the ``n`` runs); default none (the tyres see the actuator's angle).
+    every : int
+        With ``actuator`` and a callable ``steer``: steps between its calls (>= 1).
+    actuator_angle : (n, N) array, optional
+        With ``actuator``: filled with the actuator's angle at every step.
 
     Returns
     -------
@@ -155,7 +176,8 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
     Raises
     ------
     ConfigError
-        ``kernel='numba'`` where the compiled loop is not available or does not support the plant.
+        ``kernel='numba'`` where the compiled loop is not available or does not support the plant;
+        ``steer_path``, ``every`` or ``actuator_angle`` without ``actuator``, ``every < 1``.
     """
     t = np.asarray(t, dtype=float)
     speed = np.array(np.broadcast_to(np.asarray(speed, dtype=float), t.shape))  # own, writable, contiguous
@@ -168,8 +190,13 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
     slot = np.full(N, -1, dtype=np.int64)
     slot[rec_idx] = np.arange(rec_idx.size)
     x_rec, u_rec = np.empty((n, rec_idx.size, nx)), np.empty((n, rec_idx.size, 2))
-    advance = _stepper(plant, kernel)
-    if steer_arr is None:
+    advance, compiled = _stepper(plant, kernel)
+    if actuator is not None:
+        _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec, u_rec, actuator, steer_path,
+                      every, actuator_angle)
+    elif steer_path is not None or every != 1 or actuator_angle is not None:
+        raise ConfigError("run_plant: steer_path, every and actuator_angle need an actuator")
+    elif steer_arr is None:
         buf = np.empty((n, N))
         view = x.view()
         view.flags.writeable = False
@@ -190,6 +217,44 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
         buf = np.array(np.broadcast_to(steer_arr, (n, N)))
         advance(x, t, speed, buf, 0, N, slot, x_rec, u_rec)
     return t[rec_idx], _recorded_outputs(plant, t[rec_idx], x_rec, u_rec, signals)
+
+
+def _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec, u_rec, actuator, path, every,
+                  angle_out):
+    """The loop of :func:`run_plant` with a steering actuator (and a steer path) between ``steer`` and the plant."""
+    n, N = x.shape[0], t.size
+    if int(every) != every or every < 1:
+        raise ConfigError(f"run_plant: every must be a whole number of steps >= 1, got {every!r}")
+    every = int(every)
+    if angle_out is not None and np.shape(angle_out) != (n, N):
+        raise ConfigError(f"run_plant: actuator_angle must have shape ({n}, {N}), got {np.shape(angle_out)}")
+    angle = np.empty((n, N))  # the actuator's angle (copied to angle_out at the end)
+    if compiled is not None and path is None:
+        from .kernel import _pass_through
+
+        path = _pass_through(n)
+    cmd = np.empty((n, N)) if steer_arr is None else np.array(np.broadcast_to(steer_arr, (n, N)))
+    buf = np.empty((n, N))  # the angle at the tyres
+    view = x.view()
+    view.flags.writeable = False
+    k = 0
+    while k < N:
+        m = N - k if steer_arr is not None else min(every, N - k)
+        if steer_arr is None:
+            cmd[:, k:k + m] = np.broadcast_to(np.asarray(steer(k, t[k], view), dtype=float), (n,))[:, None]
+        if compiled is not None:
+            compiled.advance_steer(x, t, speed, cmd, k, k + m, slot, x_rec, u_rec, actuator, path, buf, angle)
+        else:
+            for q in range(k, k + m):  # the steer does not depend on the state within a block
+                angle[:, q] = actuator.step(cmd[:, q])
+                buf[:, q] = angle[:, q] if path is None else path.step(angle[:, q])
+            x_new = advance(x, t, speed, buf, k, k + m, slot, x_rec, u_rec)
+            if x_new is not x:
+                x, view = x_new, x_new.view()
+                view.flags.writeable = False
+        k += m
+    if angle_out is not None:
+        angle_out[...] = angle
 
 
 #: recorded samples per ``plant.outputs`` call (chunks along time: cache-sized temporaries)
@@ -214,7 +279,8 @@ def _recorded_outputs(plant, t_rec, x_rec, u_rec, signals) -> dict:
 
 
 def _stepper(plant, kernel):
-    """``advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> x``: the compiled or the numpy loop."""
+    """``(advance, compiled)``: ``advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> x``, the compiled
+    or the numpy loop, and the :class:`~vehicle_models.kernel.PlantKernel` (``None`` for numpy)."""
     from . import kernel as _kernel
 
     if kernel not in (None, "numba", "numpy"):
@@ -229,7 +295,7 @@ def _stepper(plant, kernel):
         def advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec):
             compiled.advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec)
             return x
-        return advance
+        return advance, compiled
 
     def advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec):
         u = np.empty((x.shape[0], 2))
@@ -240,4 +306,4 @@ def _stepper(plant, kernel):
             if k < t.size - 1:
                 x = rk4_step(plant.derivatives, t[k], x, u, t[k + 1] - t[k])
         return x
-    return advance
+    return advance, None

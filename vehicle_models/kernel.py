@@ -9,7 +9,10 @@ step is recorded, then one classical RK4 step with the input held (the same
 arithmetic, in the same order, as :func:`~vehicle_models.integrate.rk4_step`).
 The two paths agree to rounding (a few 1e-15 relative on a lane change at the
 limit; the compiled transcendental functions are the C library's, numpy's are
-its own SIMD ones), not bit for bit.
+its own SIMD ones), not bit for bit.  :meth:`PlantKernel.advance_steer` also
+steps a steering actuator and a steer path in the loop, compiled from
+:mod:`vehicle_models.kernel_steer` (the functions the classes call on numpy:
+those numbers are the same bit for bit).
 
 numba is optional (``pip install diagbench[fast]``).  Without it, or with the
 environment variable ``DIAGBENCH_KERNEL=numpy``, :func:`available` is false and
@@ -111,6 +114,7 @@ class PlantKernel:
         compiled = _compiled()
         self._serial, self._threaded, self._n_state = (compiled.advance_serial, compiled.advance_threaded,
                                                        compiled.N_STATE)
+        self._steer_serial, self._steer_threaded = compiled.advance_steer_serial, compiled.advance_steer_threaded
         self._work = np.zeros((0, 6, self._n_state))
 
     def advance(self, x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> None:
@@ -147,6 +151,66 @@ class PlantKernel:
         fn = self._threaded if threaded else self._serial
         fn(self.P, self.lag, self.rate, self.relax, self.compliant, x, t, speed, steer, int(k0), int(k1), slot,
            x_rec, u_rec, self._work)
+
+
+    def advance_steer(self, x, t, speed, cmd, k0, k1, slot, x_rec, u_rec, actuator, path, steer, angle_out) -> None:
+        """:meth:`advance` with a steering actuator and a steer path stepped in the loop.
+
+        At each step the actuator is driven by ``cmd``, its angle by the steer
+        path, and the result (the angle at the tyres) by the plant, with
+        :func:`~vehicle_models.kernel_steer.actuator_step` and
+        :func:`~vehicle_models.kernel_steer.steer_path_step`: the numbers of
+        :meth:`SteeringActuator.step <vehicle_models.actuators.SteeringActuator.step>`
+        and :meth:`SteerPath.step <vehicle_models.effect_chain.SteerPath.step>`.
+        The two objects' states are advanced in place.
+
+        Parameters
+        ----------
+        x, t, speed, k0, k1, slot, x_rec, u_rec
+            As :meth:`advance`.
+        cmd : ndarray (n, N)
+            The actuator's command [rad]; columns ``k0 .. k1-1`` are read.
+        actuator : SteeringActuator
+            Built for ``n`` runs.
+        path : SteerPath or None
+            Built for ``n`` runs; ``None``: the actuator's angle reaches the tyres.
+        steer : ndarray (n, N), writable
+            Receives the angle at the tyres at steps ``k0 .. k1-1``.
+        angle_out : ndarray (n, N), writable
+            Receives the actuator's angle at steps ``k0 .. k1-1``.
+
+        Raises
+        ------
+        ConfigError
+            ``x`` has another number of runs than the plant's vehicles, the actuator or the path.
+        """
+        n = x.shape[0]
+        if self.P.shape[0] > 1 and n != self.P.shape[0]:
+            raise ConfigError(f"plant: built for {self.P.shape[0]} runs, got a state with leading size {n}")
+        delay, angle, (a_whole, a_frac, max_angle, alpha, max_step) = actuator.kernel_state()
+        if path is None:
+            path = _pass_through(n)
+        pd = path.dead_time
+        if delay.n != n or pd.n != n or angle.shape != (n,):
+            raise ConfigError(f"plant: the steering actuator and steer path must be built for {n} runs")
+        if self._work.shape[0] != n:
+            self._work = np.zeros((n, 6, self._n_state))
+        threaded = n >= THREADED_MIN_RUNS and n * (int(k1) - int(k0)) >= THREADED_MIN_STEPS and _threads() > 1
+        fn = self._steer_threaded if threaded else self._steer_serial
+        aprm = np.array([a_whole, a_frac, max_angle, alpha, max_step], dtype=float)
+        pprm = np.array([pd.whole, pd.frac], dtype=float)
+        fn(self.P, self.lag, self.rate, self.relax, self.compliant, x, t, speed, cmd, int(k0), int(k1), slot,
+           x_rec, u_rec, self._work, delay.buf, angle, int(delay.k), aprm, pd.buf, path.z, int(pd.k), pprm,
+           path.alpha, steer, angle_out)
+        delay.k += int(k1) - int(k0)
+        pd.k += int(k1) - int(k0)
+
+
+def _pass_through(n):
+    """A steer path without dead time or lags (the tyres see the actuator's angle)."""
+    from .effect_chain import SteerPath
+
+    return SteerPath(0.0, (), 1.0, n)
 
 
 #: batches from this many runs use numba's threads ...

@@ -25,6 +25,7 @@ import scipy.linalg
 from scipy.signal import lfilter
 
 from diagbench.errors import ConfigError
+from .kernel_steer import delay_step
 
 __all__ = ["discretise", "DeadTime", "FirstOrderLag", "pade_filter", "append_input_filter", "append_output_filter"]
 
@@ -103,22 +104,22 @@ class DeadTime:
     def reset(self, fill=None) -> None:
         """Forget the past; ``fill`` as in the constructor."""
         self._fill = fill
-        self._buf = None
-        self._k = 0
+        #: the ring buffer (whole + 2, n) and the count of samples pushed (state of :func:`delay_step`)
+        self.buf = np.zeros((self.whole + 2, self.n))
+        if fill is not None:
+            self.buf[:] = np.broadcast_to(np.asarray(fill, dtype=float), (self.n,))
+        self.k = 0
+
+    @property
+    def hold_first(self) -> bool:
+        """Whether the first sample is held until the delay has passed (no ``fill``)."""
+        return self._fill is None
 
     def step(self, u) -> np.ndarray:
         """Push the sample ``u`` (n,) taken now and return the delayed sample (n,)."""
         u = np.broadcast_to(np.asarray(u, dtype=float), (self.n,))
-        size = self.whole + 2
-        if self._buf is None:
-            start = u if self._fill is None else np.broadcast_to(np.asarray(self._fill, dtype=float), (self.n,))
-            self._buf = np.tile(start, (size, 1))
-        k = self._k
-        self._buf[k % size] = u
-        self._k += 1
-        out = self._buf[(k - self.whole) % size]
-        if self.frac:
-            out = (1.0 - self.frac) * out + self.frac * self._buf[(k - self.whole - 1) % size]
+        out = delay_step(self.buf, self.k, self.whole, self.frac, self.hold_first, u)
+        self.k += 1
         return np.array(out)
 
     @staticmethod
