@@ -89,8 +89,7 @@ def make_bank(vehicle, diagnosis, speed_range):
     return bank
 
 
-def evaluate(diagnosis, measured: np.ndarray, estimates: np.ndarray, std: np.ndarray | None = None,
-             speed: np.ndarray | None = None):
+def evaluate(diagnosis, measured: np.ndarray, estimates: np.ndarray, std: np.ndarray | None = None):
     """Residuals and decisions of ``diagnosis`` from measurements and estimates.
 
     Parameters
@@ -102,8 +101,6 @@ def evaluate(diagnosis, measured: np.ndarray, estimates: np.ndarray, std: np.nda
         ``[run, step, observer, output]`` [SI].
     std : ndarray (n, T, 3, 3), optional
         The residuals' standard deviation (robust method; required there).
-    speed : ndarray (n, T), optional
-        Speed [m/s] (unused by the shipped methods).
 
     Returns
     -------
@@ -152,5 +149,5 @@ def run_diagnosis(vehicle, diagnosis, steer, speed, measured, bank=None) -> Diag
         bank = make_bank(vehicle, diagnosis, (float(np.min(speed)), float(np.max(speed))))
     out = bank.run(y, steer, speed)
     est, std = (out if isinstance(out, tuple) else (out, None))
-    res = evaluate(diagnosis, y, est, std, speed)
+    res = evaluate(diagnosis, y, est, std)
     return DiagnosisOutput(est, std, res, bank)
