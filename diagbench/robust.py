@@ -4,7 +4,7 @@ Each residual of the paper (``Y1 = |r - r_hat(a_y observer)|`` ...) is kept,
 with the same signature table, but it is compared with a threshold that
 follows the estimate's uncertainty instead of a fixed number::
 
-    limit_ij[k] = k_sigma * std_ij[k] + floor_j
+    limit_ij[k] = k_sigma_j * std_ij[k] + floor_j
 
 ``std_ij`` is the standard deviation of the residual ``y_j - y_hat_ij``
 from observer ``i``'s extended Kalman filter (:class:`observers.ekf.EKFBank`):
@@ -13,7 +13,13 @@ model is uncertain (at the tyre limit, in transients, where the pair is
 weakly observable) because the filter propagates the uncertainty of the tyre
 and inertia parameters.  ``floor_j`` is a small fixed margin (default a tenth
 of the paper's threshold) for what neither covers (quantisation, latency).  A bit
-is set after ``persistence`` consecutive samples above the limit.
+is set after ``persistence`` consecutive samples above the limit.  ``k_sigma_j``
+is sensor ``j``'s own value (``k_sigma_<sensor>``) when given, else ``k_sigma``.
+
+Equivalently, a bit is set when the *score* ``z_ij = (|r_ij| - floor_j) / std_ij``
+(:meth:`AdaptiveEvaluator.scores`) stays above ``k_sigma_j``: the score does
+not depend on ``k_sigma``, so ``diagbench tune`` recommends ``k_sigma_<sensor>``
+from a sweep's scores exactly as it recommends the paper's fixed thresholds.
 
 Settings (``diagnosis: {method: robust, robust: {...}}``, units allowed):
 :data:`ROBUST_FIELDS`.
@@ -62,6 +68,12 @@ def _count(raw, where: str) -> int:
 #: the robust method's settings
 ROBUST_FIELDS = {
     "k_sigma": Field(default=4.0, minimum=1.0, maximum=20.0, doc="limit in standard deviations of residual"),
+    "k_sigma_ay": Field(default=None, minimum=1.0, maximum=1000.0,
+                        doc="k_sigma of the a_y residuals L1, L2 (default k_sigma; what `tune` recommends)"),
+    "k_sigma_yaw_rate": Field(default=None, minimum=1.0, maximum=1000.0,
+                              doc="k_sigma of the yaw-rate residuals Y1, Y2 (default k_sigma)"),
+    "k_sigma_roll_rate": Field(default=None, minimum=1.0, maximum=1000.0,
+                               doc="k_sigma of the roll-rate residuals R1, R2 (default k_sigma)"),
     "persistence": Field(None, default=3, convert=_count, doc="ECU samples a residual must stay above its limit"),
     "floor_ay": Field("acceleration", default=0.12, minimum=0.0, doc="fixed margin of the a_y residuals"),
     "floor_yaw_rate": Field("angular_rate", default=0.007, minimum=0.0, doc="fixed margin of the yaw-rate residuals"),
@@ -120,6 +132,8 @@ class AdaptiveEvaluator:
         self.persistence = int(persistence)
         cfg = {**read_robust(None), **dict(settings or {})}
         self.k_sigma = float(cfg["k_sigma"])
+        self.k = {s: float(cfg[f"k_sigma_{s}"]) if cfg.get(f"k_sigma_{s}") is not None else self.k_sigma
+                  for s in SENSORS}
         self.floor = {s: float(cfg[f"floor_{s}"]) for s in SENSORS}
 
     def limits(self, std: np.ndarray) -> dict:
@@ -138,7 +152,34 @@ class AdaptiveEvaluator:
         out = {}
         for name, (sensor, observer) in RESIDUALS.items():
             j, i = idx[sensor], idx[observer]
-            out[name] = self.k_sigma * std[..., i, j] + self.floor[sensor]
+            out[name] = self.k[sensor] * std[..., i, j] + self.floor[sensor]
+        return out
+
+    def scores(self, values: dict, std: np.ndarray) -> dict:
+        """Each residual in standard deviations above its floor: ``(|r| - floor) / std``.
+
+        A residual is above its adaptive limit exactly when its score is above
+        its sensor's ``k_sigma`` (``std > 0``), so the scores answer every
+        ``k_sigma`` at once (``diagbench tune``).
+
+        Parameters
+        ----------
+        values : dict name -> ndarray (n, T)
+            Residual values ``|r|`` [SI] (:attr:`ResidualResult.values`).
+        std : ndarray (n, T, 3, 3)
+            Standard deviation of each residual ``[run, step, observer, output]``.
+
+        Returns
+        -------
+        dict name -> ndarray (n, T)
+            Dimensionless scores.
+        """
+        idx = {s: i for i, s in enumerate(SENSORS)}
+        out = {}
+        tiny = np.finfo(float).tiny
+        for name, (sensor, observer) in RESIDUALS.items():
+            j, i = idx[sensor], idx[observer]
+            out[name] = (values[name] - self.floor[sensor]) / np.maximum(std[..., i, j], tiny)
         return out
 
     def evaluate(self, measured: np.ndarray, estimates: np.ndarray, std: np.ndarray | None = None) -> ResidualResult:

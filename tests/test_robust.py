@@ -135,7 +135,7 @@ def test_reevaluate_keeps_the_adaptive_limits():
     assert strict.metrics[0]["detection_delay"] <= r.metrics[0]["detection_delay"]
 
 
-def test_a_sweep_of_a_robust_study_gives_the_runs_of_simulate_and_tune_refuses_it(tmp_path):
+def test_a_sweep_of_a_robust_study_gives_the_runs_of_simulate_and_tune_takes_it(tmp_path):
     import csv
 
     from diagbench.studies import load_study, run_sweep
@@ -151,7 +151,7 @@ def test_a_sweep_of_a_robust_study_gives_the_runs_of_simulate_and_tune_refuses_i
     direct = db.simulate(db.load_scenario(SCEN / "robust_yaw_rate_fault_120kmh.yaml").replace(duration="4 s"), 3)
     assert [r["isolated_sensor"] for r in rows] == [m["isolated_sensor"] for m in direct.metrics] == ["yaw_rate"] * 3
     assert [float(r["detection_delay"]) for r in rows] == pytest.approx([m["detection_delay"] for m in direct.metrics])
-    with pytest.raises(ConfigError, match="limits adapt"):
+    with pytest.raises(ConfigError, match="no fault-free run"):  # tunable (tests/test_tune_robust.py), given some
         tune(load_sweep(tmp_path / "out", study.runs), study)
 
 
@@ -177,17 +177,6 @@ def test_the_filters_carry_the_vehicles_model_effects():
 
 
 YAW5 = {"sensor": "yaw_rate", "kind": "bias", "start": "3 s", "magnitude": "5 deg/s"}
-
-
-def test_tune_refuses_a_robust_study_before_simulating(tmp_path, capsys, monkeypatch):
-    import diagbench.studies.batches as batches
-    from diagbench.cli import main
-
-    monkeypatch.setattr(batches, "simulate_batch", lambda *a, **k: pytest.fail("simulated"))
-    p = tmp_path / "study.yaml"
-    p.write_text(f"name: r\nscenario: {SCEN / 'robust_dlc_100kmh.yaml'}\nruns: 4\nseed: 1\naxes:\n  duration: [2 s]\n")
-    assert main(["tune", str(p), "--out", str(tmp_path / "o"), "--workers", "1"]) == 2
-    assert "limits adapt" in capsys.readouterr().err
 
 
 def test_tyre_relaxation_is_modelled_and_bad_inputs_are_refused():

@@ -20,6 +20,10 @@ Reduced per run (what ``tune`` needs; no time series are kept):
   (``iso``: both fire, the signature row of that sensor); NaN after the end
   of the run and for fault-free runs.  The fault is detected within ``j``
   steps at threshold ``thr`` when ``det[j] > thr``.
+
+For the robust method these hold the residuals' scores ``(|r| - floor) / std``
+(:meth:`diagbench.robust.AdaptiveEvaluator.scores`) instead of ``|r|``, and
+``thr`` is a sensor's ``k_sigma``: the same comparisons give its decisions.
 """
 from __future__ import annotations
 
@@ -145,7 +149,12 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
     est, std = out if isinstance(out, tuple) else (out, None)  # the robust method's EKF bank gives both
     max_ay = np.max(np.abs(rec["ay"]), axis=1)[row_of]
     d = sc.diagnosis
-    values, margins = {}, {}
+    scorer = None
+    if std is not None:  # robust method: reduce the scores (|r| - floor) / std, so tune answers every k_sigma
+        from ..robust import AdaptiveEvaluator
+
+        scorer = AdaptiveEvaluator(d.thresholds, d.persistence, d.robust)
+    values, margins, scores = {}, {}, {}
     metrics = [None] * n
     groups: dict = {}
     for j, s in enumerate(specs):
@@ -158,9 +167,12 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
                                      float(max_ay[j]))
         for r, v in res.values.items():
             values.setdefault(r, np.empty((n, T)))[idx] = v
+        if scorer is not None:
+            for r, v in scorer.scores(res.values, std[idx]).items():
+                scores.setdefault(r, np.empty((n, T)))[idx] = v
         for r, v in res.margin().items():
             margins.setdefault(r, np.empty(n))[idx] = v.max(axis=1)
-    out = _reduce(values, active, d.persistence, H, specs, faults, dt)
+    out = _reduce(scores if scorer is not None else values, active, d.persistence, H, specs, faults, dt)
     out["rows"] = [_row(study, sc, s, faults[j], metrics[j], {r: float(values[r][j].max()) for r in RESIDUAL_NAMES},
                         {r: float(margins[r][j]) for r in RESIDUAL_NAMES}) for j, s in enumerate(specs)]
     return out

@@ -106,7 +106,9 @@ def delay_plot(result: dict, axes=None):
         ax.axhline(result["target"]["detect_within"] * 1000, color="tab:red", ls="--", lw=0.8, label="deadline")
         ax.set_xlabel(f"fault magnitude [{unit}]")
         ax.set_ylabel("detection delay [ms]")
-        ax.set_title(f"{LABEL[s]}: threshold {result['recommended'][s]['value']:g} {unit}", fontsize=9)
+        rec = result["recommended"][s]
+        what = "k_sigma" if result.get("method") == "robust" else "threshold"
+        ax.set_title(f"{LABEL[s]}: {what} {rec['value']:g} {rec['unit']}", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
     if fig is not None:
@@ -168,8 +170,17 @@ def thresholds_yaml(result: dict) -> str:
              f"{sysr['rate_per_hour']:.3g} /h, upper bound {sysr['upper_bound_per_hour']:.3g} /h at "
              f"{t['confidence']:.0%} (target {t['false_alarm_rate_per_hour']:g} /h"
              f"{'' if result['demonstrated'] else ', NOT demonstrated: ' + str(result['runs_needed']) + ' fault-free runs needed'})",
-             "diagnosis:", "  thresholds:"]
-    lines += [f"    {s}: {result['recommended'][s]['value']:g} {result['recommended'][s]['unit']}" for s in SENSORS]
+             "diagnosis:"]
+    if result.get("method", "paper") != "robust":
+        lines += ["  thresholds:"]
+        lines += [f"    {s}: {result['recommended'][s]['value']:g} {result['recommended'][s]['unit']}" for s in SENSORS]
+    else:
+        import yaml
+
+        lines[-1:] = ["# the robust method: k_sigma_<sensor> are limits in standard deviations of each residual",
+                      "diagnosis:"]
+        body = yaml.safe_dump(result["snippet"], sort_keys=False, default_flow_style=False)
+        lines += ["  " + x for x in body.rstrip("\n").split("\n")]
     return "\n".join(lines) + "\n"
 
 
@@ -199,11 +210,16 @@ def report_markdown(result: dict) -> str:
            f"{t['false_alarm_rate_per_hour']:g} false alarms per hour, shown at {conf} confidence "
            "(one-sided Clopper–Pearson upper bound); detection within "
            f"{t['detect_within'] * 1000:.0f} ms.", "",
-           "## Recommended thresholds", "",
-           "| sensor | threshold | fault-free runs over it | false-alarm rate (CI) |", "|---|---|---|---|"]
+           "## Recommended thresholds", ""]
+    if result.get("method") == "robust":
+        out += ["Method robust: each residual fires when `|r| > k_sigma x std + floor`; the sweep kept each residual's "
+                "score `(|r| - floor) / std`, so every threshold below is a sensor's `k_sigma` (in standard "
+                "deviations, `diagnosis.robust.k_sigma_<sensor>`).", ""]
+    out += ["| sensor | threshold | fault-free runs over it | false-alarm rate (CI) |", "|---|---|---|---|"]
     for s in SENSORS:
         r = result["recommended"][s]
-        out.append(f"| {s} | {r['value']:g} {r['unit']} | {r['false_alarm_runs']} | {_rate(r)} |")
+        raised = " (raised to the smallest accepted k_sigma)" if r.get("raised_to_minimum") else ""
+        out.append(f"| {s} | {r['value']:g} {r['unit']}{raised} | {r['false_alarm_runs']} | {_rate(r)} |")
     out += ["", f"System (any residual): {sysr['false_alarm_runs']} of {result['fault_free_runs']} fault-free runs, "
             f"{_rate(sysr)}: it {ok} the target"
             + ("." if result["demonstrated"] else f" ({result['runs_needed']} fault-free runs without a false alarm "

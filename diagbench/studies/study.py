@@ -209,8 +209,11 @@ class Study:
         raw.pop("runs", None)
         raw.pop("batch_size", None)  # the results do not depend on it
         raw["tune"] = {"horizon": self.tune["horizon"]}  # the only tune value the sweep uses
-        return {"format": 1, "study": raw, "runs": self.runs, "base_scenario": self.base.raw,
-                "vehicle": self.base.vehicle.to_dict()}
+        out = {"format": 1, "study": raw, "runs": self.runs, "base_scenario": self.base.raw,
+               "vehicle": self.base.vehicle.to_dict()}
+        if self.base.diagnosis.method == "robust":  # its parts hold scores (|r| - floor) / std, not |r|
+            out["reduced"] = "scores"
+        return out
 
     def run(self, i: int) -> RunSpec:
         """Run ``i`` (expansion rules in the module docstring).

@@ -36,11 +36,13 @@ from ..signals import SENSORS
 from .batches import RESIDUAL_NAMES
 
 __all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_threshold", "check_tunable", "tune", "false_alarms_by",
-           "DISPLAY_UNITS", "GRID_POINTS"]
+           "threshold_units", "base_thresholds", "DISPLAY_UNITS", "GRID_POINTS", "K_SIGMA_MIN"]
 
 #: sensor -> (unit text, SI per unit) for reports and the YAML snippet
 DISPLAY_UNITS = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", math.pi / 180), "roll_rate": ("deg/s", math.pi / 180)}
 GRID_POINTS = 120
+#: the smallest k_sigma_<sensor> a scenario accepts (:data:`diagbench.robust.ROBUST_FIELDS`)
+K_SIGMA_MIN = 1.0
 MAX_LEVELS = 12
 
 
@@ -178,13 +180,13 @@ def recommend_threshold(peaks, p_max: float, confidence: float = 0.95) -> dict:
             "runs_needed": None}
 
 
-def _round_up(value_si: float, sensor: str):
-    unit, scale = DISPLAY_UNITS[sensor]
+def _round_up(value_si: float, unit_scale):
+    unit, scale = unit_scale
     v = value_si / scale
     if v <= 0:
         return 0.0, unit
     e = math.floor(math.log10(v)) - 2
-    return math.ceil(v / 10.0 ** e - 1e-9) * 10.0 ** e, unit
+    return float(f"{math.ceil(v / 10.0 ** e - 1e-9) * 10.0 ** e:.12g}"), unit
 
 
 def _levels(mag: np.ndarray):
@@ -202,8 +204,17 @@ def _first_onset(start, rate):
     return np.ceil((start - 1e-9) * rate - 1e-6)
 
 
+def _method(study) -> str:
+    return getattr(study.base.diagnosis, "method", "paper")
+
+
 def check_tunable(study) -> None:
-    """Refuse a study whose diagnosis has no fixed thresholds to tune (the robust method).
+    """Refuse a study whose diagnosis ``tune`` cannot tune (before any run is simulated).
+
+    Both methods are tunable: the paper's fixed thresholds, and the robust
+    method's ``k_sigma_<sensor>`` (a sweep of the robust method keeps each
+    residual's score ``(|r| - floor) / std``, which crosses ``k`` exactly when
+    the residual crosses its adaptive limit).
 
     Parameters
     ----------
@@ -212,12 +223,49 @@ def check_tunable(study) -> None:
     Raises
     ------
     ConfigError
-        The study's scenario uses ``method: robust``.
+        A diagnosis method other than ``paper`` and ``robust``.
     """
-    if getattr(study.base.diagnosis, "method", "paper") != "paper":
-        raise ConfigError(f"{study.source}: tune recommends the fixed thresholds of the paper's method; this study's "
-                          f"scenario uses method '{study.base.diagnosis.method}', whose limits adapt: run "
-                          "`diagbench sweep` for its false-alarm and detection figures")
+    method = _method(study)
+    if method not in ("paper", "robust"):
+        raise ConfigError(f"{study.source}: tune knows the methods paper and robust, not '{method}'")
+
+
+def threshold_units(study) -> dict:
+    """Sensor -> (unit text, SI per unit) of the quantity ``tune`` recommends.
+
+    The paper's thresholds in :data:`DISPLAY_UNITS`; the robust method's
+    ``k_sigma`` in standard deviations (``sigma``, dimensionless).
+
+    Parameters
+    ----------
+    study : Study
+
+    Returns
+    -------
+    dict
+    """
+    if _method(study) == "robust":
+        return {s: ("sigma", 1.0) for s in SENSORS}
+    return dict(DISPLAY_UNITS)
+
+
+def base_thresholds(study) -> dict:
+    """Sensor -> the base scenario's value of what ``tune`` recommends (SI threshold, or robust k_sigma).
+
+    Parameters
+    ----------
+    study : Study
+
+    Returns
+    -------
+    dict
+    """
+    d = study.base.diagnosis
+    if _method(study) == "robust":
+        from ..robust import AdaptiveEvaluator
+
+        return dict(AdaptiveEvaluator(d.thresholds, d.persistence, d.robust).k)
+    return dict(d.thresholds)
 
 
 def tune(data, study, false_alarm_rate: float | None = None, confidence: float | None = None,
@@ -257,11 +305,19 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
         ``false_alarms_by.<column>.<baseline|recommended>`` (:func:`false_alarms_by`).
         SI values, rates per hour.
 
+    Notes
+    -----
+    For a study of the robust method every "threshold" above is a sensor's
+    ``k_sigma`` (dimensionless; ``unit`` ``sigma``) and the residual values are
+    scores ``(|r| - floor) / std`` (:mod:`~diagbench.studies.batches`): the
+    recommendation is written as ``diagnosis.robust.k_sigma_<sensor>``, raised
+    to the smallest accepted value (1) where the runs would allow less
+    (``raised_to_minimum``).  ``method`` and ``threshold_units`` say which.
+
     Raises
     ------
     ConfigError
-        No fault-free run, a deadline beyond the stored horizon, or a study of
-        the robust method (its limits adapt; there is no fixed threshold to tune).
+        No fault-free run, or a deadline beyond the stored horizon.
     """
     check_tunable(study)
     cfg = dict(study.tune)
@@ -293,12 +349,16 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
                 "upper_bound_per_hour": float(rate_per_hour(upper_bound(k, n_ff, conf), T))}
 
     rec = recommend_threshold(np.stack([M[s][ff] for s in SENSORS], axis=1), p_target, conf)
+    units, robust = threshold_units(study), _method(study) == "robust"
     recommended, thr_rec = {}, {}
     for j, s in enumerate(SENSORS):
-        value, unit = _round_up(rec["thresholds"][j], s)
-        thr_rec[s] = value * DISPLAY_UNITS[s][1]
+        value, unit = _round_up(rec["thresholds"][j], units[s])
+        raised = robust and value < K_SIGMA_MIN  # a smaller k is not accepted; a larger one only alarms less
+        value = max(value, K_SIGMA_MIN) if robust else value
+        thr_rec[s] = value * units[s][1]
         recommended[s] = {"threshold": thr_rec[s], "value": value, "unit": unit,
-                          **fa(int(np.sum(M[s][ff] > thr_rec[s])))}
+                          "key": f"robust.k_sigma_{s}" if robust else f"thresholds.{s}",
+                          "raised_to_minimum": bool(raised), **fa(int(np.sum(M[s][ff] > thr_rec[s])))}
 
     def system(thr):
         hit = np.zeros(n_ff, dtype=bool)
@@ -306,7 +366,7 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
             hit |= M[s][ff] > thr[s]
         return {"thresholds": dict(thr), **fa(int(hit.sum()))}
 
-    base_thr = dict(study.base.diagnosis.thresholds)
+    base_thr = base_thresholds(study)
     start = data.column("fault_start")
     mag = data.column("fault_magnitude")
     kind = data.column("fault_kind", numeric=False)
@@ -329,7 +389,8 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
         residuals[r] = {"sensor": s, "false_alarm_probability": [float(np.mean(pk > g)) for g in grid]}
     by = {c: {"baseline": false_alarms_by(data, ff, M, base_thr, c, conf),
               "recommended": false_alarms_by(data, ff, M, thr_rec, c, conf)} for c in ("speed", "max_lateral_accel")}
-    return {"study": study.name, "runs": len(data.rows), "fault_free_runs": n_ff, "fault_free_hours": n_ff * T / 3600,
+    return {"study": study.name, "method": _method(study), "snippet": _snippet(study, recommended),
+            "threshold_units": {s: units[s][0] for s in SENSORS}, "runs": len(data.rows), "fault_free_runs": n_ff, "fault_free_hours": n_ff * T / 3600,
             "run_time": T,
             "target": {"false_alarm_rate_per_hour": cfg["false_alarm_rate"] * 3600, "per_run_probability": p_target,
                        "confidence": conf,
@@ -337,6 +398,26 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
             "demonstrated": rec["demonstrated"], "runs_needed": rec["runs_needed"],
             "recommended": recommended, "system": system(thr_rec), "baseline": system(base_thr),
             "sensors": sensors, "residuals": residuals, "false_alarms_by": by}
+
+
+def _snippet(study, recommended: dict) -> dict:
+    """The ``diagnosis:`` mapping ``thresholds.yaml`` writes (values as text with their unit).
+
+    The paper's method: ``thresholds``.  The robust method: ``method: robust``,
+    the base scenario's ``persistence`` (when given) and its ``robust`` settings
+    with ``k_sigma_<sensor>`` set, so the snippet replaces a scenario's
+    ``diagnosis:`` without losing what the study was run with.
+    """
+    if _method(study) != "robust":
+        return {"thresholds": {s: f"{recommended[s]['value']:g} {recommended[s]['unit']}" for s in SENSORS}}
+    raw = dict(study.base.raw.get("diagnosis") or {})
+    out = {"method": "robust"}
+    if "persistence" in raw:
+        out["persistence"] = raw["persistence"]
+    rob = {k: v for k, v in dict(raw.get("robust") or {}).items() if k not in {f"k_sigma_{x}" for x in SENSORS}}
+    rob.update({f"k_sigma_{s}": float(f"{recommended[s]['value']:g}") for s in SENSORS})
+    out["robust"] = rob
+    return out
 
 
 def false_alarms_by(data, ff, M, thresholds, column: str, confidence: float = 0.95, bins: int = 6) -> dict:
