@@ -138,3 +138,16 @@ def test_a_robust_sweep_folder_is_not_resumed_as_a_paper_sweep(tmp_path):
     (tmp_path / "s2.yaml").write_text("name: a\nscenario: paper.yaml\n" + st)
     m1, m2 = load_study(tmp_path / "s1.yaml").manifest(), load_study(tmp_path / "s2.yaml").manifest()
     assert m1.get("reduced") == "scores" and "reduced" not in m2
+
+
+def test_the_shipped_robust_study_expands_and_can_demonstrate_its_target():
+    from diagbench.studies import load_study
+    from diagbench.studies.tune import upper_bound
+
+    st = load_study(ROOT / "fault_scenarios" / "study_robust_tuning.yaml")
+    st.check()
+    assert st.base.diagnosis.method == "robust"
+    ff = sum(st.run(i).fault is None for i in range(st.runs))
+    # with no false alarm, the fault-free runs are enough to show the target at the study's confidence
+    p_target = -np.expm1(-st.tune["false_alarm_rate"] * 10.0)
+    assert upper_bound(0, ff, st.tune["confidence"]) <= p_target
