@@ -28,6 +28,7 @@ For the robust method these hold the residuals' scores ``(|r| - floor) / std``
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -46,6 +47,7 @@ RESIDUAL_NAMES = tuple(RESIDUALS)
 _BANKS: OrderedDict = OrderedDict()
 _PLANTS: OrderedDict = OrderedDict()
 _BANK_CACHE = 8
+_LOCK = threading.Lock()
 METRIC_COLUMNS = ("n_alarms", "first_alarm_time", "detection_delay", "isolated_sensor", "isolation_correct",
                   "false_alarm", "max_lateral_accel")
 
@@ -74,25 +76,35 @@ def columns(study) -> list:
             + [f"peak_margin_{r}" for r in RESIDUAL_NAMES])
 
 
+def _cached(cache: OrderedDict, key, make):
+    """``cache[key]``, made by ``make()`` on a miss; least recently used first out.
+
+    Thread-safe: a Dask worker with several threads runs batches at once.  The
+    value is made outside the lock (two threads may both make it; the first
+    one stored wins, so every batch of a design uses the same object).
+    """
+    with _LOCK:
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+    value = make()
+    with _LOCK:
+        value = cache.setdefault(key, value)
+        cache.move_to_end(key)
+        while len(cache) > _BANK_CACHE:
+            cache.popitem(last=False)
+    return value
+
+
 def _bank(key, scenario):
     from ..batch import preflight
 
-    if key not in _BANKS:
-        _BANKS[key] = preflight(scenario)
-        while len(_BANKS) > _BANK_CACHE:
-            _BANKS.popitem(last=False)
-    _BANKS.move_to_end(key)
-    return _BANKS[key]
+    return _cached(_BANKS, key, lambda: preflight(scenario))
 
 
 def _nominal_plant(key, scenario):
     """The nominal plant of a design, simulated once per process (a design spans several batches)."""
-    if key not in _PLANTS:
-        _PLANTS[key] = plant_signals(scenario)
-        while len(_PLANTS) > _BANK_CACHE:
-            _PLANTS.popitem(last=False)
-    _PLANTS.move_to_end(key)
-    return _PLANTS[key]
+    return _cached(_PLANTS, key, lambda: plant_signals(scenario))
 
 
 def _windowed(r: np.ndarray, k: int) -> np.ndarray:
