@@ -107,8 +107,9 @@ def delay_plot(result: dict, axes=None):
         ax.set_xlabel(f"fault magnitude [{unit}]")
         ax.set_ylabel("detection delay [ms]")
         rec = result["recommended"][s]
-        what = "k_sigma" if result.get("method") == "robust" else "threshold"
-        ax.set_title(f"{LABEL[s]}: {what} {rec['value']:g} {rec['unit']}", fontsize=9)
+        what = f"k_sigma {rec['value']:g}" if result.get("method") == "robust" else \
+            f"threshold {rec['value']:g} {rec['unit']}"
+        ax.set_title(f"{LABEL[s]}: {what}", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
     if fig is not None:
