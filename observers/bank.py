@@ -44,15 +44,15 @@ import numpy as np
 from diagbench.errors import ObservabilityError, ConfigError, DataError, closest
 from diagbench.schema import Field, read_mapping
 from diagbench.units import parse_quantity
-from vehicle_models.effects import Effect, augmented_matrices, effects_of, validate_effects
+from vehicle_models.effects import Effect, effects_of, validate_effects
 from diagbench.signals import SENSORS
 from vehicle_models.linear import STATES, linear_model
 from vehicle_models.params import VehicleParams
 
 from .design import format_poles, parse_poles
 from .lowspeed import BLEND
-from .schedule import (DEFAULT_GRID, ScheduledObserver, build_scheduled_observer, interpolate, speed_grid,
-                       tabulate_model)
+from .schedule import (DEFAULT_GRID, ScheduledObserver, blend, build_scheduled_observer, speed_grid, tabulate_model,
+                       weights)
 
 __all__ = ["SENSORS", "DEFAULT_POLES", "DEFAULT_DT", "vehicle_modes", "ObserverBank", "OBSERVER_BANKS",
            "bank_from_config"]
@@ -79,6 +79,8 @@ DEFAULT_POLES: dict[str, tuple[complex, ...]] = {
     "roll_rate": (-4.5, -10.0, -27.0, -41.0),
 }
 _TABLES = ("Ad", "Bd", "M", "Ci", "Di", "C", "D")
+#: :meth:`ObserverBank.run` interpolates the matrices of this many (run, step) pairs at once
+_RUN_ROWS = 4096
 
 
 def vehicle_modes(vehicle: VehicleParams, speed: float = 23.6) -> np.ndarray:
@@ -159,7 +161,10 @@ class ObserverBank:
         self.grid_step = float(grid_step)
         self.grid = speed_grid(self.speed_range, self.grid_step)
         self.effects: list[Effect] = _effects(vehicle, effects)
-        model = tabulate_model(vehicle, self.grid, self.dt, self.effects)
+        # the model at the grid speeds and (for check_interpolated_stability) between them, in one pass
+        model = tabulate_model(vehicle, self.grid, self.dt, self.effects,
+                               extra=_midpoints(self.grid) if self.speed_range is not None else None)
+        self._between = model.get("extra")
         self.states: tuple = model["states"]
         self.offset: np.ndarray = model["offset"]
         self.observers: dict[str, ScheduledObserver] = {
@@ -199,15 +204,15 @@ class ObserverBank:
         ObservabilityError
             Naming the observer and the speed, if a spectral radius is >= 1.
         """
-        from .design import discretise
-
-        mids = 0.5 * (self.grid[:-1] + self.grid[1:])
-        m = augmented_matrices(self.vehicle, mids, self.effects, pade=True)
-        Ad = discretise(m.A, m.B, self.dt)[0]
+        mids = _midpoints(self.grid)
+        m = self._between  # tabulated with the grid by the constructor
+        if m is None:
+            m = tabulate_model(self.vehicle, mids, self.dt, self.effects)
+        Ad = m["Ad"]
         out = {}
         for s in SENSORS:
             i = SENSORS.index(s)
-            F = (np.eye(self.n_states) - self.observers[s].at(mids)["M"] @ m.C[:, [i]]) @ Ad
+            F = (np.eye(self.n_states) - self.observers[s].at(mids)["M"] @ m["C"][:, [i]]) @ Ad
             rho = np.abs(np.linalg.eigvals(F)).max(axis=1)
             out[s] = float(rho.max())
             if rho.max() >= 1.0:
@@ -243,7 +248,8 @@ class ObserverBank:
         ConfigError
             A speed outside the grid.
         """
-        return {k: interpolate(self.grid, t, speed, "observer bank") for k, t in self._tables.items()}
+        i, w = weights(self.grid, speed, "observer bank")
+        return {k: blend(t, i, w) for k, t in self._tables.items()}
 
     def reset(self, n: int, x0=None) -> "ObserverBank":
         """Start ``n`` runs; ``x0`` is the prior state (default zero).
@@ -381,9 +387,53 @@ class ObserverBank:
         if x0 is None and T:
             self._xhat = self.steady_state(steer[:, 0], speed[:, 0])
         out = np.empty((n, T, len(SENSORS), len(SENSORS)))
-        for k in range(T):
-            out[:, k] = self._step(y[:, k], steer[:, k], speed[:, k])
+        # the step-by-step arithmetic of _step, with everything that does not depend on the state
+        # (the interpolated matrices, their products with the steer, the output map) done for a block of
+        # steps at once: the same operations on the same numbers
+        xhat, prev = self._xhat, None  # prev: (Ad, Bd u) of the previous step
+        block = max(1, _RUN_ROWS // max(n, 1))
+        # runs at one speed (a batch of one scenario) share their matrices: interpolated once per step and
+        # broadcast over the runs (the same numbers as interpolating each run's)
+        shared = bool(np.all(speed == speed[:1]))
+        for k0 in range(0, T, block):
+            k1 = min(T, k0 + block)
+            m = self._block_matrices(speed[:1, k0:k1] if shared else speed[:, k0:k1])  # (steps, n or 1, 3, ...)
+            u = steer[:, k0:k1].T  # (steps, n)
+            yk = y[:, k0:k1].transpose(1, 0, 2)
+            if self._has_offset:
+                yk = yk - self.offset  # the observers model the sensor without its known offset
+            bdu = m["Bd"][..., 0] * u[:, :, None, None]
+            ci, diu, gain = m["Ci"][:, :, :, 0, :], m["Di"][:, :, :, 0, 0] * u[:, :, None], m["M"][..., 0]
+            # einsum is ~2.5x faster on contiguous operands than on broadcast ones: shared matrices are copied
+            # out to every run for the two products with a state (a copy costs less than the interpolation)
+            ad, c = (t if t.shape[1] == n else np.ascontiguousarray(np.broadcast_to(t, u.shape + t.shape[2:]))
+                     for t in (m["Ad"], m["C"]))
+            xs = np.empty((k1 - k0,) + xhat.shape)
+            for j in range(k1 - k0):  # (in-place updates: the same operations, fewer temporaries)
+                if prev is None:
+                    xbar = xhat
+                else:
+                    xbar = np.einsum("nokl,nol->nok", prev[0], xhat)
+                    xbar += prev[1]
+                innov = yk[j] - np.einsum("nol,nol->no", ci[j], xbar)
+                innov -= diu[j]
+                xhat = np.add(xbar, gain[j] * innov[..., None], out=xs[j])
+                prev = (ad[j], bdu[j])
+            yhat = np.einsum("snojl,snol->snoj", c, xs) + m["D"][..., 0] * u[:, :, None, None]
+            if self._has_offset:
+                yhat = yhat + self.offset  # estimates of what the sensors read
+            out[:, k0:k1] = yhat.transpose(1, 0, 2, 3)
+        if T:
+            self._xhat = xhat
+            self._prev = (ad[-1], np.broadcast_to(m["Bd"][-1], (n,) + m["Bd"].shape[2:]), steer[:, -1].copy())
         return out
+
+    def _block_matrices(self, speed: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`matrices` at the speeds ``(m, steps)`` of a block of steps: name -> (steps, m, 3, ...)."""
+        steps, n = speed.shape[1], speed.shape[0]
+        s = np.ascontiguousarray(speed.T).reshape(-1)  # step-major: a bad speed is reported as _step would
+        i, w = weights(self.grid, s, "observer bank")
+        return {k: blend(t, i, w).reshape((steps, n) + t.shape[1:]) for k, t in self._tables.items()}
 
     def steady_state(self, steer, speed) -> np.ndarray:
         """Each observer model's steady state for a constant ``steer`` at ``speed``.
@@ -480,6 +530,12 @@ class ObserverBank:
         cfg = read_mapping(data, CONFIG_FIELDS, where)
         return cls(vehicle, cfg["poles"], cfg["dt"], cfg["speed_range"] or speed_range, cfg["grid_step"],
                    cfg["effects"])
+
+
+def _midpoints(grid: np.ndarray) -> np.ndarray:
+    """The speeds halfway between neighbouring grid speeds (where :meth:`ObserverBank.check_interpolated_stability`
+    looks)."""
+    return 0.5 * (grid[:-1] + grid[1:])
 
 
 def _effects(vehicle: VehicleParams, effects) -> list:

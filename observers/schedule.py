@@ -24,6 +24,7 @@ linearly (tested).
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +37,7 @@ from vehicle_models.params import VehicleParams
 from .design import check_observable, discrete_observer_gain, discretise, observer_poles
 from .lowspeed import BLEND, HEALTHY_NOISE_RATIO, LOW_SPEED_LIMIT, blend_weights, cross_noise, design_noise, kalman_gain
 
-__all__ = ["DEFAULT_GRID", "speed_grid", "interpolate", "ScheduledObserver", "tabulate_model",
+__all__ = ["DEFAULT_GRID", "speed_grid", "interpolate", "weights", "blend", "ScheduledObserver", "tabulate_model",
            "build_scheduled_observer"]
 
 #: Default scheduling grid: 3 to 70 m/s in 0.5 m/s steps (finer below REFINE_BELOW).
@@ -131,6 +132,33 @@ def interpolate(grid: np.ndarray, table: np.ndarray, speed, what: str = "observe
     >>> interpolate(np.array([10.0, 20.0]), np.array([1.0, 3.0]), [12.5, 20.0]).tolist()
     [1.5, 3.0]
     """
+    return blend(table, *weights(grid, speed, what))
+
+
+def weights(grid: np.ndarray, speed, what: str = "observer") -> tuple[np.ndarray, np.ndarray]:
+    """Grid interval and weight of each speed: the part of :func:`interpolate` shared by all tables.
+
+    Parameters
+    ----------
+    grid : ndarray (g,)
+        Increasing grid speeds [m/s].
+    speed : float or array_like (n,)
+        Speeds [m/s]; a scalar is treated as ``n = 1``.
+    what : str
+        Name of the table's owner, for the error message.
+
+    Returns
+    -------
+    i : ndarray (n,) of int
+        Index of the grid interval ``[grid[i], grid[i + 1]]``.
+    w : ndarray (n,)
+        Weight of ``grid[i + 1]`` (0 .. 1).
+
+    Raises
+    ------
+    ConfigError
+        As :func:`interpolate`.
+    """
     speed = np.asarray(speed, dtype=float)
     if speed.ndim == 0:
         speed = speed[None]
@@ -144,7 +172,23 @@ def interpolate(grid: np.ndarray, table: np.ndarray, speed, what: str = "observe
         )
     s = np.clip(speed, lo, hi)
     i = np.clip(np.searchsorted(grid, s, side="right") - 1, 0, grid.size - 2)
-    w = (s - grid[i]) / (grid[i + 1] - grid[i])
+    return i, (s - grid[i]) / (grid[i + 1] - grid[i])
+
+
+def blend(table: np.ndarray, i: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``table`` (g, ...) interpolated with the intervals and weights of :func:`weights` -> (n, ...).
+
+    Parameters
+    ----------
+    table : ndarray (g, ...)
+        Values at the grid speeds.
+    i, w : ndarray (n,)
+        From :func:`weights`.
+
+    Returns
+    -------
+    ndarray (n, ...)
+    """
     w = w.reshape(w.shape + (1,) * (table.ndim - 1))
     return (1.0 - w) * table[i] + w * table[i + 1]
 
@@ -227,7 +271,8 @@ class ScheduledObserver:
         dict name -> ndarray (n, ...)
             Every matrix of :attr:`names`.
         """
-        return {k: interpolate(self.grid, getattr(self, k), speed, f"observer '{self.sensor}'") for k in self.names}
+        i, w = weights(self.grid, speed, f"observer '{self.sensor}'")
+        return {k: blend(getattr(self, k), i, w) for k in self.names}
 
     def error_matrix(self, speed) -> np.ndarray:
         """Current-estimator error map ``(I - M C_i) Ad`` at ``speed`` (m,) -> (m, n, n).
@@ -247,7 +292,7 @@ class ScheduledObserver:
         return (np.eye(n) - m["M"] @ m["Ci"]) @ m["Ad"]
 
 
-def tabulate_model(vehicle: VehicleParams, grid, dt: float, effects=()) -> dict:
+def tabulate_model(vehicle: VehicleParams, grid, dt: float, effects=(), extra=None) -> dict:
     """Continuous ``A, B, C, D`` and ZOH ``Ad, Bd`` at every grid speed (g, ...).
 
     The model is ``augmented_matrices(vehicle, grid, effects, pade=True)``
@@ -264,18 +309,29 @@ def tabulate_model(vehicle: VehicleParams, grid, dt: float, effects=()) -> dict:
         ECU sample time [s] of the ZOH model.
     effects : sequence of Effect
         Model effects; default none (the vehicle's ``effects:`` are not read here).
+    extra : array_like (e,), optional
+        More speeds [m/s] to tabulate in the same pass (one discretisation
+        for all; the same numbers as a separate call).
 
     Returns
     -------
     dict
         ``A, B, C, D, Ad, Bd`` (g, ...) arrays, ``offset`` (3,) [SI] and
-        ``states`` (tuple of n names).
+        ``states`` (tuple of n names); with ``extra``, also ``extra``: a
+        mapping ``A, B, C, D, Ad, Bd`` -> (e, ...) arrays at those speeds.
     """
-    m = augmented_matrices(vehicle, np.asarray(grid, dtype=float), list(effects), pade=True)
+    grid = np.asarray(grid, dtype=float)
+    g = grid.size
+    speeds = grid if extra is None else np.concatenate([grid, np.asarray(extra, dtype=float).reshape(-1)])
+    m = augmented_matrices(vehicle, speeds, list(effects), pade=True)
     Ad, Bd = discretise(m.A, m.B, dt)
-    return {"A": m.A, "B": m.B, "C": m.C, "D": m.D, "Ad": Ad, "Bd": Bd,
-            "offset": np.asarray(m.offset, dtype=float).copy(), "states": tuple(m.states),
-            "output_states": dict(m.output_states)}
+    tables = {"A": m.A, "B": m.B, "C": m.C, "D": m.D, "Ad": Ad, "Bd": Bd}
+    out = {k: v if extra is None else v[:g] for k, v in tables.items()}
+    out.update({"offset": np.asarray(m.offset, dtype=float).copy(), "states": tuple(m.states),
+                "output_states": dict(m.output_states)})
+    if extra is not None:
+        out["extra"] = {k: v[g:] for k, v in tables.items()}
+    return out
 
 
 def build_scheduled_observer(vehicle: VehicleParams, sensor: str, poles, dt: float,
@@ -402,8 +458,37 @@ def unhealthy_speed(vehicle: VehicleParams, sensor: str, poles, dt: float, effec
     float or None
         The speed [m/s], or None if the placement is healthy at every speed of the grid.
     """
+    effects = list(effects)
+    fx = repr([(type(e).__name__, e.name, sorted(e.values.items())) for e in effects])  # exact float reprs
+    p = np.asarray(poles, dtype=complex)
+    key = ("speed", repr(vehicle), sensor, p.shape, p.tobytes(), float(dt), fx, MIN_SPEED, LOW_SPEED_LIMIT,
+           HEALTHY_NOISE_RATIO)
+    if key not in _MEMO:
+        _remember(key, _unhealthy_speed(vehicle, sensor, poles, dt, effects, fx))
+    _MEMO.move_to_end(key)
+    return _MEMO[key]
+
+
+#: results of :func:`unhealthy_speed` and the reference-grid models they are judged on, by their inputs: a
+#: bank designs three observers on one model, and a vehicle's low-speed structure is the same for every
+#: scenario (most recent last, at most :data:`_MEMO_SIZE`)
+_MEMO: OrderedDict = OrderedDict()
+_MEMO_SIZE = 32
+
+
+def _remember(key, value) -> None:
+    _MEMO[key] = value
+    while len(_MEMO) > _MEMO_SIZE:
+        _MEMO.popitem(last=False)
+
+
+def _unhealthy_speed(vehicle, sensor, poles, dt, effects, fx) -> float | None:
+    """:func:`unhealthy_speed`, computed (``fx``: the fingerprint of ``effects``)."""
     ref = speed_grid((MIN_SPEED, LOW_SPEED_LIMIT))
-    model = tabulate_model(vehicle, ref, dt, effects)
+    key = ("model", repr(vehicle), float(dt), fx, ref.tobytes())
+    if key not in _MEMO:
+        _remember(key, tabulate_model(vehicle, ref, dt, effects))
+    model = _MEMO[key]
     n = model["A"].shape[-1]
     keep = _kept(model, sensor, n)
     i = OUTPUTS.index(sensor)

@@ -241,7 +241,8 @@ def _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec,
     while k < N:
         m = N - k if steer_arr is not None else min(every, N - k)
         if steer_arr is None:
-            cmd[:, k:k + m] = np.broadcast_to(np.asarray(steer(k, t[k], view), dtype=float), (n,))[:, None]
+            c = np.asarray(steer(k, t[k], view), dtype=float)
+            cmd[:, k:k + m] = (c if c.shape == (n,) else np.broadcast_to(c, (n,)))[:, None]
         if compiled is not None:
             compiled.advance_steer(x, t, speed, cmd, k, k + m, slot, x_rec, u_rec, actuator, path, buf, angle)
         else:
@@ -262,19 +263,30 @@ _CHUNK = 16384
 
 
 def _recorded_outputs(plant, t_rec, x_rec, u_rec, signals) -> dict:
-    """``plant.outputs`` of the recorded states and inputs (n, R, .), in chunks along time."""
+    """``plant.outputs`` of the recorded states and inputs (n, R, .), in chunks.
+
+    The outputs are evaluated sample by sample (elementwise), so the chunks
+    do not change the numbers.  A diagbench plant of one vehicle for all runs
+    is cut into blocks of whole runs (contiguous copies into the records),
+    other plants (a vehicle per run: parameters that follow the runs) and
+    long records along time.
+    """
+    from .plant import _PlantBase
+
     n, R = x_rec.shape[:2]
     names = list(plant.state_names)
-    step = max(1, _CHUNK // max(n, 1))
+    by_runs = isinstance(plant, _PlantBase) and plant.n is None and 0 < R <= _CHUNK
+    step = max(1, _CHUNK // max(R if by_runs else n, 1))
     rec: dict = {}
-    for a in range(0, max(R, 1), step):
-        b = min(a + step, R)
-        out = plant.outputs(t_rec[a:b], x_rec[:, a:b], u_rec[:, a:b])
+    for a in range(0, max(n if by_runs else R, 1), step):
+        b = min(a + step, n if by_runs else R)
+        cut = (slice(a, b), slice(None)) if by_runs else (slice(None), slice(a, b))
+        out = plant.outputs(t_rec if by_runs else t_rec[a:b], x_rec[cut], u_rec[cut])
         if not rec:
             keys = list(out) + names if signals is None else list(signals)
             rec = {key: np.empty((n, R)) for key in keys}
         for key, arr in rec.items():
-            arr[:, a:b] = out[key] if key in out else x_rec[:, a:b, names.index(key)]
+            arr[cut] = out[key] if key in out else x_rec[cut + (names.index(key),)]
     return rec
 
 
