@@ -222,12 +222,35 @@ def _plain(text: str) -> str:
     return text.replace("``", "")
 
 
+#: the sub-commands defined here: for these, :func:`main` does not import the other commands' modules
+_CORE_COMMANDS = ("run", "check", "vehicles", "sweep", "tune")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``diagbench`` argument parser.
 
-    Sub-commands ``run``, ``check``, ``vehicles``, ``sweep`` and ``tune``, plus ``compare``, ``fit``
-    and ``explain`` from :mod:`diagbench.validation.cli` when that package
-    imports.  Each sub-command sets ``func``, the handler :func:`main` calls.
+    Sub-commands ``run``, ``check``, ``vehicles``, ``sweep`` and ``tune``, plus ``diagnose``
+    (:mod:`diagbench.diagnose`) and ``compare``, ``fit`` and ``explain`` from
+    :mod:`diagbench.validation.cli` when that package imports.  Each
+    sub-command sets ``func``, the handler :func:`main` calls.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    return _build_parser(extras=True)
+
+
+def _build_parser(extras: bool) -> argparse.ArgumentParser:
+    """The parser with the sub-commands defined here, and with ``extras`` the others too.
+
+    The other sub-commands' modules (``diagnose``, ``validation``) take about a
+    second to import (scipy.stats and more), so a core command does not load them.
+
+    Parameters
+    ----------
+    extras : bool
+        Add ``diagnose``, ``compare``, ``fit`` and ``explain``.
 
     Returns
     -------
@@ -271,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
             w.add_argument("--detection-probability", default=None,
                            help="detection probability of the minimal detectable fault, e.g. 0.95")
         w.set_defaults(func=func)
+    if not extras:
+        return p
     from .diagnose import add_parser as add_diagnose
 
     add_diagnose(sub)
@@ -309,7 +334,11 @@ def main(argv=None) -> int:
         From :mod:`argparse`: ``--help`` (code 0) or a bad command line
         (code 2).
     """
-    parser = build_parser()
+    if argv is None:
+        argv = sys.argv[1:]
+    # the command is the first argument (the main parser has no option but --help): a core command's
+    # parse never needs the other sub-commands, whose modules are slow to import
+    parser = _build_parser(extras=False) if argv and argv[0] in _CORE_COMMANDS else build_parser()
     args = parser.parse_args(argv)
     try:
         if hasattr(args, "out"):  # validated before any work

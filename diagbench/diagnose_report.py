@@ -420,10 +420,8 @@ def write_diagnose_outputs(res, summary: dict, out, force: bool = False) -> None
     ConfigError
         ``out`` cannot be written.
     """
-    import matplotlib.pyplot as plt
-
     from . import report
-    from .report import _csv_text, _named_decisions, _save, atomic_output_dir
+    from .report import _csv_text, _figure, _named_decisions, _save, atomic_output_dir
 
     many = len(res.logs) > 1
     figs = {}
@@ -434,7 +432,7 @@ def write_diagnose_outputs(res, summary: dict, out, force: bool = False) -> None
             view = log_view(res, k)
             for title, stem, func, grid, size in FIGURES:
                 name = f"{stem}_{k + 1}.png" if many else f"{stem}.png"
-                fig, axes = plt.subplots(*(grid or (1, 1)), figsize=size, sharex=True)
+                fig, axes = _figure(*(grid or (1, 1)), figsize=size, sharex=True)  # outside pyplot
                 getattr(report, func)(view, 0, axes)
                 if many:
                     fig.suptitle(Path(log).name, fontsize=9)

@@ -27,12 +27,10 @@ def limits_plot(result, i: int = 0, axes=None):
     -------
     sequence of matplotlib Axes
     """
-    import matplotlib.pyplot as plt
-
-    from .report import OUTSIDE, _shade_faults
+    from .report import OUTSIDE, _pyplot, _shade_faults
 
     if axes is None:
-        _, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+        _, axes = _pyplot().subplots(3, 1, figsize=(9, 7.5), sharex=True)
     lim = result.residuals.limits
     for ax, sensor in zip(axes, SENSORS):
         scale, unit = _UNIT[sensor]

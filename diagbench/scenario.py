@@ -18,7 +18,6 @@ from .errors import ConfigError
 from .schema import Field, check_keys, choice, load_yaml, read_mapping
 from .signals import SENSORS
 from .units import parse_quantity
-from observers.design import parse_poles
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_dict", "SCENARIO_KEYS", "DEFAULT_THRESHOLDS"]
 
@@ -81,6 +80,8 @@ def _read_diagnosis(data, where: str) -> Diagnosis:
     thr = read_mapping(data.get("thresholds"), _THRESH_FIELDS, f"{where}.thresholds")
     poles = None
     if data.get("poles") is not None:
+        from observers.design import parse_poles  # here: importing the observers loads scipy.linalg
+
         raw = data["poles"]
         check_keys(raw, SENSORS, f"{where}.poles")
         poles = {s: parse_poles(ps, f"{where}.poles.{s}") for s, ps in raw.items()}

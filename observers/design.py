@@ -34,7 +34,6 @@ from __future__ import annotations
 from typing import NamedTuple, Sequence
 
 import numpy as np
-from scipy.signal import place_poles
 
 from diagbench.errors import ConfigError, ObservabilityError
 from vehicle_models.linear import STATES
@@ -458,6 +457,8 @@ def observer_poles(poles, states: Sequence[str], where: str = "poles", dt: float
 
 def _place(A: np.ndarray, C: np.ndarray, targets: np.ndarray, name: str) -> np.ndarray:
     """Dual placement ``eig(A - L C) = targets``; checks the result."""
+    from scipy.signal import place_poles  # here, not at import: scipy.signal takes about 0.4 s to import
+
     try:
         res = place_poles(A.T, C.T, targets)
     except ValueError as err:

@@ -17,12 +17,14 @@
   input of a state-space model (one more state).
 
 All streamed blocks carry a leading batch axis ``(n,)``.
+
+scipy is imported inside the functions that use it (:func:`discretise`,
+:meth:`FirstOrderLag.series`): ``scipy.signal`` takes about 0.4 s to import (it
+loads scipy.stats), and importing this module must stay cheap.
 """
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
-from scipy.signal import lfilter
 
 from diagbench.errors import ConfigError
 from .kernel_steer import delay_step
@@ -54,6 +56,8 @@ def discretise(A, B, dt: float):
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ConfigError(f"sample time dt must be > 0 s, got {dt!r}")
+    import scipy.linalg  # here, not at import: see the module docstring
+
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     n, m = A.shape[-1], B.shape[-1]
@@ -239,6 +243,8 @@ class FirstOrderLag:
             out[..., 0] = x[..., 0]
             out[..., 1:] = x[..., :-1]
             return out
+        from scipy.signal import lfilter  # here, not at import: see the module docstring
+
         y, _ = lfilter([0.0, 1.0 - a], [1.0, -a], x, axis=-1, zi=x[..., :1])
         return y
 
