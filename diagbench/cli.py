@@ -7,6 +7,7 @@ found faults.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 
@@ -308,6 +309,24 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
     return p
 
 
+#: BLAS thread pools limited to one thread by the CLI (unless the user set them)
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
+
+
+def _one_blas_thread() -> None:
+    """One BLAS thread for this process, set before numpy is imported (a user's setting is kept).
+
+    diagbench's matrices are tiny (at most 10 x 10: ZOH discretisation,
+    pole placement); OpenBLAS still wakes its thread pool for them, and the
+    idle worker spinning on the other core cost about 0.09 CPU-s of a
+    0.15 s ten-second run.  The sweep's worker processes are limited the same way.
+    """
+    if "numpy" in sys.modules:  # too late to take effect (an embedding program); leave it alone
+        return
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 def main(argv=None) -> int:
     """Run the command line.
 
@@ -336,6 +355,7 @@ def main(argv=None) -> int:
     """
     if argv is None:
         argv = sys.argv[1:]
+    _one_blas_thread()
     # the command is the first argument (the main parser has no option but --help): a core command's
     # parse never needs the other sub-commands, whose modules are slow to import
     parser = _build_parser(extras=False) if argv and argv[0] in _CORE_COMMANDS else build_parser()

@@ -155,3 +155,32 @@ def test_run_figures_fit_as_tight_layout_would(tmp_path):
         edges, gaps = _drawn_extents(fig)
         np.testing.assert_allclose(edges, pad, atol=0.02, err_msg=plot.__name__)
         assert all(g > pad - 0.01 for g in gaps), (plot.__name__, gaps)
+
+
+def _blas_env_after_main(env_value):
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                                             "BLIS_NUM_THREADS")}
+    if env_value is not None:
+        env["OPENBLAS_NUM_THREADS"] = env_value
+    code = ("import os, sys\nfrom diagbench.cli import main\n"
+            "code = main(['vehicles'])\n"
+            "print('numpy' in sys.modules, os.environ.get('OPENBLAS_NUM_THREADS'), os.environ.get('MKL_NUM_THREADS'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env, check=True)
+    return out.stdout.strip().splitlines()[-1].split()
+
+
+def test_the_cli_uses_one_blas_thread_unless_the_user_chose():
+    assert _blas_env_after_main(None) == ["True", "1", "1"]  # set before numpy was imported
+    assert _blas_env_after_main("3")[1] == "3"
+
+
+def test_the_blas_limit_is_not_set_once_numpy_is_loaded(monkeypatch):
+    import os
+
+    from diagbench import cli
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    cli._one_blas_thread()  # numpy is loaded in this process: too late, so nothing is changed
+    assert "OPENBLAS_NUM_THREADS" not in os.environ
