@@ -3,13 +3,14 @@
 The physics is not written here: the right-hand side is
 :func:`vehicle_models.kernel_rhs.make_nonlinear_rhs` and the tyre law
 :func:`vehicle_models.tyres.tyre_force`, the very functions the numpy path
-evaluates on arrays, compiled here for one run's scalars.  This module only
-adds the loop: for each run, for each step, record the state and input if the
-step is recorded, then one classical RK4 step with the input held (the same
-arithmetic, in the same order, as :func:`~vehicle_models.integrate.rk4_step`).
-The two paths agree to rounding (a few 1e-15 relative on a lane change at the
-limit; the compiled transcendental functions are the C library's, numpy's are
-its own SIMD ones), not bit for bit.  :meth:`PlantKernel.advance_steer` also
+evaluates on arrays, compiled for one run's scalars and vectorised across runs
+(:mod:`vehicle_models.kernel_numba`).  The loop: for each step, record the
+state and input if the step is recorded, then one classical RK4 step of every
+run with the input held (the same arithmetic, in the same order, as
+:func:`~vehicle_models.integrate.rk4_step`).  The two paths agree to rounding
+(about 1e-14 relative on a lane change at the limit: the compiled arctan, sin
+and cos are the kernel's own, within 2 ulp; numpy's are its own), not bit for
+bit.  :meth:`PlantKernel.advance_steer` also
 steps a steering actuator and a steer path in the loop, compiled from
 :mod:`vehicle_models.kernel_steer` (the functions the classes call on numpy:
 those numbers are the same bit for bit).
@@ -19,8 +20,8 @@ environment variable ``DIAGBENCH_KERNEL=numpy``, :func:`available` is false and
 the plant loop runs on numpy.  The compiled code is cached on disk
 (:data:`vehicle_models.kernel_numba.CACHE_DIR`, a folder named after the
 contents of the physics sources): the first run after an install or an edit
-compiles for 5-10 s, later processes load it in about 0.25 s (plus 0.3 s to
-import numba).  Supported: :class:`~vehicle_models.plant.NonlinearPlant` (tyre
+compiles for 10-20 s, later processes load it in about 7 ms, after numba's own
+start (about 0.15 s to import numba and 0.15-0.3 s for its first cache load).  Supported: :class:`~vehicle_models.plant.NonlinearPlant` (tyre
 relaxation and steering compliance included); other plants (the linear one)
 run on numpy.
 """
@@ -75,10 +76,45 @@ def supports(plant) -> bool:
 
 
 def _compiled():
-    """:mod:`vehicle_models.kernel_numba` (its functions compile, or load from the cache, on first call)."""
+    """:mod:`vehicle_models.kernel_numba` (its functions compile, or load from the cache, on first use)."""
     from . import kernel_numba
 
     return kernel_numba
+
+
+#: the compiled entry points in use, by ``compliant``
+_ENTRIES: dict = {}
+_ENTRIES_LOCK = threading.Lock()
+
+
+def _entry(compliant: bool):
+    """The compiled loop for ``compliant``: compiled, or loaded from numba's cache, for its one signature the
+    first time, and from then on refusing other argument types (no compile at a call)."""
+    with _ENTRIES_LOCK:
+        if compliant not in _ENTRIES:
+            compiled = _compiled()
+            fn = compiled.ENTRY_POINTS[compliant]
+            fn.compile(compiled.SIGNATURE)
+            fn.disable_compile()
+            _ENTRIES[compliant] = fn
+        return _ENTRIES[compliant]
+
+
+_POOLS: dict = {}
+
+
+def _run_blocks(fn, calls) -> None:
+    """``fn(*args)`` for each block's ``args``, on threads if there are several blocks."""
+    if len(calls) == 1:
+        fn(*calls[0])
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = _POOLS.get(len(calls))
+    if pool is None:
+        pool = _POOLS[len(calls)] = ThreadPoolExecutor(len(calls), thread_name_prefix="diagbench-kernel")
+    for f in [pool.submit(fn, *args) for args in calls]:
+        f.result()
 
 
 class PlantKernel:
@@ -86,9 +122,13 @@ class PlantKernel:
 
     A call that integrates at least :data:`THREADED_MIN_RUNS` runs and
     :data:`THREADED_MIN_STEPS` run-steps (an open-loop batch, not one closed-loop
-    step) is spread over numba's threads (``NUMBA_NUM_THREADS``, default one per
-    core; only from the main thread); each run is integrated alone, so the
-    numbers do not depend on the thread count.
+    step) is spread over threads, one block of runs each (as many as numba's
+    threads: ``NUMBA_NUM_THREADS``, default one per core; only from the main
+    thread); each run is integrated alone, with the same operations wherever it
+    sits, so the numbers do not depend on the thread count or the batch size.
+    Both methods call one compiled function
+    (:func:`~vehicle_models.kernel_numba.advance_serial`, or its twin for steering
+    compliance), so a process loads one function from numba's cache.
 
     Parameters
     ----------
@@ -102,6 +142,7 @@ class PlantKernel:
         prm = plant.params
         cols = [np.ravel(np.asarray(getattr(prm, k), dtype=float)) for k in KernelParams._fields]
         m = max(c.size for c in cols)
+        #: (m, fields): one row per vehicle (m = 1: the same vehicle for every run)
         self.P = np.ascontiguousarray(np.stack([np.broadcast_to(c, (m,)) for c in cols], axis=1))
         self.relax = plant.relaxation_length is not None
         if self.relax:
@@ -111,30 +152,66 @@ class PlantKernel:
         else:
             self.lag, self.rate = np.zeros(m, dtype=np.bool_), np.zeros(m)
         self.compliant = bool(plant.compliant)
-        compiled = _compiled()
-        self._serial, self._threaded, self._n_state = (compiled.advance_serial, compiled.advance_threaded,
-                                                       compiled.N_STATE)
-        self._steer_serial, self._steer_threaded = compiled.advance_steer_serial, compiled.advance_steer_threaded
-        self._work = np.zeros((0, 6, self._n_state))
+        self._n_state = _compiled().N_STATE
+        self._cache = {}
+        self._flags = {a: np.array([self.relax, self.compliant, a], dtype=np.int64) for a in (False, True)}
+
+    def _blocks(self, n, threads):
+        """Per block of runs (one per thread): its runs ``(lo, hi)``, parameter columns and work space (kept)."""
+        if self.P.shape[0] > 1 and n != self.P.shape[0]:
+            raise ConfigError(f"plant: built for {self.P.shape[0]} runs, got a state with leading size {n}")
+        key = (n, threads)
+        if key not in self._cache:
+            j = np.minimum(np.arange(n), self.P.shape[0] - 1)  # one row for all runs, or one per run
+            size = -(-n // threads)
+            blocks = []
+            for lo in range(0, n, size):
+                hi = min(n, lo + size)
+                blocks.append((lo, hi, np.ascontiguousarray(self.P[j[lo:hi]].T),
+                               np.ascontiguousarray(self.lag[j[lo:hi]]), np.ascontiguousarray(self.rate[j[lo:hi]]),
+                               np.zeros((6, self._n_state * (hi - lo))), np.zeros(hi - lo)))
+            if len(self._cache) >= 4:  # a few batch sizes at most
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = blocks
+        return self._cache[key]
+
+    def _call(self, x, t, speed, steer, cmd, k0, k1, actuated, ka, kp, slot, x_rec, u_rec, act, angle_out):
+        """The compiled loop over steps ``k0 .. k1-1`` (``act``: the actuator's and steer path's arrays).
+
+        The arrays go to the compiled function as they are (one compiled signature:
+        C-contiguous float64, int64 ``slot``); only if one is not of that kind (numba
+        then refuses the call rather than compiling another version) does the call
+        go through copies, the written ones copied back.
+        """
+        n = x.shape[0]
+        threads = _threads() if n >= THREADED_MIN_RUNS and n * (int(k1) - int(k0)) >= THREADED_MIN_STEPS else 1
+        fn = _ENTRIES.get(self.compliant) or _entry(self.compliant)
+        calls = [[P, lag, rate, self._flags[actuated], x, t, speed, steer, steer if cmd is None else cmd,
+                  np.array([k0, k1, ka, kp, lo, hi], dtype=np.int64), slot, x_rec, u_rec, W, delta, *act, angle_out]
+                 for lo, hi, P, lag, rate, W, delta in self._blocks(n, threads)]
+        try:
+            _run_blocks(fn, calls)
+        except TypeError:  # an array of another dtype or layout (no matching compiled signature)
+            _call_normalised(fn, calls, actuated)
 
     def advance(self, x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> None:
         """Record and step runs from step ``k0`` to ``k1`` (exclusive); ``x`` is updated in place.
 
         Parameters
         ----------
-        x : ndarray (n, nx), float, C-contiguous, writable
+        x : ndarray (n, nx), float, writable
             State at step ``k0``; on return the state at step ``k1`` (or at the last step).
-        t, speed : ndarray (N,), writable
+        t, speed : ndarray (N,)
             Time grid and speed [s, m/s].
-        steer : ndarray (n, N), writable
+        steer : ndarray (n, N)
             Road-wheel angle at the tyres [rad]; columns ``k0 .. k1-1`` are read.
         k0, k1 : int
             Step range.
-        slot : ndarray (N,) of int64
+        slot : ndarray (N,) of int
             Record slot of each step, ``-1`` for steps not recorded.
-        x_rec : ndarray (n, R, nx)
+        x_rec : ndarray (n, R, nx), writable
             Recorded states (written at the recorded steps).
-        u_rec : ndarray (n, R, 2)
+        u_rec : ndarray (n, R, 2), writable
             Recorded inputs ``[steer, speed]``.
 
         Raises
@@ -142,16 +219,7 @@ class PlantKernel:
         ConfigError
             ``x`` has another number of runs than the plant's vehicles.
         """
-        n = x.shape[0]
-        if self.P.shape[0] > 1 and n != self.P.shape[0]:
-            raise ConfigError(f"plant: built for {self.P.shape[0]} runs, got a state with leading size {n}")
-        if self._work.shape[0] != n:
-            self._work = np.zeros((n, 6, self._n_state))  # per run: x, stage x, k1..k4
-        threaded = n >= THREADED_MIN_RUNS and n * (int(k1) - int(k0)) >= THREADED_MIN_STEPS and _threads() > 1
-        fn = self._threaded if threaded else self._serial
-        fn(self.P, self.lag, self.rate, self.relax, self.compliant, x, t, speed, steer, int(k0), int(k1), slot,
-           x_rec, u_rec, self._work)
-
+        self._call(x, t, speed, steer, None, k0, k1, False, 0, 0, slot, x_rec, u_rec, _NO_ACTUATOR, _NO_ANGLE)
 
     def advance_steer(self, x, t, speed, cmd, k0, k1, slot, x_rec, u_rec, actuator, path, steer, angle_out) -> None:
         """:meth:`advance` with a steering actuator and a steer path stepped in the loop.
@@ -193,17 +261,43 @@ class PlantKernel:
         pd = path.dead_time
         if delay.n != n or pd.n != n or angle.shape != (n,):
             raise ConfigError(f"plant: the steering actuator and steer path must be built for {n} runs")
-        if self._work.shape[0] != n:
-            self._work = np.zeros((n, 6, self._n_state))
-        threaded = n >= THREADED_MIN_RUNS and n * (int(k1) - int(k0)) >= THREADED_MIN_STEPS and _threads() > 1
-        fn = self._steer_threaded if threaded else self._steer_serial
-        aprm = np.array([a_whole, a_frac, max_angle, alpha, max_step], dtype=float)
-        pprm = np.array([pd.whole, pd.frac], dtype=float)
-        fn(self.P, self.lag, self.rate, self.relax, self.compliant, x, t, speed, cmd, int(k0), int(k1), slot,
-           x_rec, u_rec, self._work, delay.buf, angle, int(delay.k), aprm, pd.buf, path.z, int(pd.k), pprm,
-           path.alpha, steer, angle_out)
+        aprm = np.array([a_whole, a_frac, max_angle, alpha, max_step, pd.whole, pd.frac], dtype=float)
+        self._call(x, t, speed, steer, cmd, k0, k1, True, int(delay.k), int(pd.k), slot, x_rec, u_rec,
+                   (delay.buf, angle, aprm, pd.buf, path.z, path.alpha), angle_out)
         delay.k += int(k1) - int(k0)
         pd.k += int(k1) - int(k0)
+
+
+#: positions in the compiled function's arguments of the caller's arrays: written (x, x_rec, u_rec,
+#: angle_out; the steer when actuated), read (t, speed, the steer when not actuated, cmd), and slot
+_WRITTEN, _READ, _SLOT = (4, 11, 12, 21), (5, 6, 7, 8), 10
+
+
+def _call_normalised(fn, calls, actuated) -> None:
+    """:func:`_run_blocks` with the caller's arrays made C-contiguous float64 (int64 ``slot``) where they are
+    not; the written ones through writable copies, copied back."""
+    args = calls[0]
+    written = _WRITTEN + ((7,) if actuated else ())
+    new, back = {}, []
+    for i in set(written) | set(_READ) | {_SLOT}:
+        a = np.asarray(args[i])
+        dtype = np.int64 if i == _SLOT else np.float64
+        new[i] = a
+        if not (a.flags.c_contiguous and a.dtype == dtype and (a.flags.writeable or i not in written)):
+            new[i] = np.array(a, dtype=dtype, order="C")
+            if i in written:
+                back.append((args[i], new[i]))
+    if not actuated:  # the command is not read: the steer stands in for it
+        new[8] = new[7]
+    _run_blocks(fn, [[new.get(i, a) for i, a in enumerate(c)] for c in calls])
+    for a, b in back:
+        a[...] = b
+
+
+# the actuator and steer path that advance() passes and the compiled loop does not touch (actuated is false):
+# the actuator's dead time, angle, parameters, the path's dead time, lags, coefficients; the angle per step
+_NO_ACTUATOR = (np.zeros((2, 1)), np.zeros(1), np.zeros(7), np.zeros((2, 1)), np.zeros((1, 1)), np.zeros(0))
+_NO_ANGLE = np.zeros((1, 1))
 
 
 def _pass_through(n):
@@ -213,7 +307,7 @@ def _pass_through(n):
     return SteerPath(0.0, (), 1.0, n)
 
 
-#: batches from this many runs use numba's threads ...
+#: batches from this many runs are spread over threads (as many as numba's) ...
 THREADED_MIN_RUNS = 64
 #: ... when a call integrates at least this many run-steps (a thread launch per plant step of a closed
 #: loop costs more than it saves, and stalls when the other cores are busy)
@@ -221,8 +315,8 @@ THREADED_MIN_STEPS = 200_000
 
 
 def _threads() -> int:
-    """numba's thread count; 1 outside the main thread (numba's default threading layer is not
-    safe for launches from several Python threads at once, e.g. a threaded dask worker)."""
+    """numba's thread count; 1 outside the main thread (a threaded dask worker already runs batches side by
+    side)."""
     import numba
 
     if threading.current_thread() is not threading.main_thread():

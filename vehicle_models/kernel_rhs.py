@@ -4,10 +4,12 @@
 (its module docstring gives the equations) as one function of numpy ufuncs:
 :class:`~vehicle_models.plant.NonlinearPlant` evaluates it on arrays of any
 shape (:data:`nonlinear_rhs`), :mod:`vehicle_models.kernel` compiles the same
-function with numba for one run's scalars.  Only two helpers differ: how a
-per-run choice is made (``numpy.where`` or ``a if c else b``) and how the four
+function with numba for one run's scalars.  Only three helpers differ: how a
+per-run choice is made (``numpy.where`` or ``a if c else b``), how the four
 wheels are batched (one tyre call along a last axis, or four scalar calls of
-:func:`~vehicle_models.tyres.tyre_force`).
+:func:`~vehicle_models.tyres.tyre_force`), and where ``arctan``, ``sin`` and
+``cos`` come from (numpy, or the compiled kernel's own, which vectorise across
+runs: :data:`vehicle_models.kernel_numba.KERNEL_NP`).
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from .tyres import wheel_force
 __all__ = ["make_nonlinear_rhs", "nonlinear_rhs", "wheel_loads"]
 
 
-def make_nonlinear_rhs(where, axle_forces):
+def make_nonlinear_rhs(where, axle_forces, xp=np):
     """The nonlinear plant's right-hand side, written once for numpy arrays and compiled scalars.
 
     The returned function uses numpy ufuncs only, so it evaluates a whole
@@ -34,6 +36,9 @@ def make_nonlinear_rhs(where, axle_forces):
         ``axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, p) -> (F_yf, F_yr)``: the
         four wheels of :func:`~vehicle_models.tyres.tyre_force` at the loads
         ``fz0 -+ dfz`` (left, right), summed per axle.
+    xp : module, optional
+        Where ``arctan``, ``cos`` and ``sin`` come from: numpy (default), or a
+        namespace with the same functions (the compiled kernel's).
 
     Returns
     -------
@@ -74,8 +79,8 @@ def make_nonlinear_rhs(where, axle_forces):
         aux : tuple of 8
             ``alpha_f, alpha_r, F_yf, F_yr, kin_f, kin_r, dfz_f, dfz_r``.
         """
-        kin_f = delta - np.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
-        kin_r = p.roll_steer_rear * phi - np.arctan((vy - p.lr * r) / vx)
+        kin_f = delta - xp.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
+        kin_r = p.roll_steer_rear * phi - xp.arctan((vy - p.lr * r) / vx)
         alpha_f, alpha_r = kin_f, kin_r
         if relax:  # the tyres see the lagged slips (runs with sigma <= MIN_RELAXATION: the kinematic ones)
             alpha_f, alpha_r = where(lag, lag_f, kin_f), where(lag, lag_r, kin_r)
@@ -97,11 +102,11 @@ def make_nonlinear_rhs(where, axle_forces):
             if compliant:
                 kin_f = kin_f - p.compliance * fyf
             lag_rate_f, lag_rate_r = rate * vx * (kin_f - lag_f), rate * vx * (kin_r - lag_r)
-        fyf_c = fyf * np.cos(delta)
+        fyf_c = fyf * xp.cos(delta)
         f1 = fyf_c + fyr - p.mass * vx * r
         f2 = p.lf * fyf_c - p.lr * fyr
         f3 = p.mh * vx * r + (p.roll_gravity - p.roll_stiffness) * phi - p.roll_damping * pr
-        c, s = np.cos(psi), np.sin(psi)
+        c, s = xp.cos(psi), xp.sin(psi)
         rates = (p.q00 * f1 + p.q01 * f2 + p.q02 * f3,
                  p.q01 * f1 + p.q11 * f2 + p.q12 * f3,
                  p.q02 * f1 + p.q12 * f2 + p.q22 * f3,

@@ -4,8 +4,9 @@
 and :class:`~vehicle_models.effect_chain.SteerPath` step their state with these
 functions on batches (arrays with the batch on the last axis); the compiled
 loop of :mod:`vehicle_models.kernel_numba` compiles the very same functions for
-one run's scalars (the run's column of each state array), so that a closed-loop
-run needs Python only when the driver updates its command.  The arithmetic is
+one run's scalars (``run=i``: the run's column of each state array, indexed in
+place, no views), so that a closed-loop run needs Python only when the driver
+updates its command.  The arithmetic is
 the same, in the same order, on both paths: the numbers agree bit for bit.
 
 State, per block (``n`` runs; numpy: the arrays below, the kernel: column ``i``):
@@ -27,7 +28,7 @@ import numpy as np
 __all__ = ["delay_step", "actuator_step", "steer_path_step", "make_steer_steps"]
 
 
-def delay_step(buf, k, whole, frac, hold_first, u):
+def delay_step(buf, k, whole, frac, hold_first, u, run=Ellipsis):
     """Push sample ``k`` of a dead time and return the delayed sample.
 
     ``y_k = (1 - frac) u_{k - whole} + frac u_{k - whole - 1}``, samples before
@@ -46,7 +47,10 @@ def delay_step(buf, k, whole, frac, hold_first, u):
     hold_first : bool
         Fill the buffer with the first sample (at ``k == 0``).
     u : float or ndarray
-        The sample (the buffer's trailing shape).
+        The sample (the buffer's trailing shape; a float with ``run``).
+    run : int, optional
+        Step only this run: column ``run`` of a ``(whole + 2, n)`` buffer, ``u``
+        a float (the compiled loop); default ``...``: all of them.
 
     Returns
     -------
@@ -55,11 +59,11 @@ def delay_step(buf, k, whole, frac, hold_first, u):
     """
     size = buf.shape[0]
     if hold_first and k == 0:
-        buf[:] = u
-    buf[k % size] = u
-    out = buf[(k - whole) % size]
+        buf[:, run] = u
+    buf[k % size, run] = u
+    out = buf[(k - whole) % size, run]
     if frac != 0.0:
-        out = (1.0 - frac) * out + frac * buf[(k - whole - 1) % size]
+        out = (1.0 - frac) * out + frac * buf[(k - whole - 1) % size, run]
     return out
 
 
@@ -77,7 +81,7 @@ def make_steer_steps(delay):
         See :func:`actuator_step` and :func:`steer_path_step`.
     """
 
-    def actuator_step(buf, angle, k, whole, frac, max_angle, alpha, max_step, cmd):
+    def actuator_step(buf, angle, k, whole, frac, max_angle, alpha, max_step, cmd, run=Ellipsis):
         """One step of the steering actuator: dead time -> angle limit -> low pass -> rate limit.
 
         Parameters
@@ -98,17 +102,19 @@ def make_steer_steps(delay):
             Rate limit times the step [rad].
         cmd : float or ndarray
             The command of this step [rad].
+        run : int, optional
+            Step only this run (``angle``, ``cmd``: its floats); default ``...``: all (see :func:`delay_step`).
 
         Returns
         -------
         float or ndarray
             The road-wheel angle at the end of the step (the new state).
         """
-        delayed = delay(buf, k, whole, frac, False, cmd)
+        delayed = delay(buf, k, whole, frac, False, cmd, run)
         filtered = alpha * angle + (1.0 - alpha) * np.minimum(np.maximum(delayed, -max_angle), max_angle)
         return angle + np.minimum(np.maximum(filtered - angle, -max_step), max_step)
 
-    def steer_path_step(buf, z, k, whole, frac, alpha, steer):
+    def steer_path_step(buf, z, k, whole, frac, alpha, steer, run=Ellipsis):
         """One step of the steer path: dead time, then first-order lags, each fed by its upstream's last value.
 
         Parameters
@@ -126,20 +132,22 @@ def make_steer_steps(delay):
             The lags' coefficients ``exp(-dt / tau)``, from the actuator to the tyres.
         steer : float or ndarray
             The actuator's angle of this step [rad].
+        run : int, optional
+            Step only this run (column ``run`` of ``buf`` and ``z``); default ``...``: all (see :func:`delay_step`).
 
         Returns
         -------
         float or ndarray
             The angle at the tyres (numpy: a view of ``z``).
         """
-        d = delay(buf, k, whole, frac, True, steer)
+        d = delay(buf, k, whole, frac, True, steer, run)
         if k == 0:
-            z[:] = d
+            z[:, run] = d
         for j in range(alpha.shape[0], 0, -1):  # from the tyres up: z[j - 1] is still last step's value
             a = alpha[j - 1]
-            z[j] = a * z[j] + (1.0 - a) * z[j - 1]
-        z[0] = d
-        return z[alpha.shape[0]]
+            z[j, run] = a * z[j, run] + (1.0 - a) * z[j - 1, run]
+        z[0, run] = d
+        return z[alpha.shape[0], run]
 
     return actuator_step, steer_path_step
 
