@@ -99,9 +99,16 @@ def test_two_local_workers_interrupted_and_resumed_give_the_table_of_one_process
     assert not multiprocessing.active_children()  # the workers are gone
 
 
-def test_ctrl_c_on_a_terminal_stops_workers_and_the_same_command_continues(ref, tmp_path, capsys):
-    path, ref_out = ref
-    out = tmp_path / "out"
+#: six designs: each costs a plant simulation and an observer design, so the sweep still runs when
+#: the first batch is written, however fast the runs themselves are
+STUDY_SLOW = {**STUDY, "runs": 60, "batch_size": 5,
+              "axes": {**STUDY["axes"], "speed": ["60 km/h", "65 km/h", "70 km/h", "75 km/h", "80 km/h", "85 km/h"]}}
+
+
+def test_ctrl_c_on_a_terminal_stops_workers_and_the_same_command_continues(tmp_path, capsys):
+    path, ref_out, out = tmp_path / "study.yaml", tmp_path / "ref", tmp_path / "out"
+    path.write_text(yaml.safe_dump(STUDY_SLOW, sort_keys=False))
+    run_sweep(load_study(path), ref_out, workers=1)
     cmd = [sys.executable, "-m", "diagbench.cli", "sweep", str(path), "--out", str(out), "--workers", "2",
            "--batch-size", "3"]
     # a new process group, as a shell gives a job: SIGINT goes to the command and its workers alike
@@ -121,9 +128,9 @@ def test_ctrl_c_on_a_terminal_stops_workers_and_the_same_command_continues(ref, 
     assert stderr.count("\n") == 1 and stderr.startswith("diagbench: interrupted after ") and \
         "run the same command again" in stderr, stderr  # no worker traceback
     done = int(stderr.split("after ")[1].split(" ")[0])
-    assert 0 < done < 120 and len(load_sweep(out).rows) == done
+    assert 0 < done < 60 and len(load_sweep(out).rows) == done
     code, text, err = run_cli(["sweep", path, "--out", out, "--workers", 1], capsys)  # continued in one process
-    assert code == 0 and f"({120 - done} simulated" in text, err
+    assert code == 0 and f"({60 - done} simulated" in text, err
     assert_same_sweep(out, ref_out)
 
 
