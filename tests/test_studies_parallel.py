@@ -99,10 +99,11 @@ def test_two_local_workers_interrupted_and_resumed_give_the_table_of_one_process
     assert not multiprocessing.active_children()  # the workers are gone
 
 
-#: six designs: each costs a plant simulation and an observer design, so the sweep still runs when
-#: the first batch is written, however fast the runs themselves are
-STUDY_SLOW = {**STUDY, "runs": 60, "batch_size": 5,
-              "axes": {**STUDY["axes"], "speed": ["60 km/h", "65 km/h", "70 km/h", "75 km/h", "80 km/h", "85 km/h"]}}
+#: six designs and 600 ten-second runs in batches of 3: the sweep is still running, seconds from its
+#: end, when its first batch is written (with 120 short runs it could finish before SIGINT arrived)
+STUDY_SLOW = {**STUDY, "runs": 600, "batch_size": 50,
+              "axes": {**STUDY["axes"], "duration": ["10 s"],
+                       "speed": ["60 km/h", "65 km/h", "70 km/h", "75 km/h", "80 km/h", "85 km/h"]}}
 
 
 def test_ctrl_c_on_a_terminal_stops_workers_and_the_same_command_continues(tmp_path, capsys):
@@ -128,9 +129,9 @@ def test_ctrl_c_on_a_terminal_stops_workers_and_the_same_command_continues(tmp_p
     assert stderr.count("\n") == 1 and stderr.startswith("diagbench: interrupted after ") and \
         "run the same command again" in stderr, stderr  # no worker traceback
     done = int(stderr.split("after ")[1].split(" ")[0])
-    assert 0 < done < 60 and len(load_sweep(out).rows) == done
+    assert 0 < done < 600 and len(load_sweep(out).rows) == done
     code, text, err = run_cli(["sweep", path, "--out", out, "--workers", 1], capsys)  # continued in one process
-    assert code == 0 and f"({60 - done} simulated" in text, err
+    assert code == 0 and f"({600 - done} simulated" in text, err
     assert_same_sweep(out, ref_out)
 
 
