@@ -15,7 +15,7 @@ import yaml
 
 from diagbench.cli import main
 from diagbench.studies import load_study, load_sweep, run_sweep
-from diagbench.studies.executors import SMALL_SWEEP_S, resolve_workers, run_batches
+from diagbench.studies.executors import SMALL_SWEEP_S, THREAD_ENV, resolve_workers, run_batches
 from diagbench.studies.runner import plan_batches
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,8 +113,12 @@ def test_ctrl_c_on_a_terminal_stops_workers_and_the_same_command_continues(tmp_p
     cmd = [sys.executable, "-m", "diagbench.cli", "sweep", str(path), "--out", str(out), "--workers", "2",
            "--batch-size", "3"]
     # a new process group, as a shell gives a job: SIGINT goes to the command and its workers alike
+    # the child starts as from a terminal: SIGINT at its default (an ignored SIGINT is inherited across
+    # exec, and Python then installs no KeyboardInterrupt handler), none of this process's thread settings
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_ENV}
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 40
         while not list(out.glob("parts/part-*.npz")) and proc.poll() is None and time.monotonic() < deadline:
