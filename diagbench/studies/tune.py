@@ -32,6 +32,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..residuals import SUMS
+from ..robust import ROBUST_FIELDS
 from ..signals import SENSORS
 from .batches import RESIDUAL_NAMES
 
@@ -41,8 +42,8 @@ __all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_thresho
 #: sensor -> (unit text, SI per unit) for reports and the YAML snippet
 DISPLAY_UNITS = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", math.pi / 180), "roll_rate": ("deg/s", math.pi / 180)}
 GRID_POINTS = 120
-#: the smallest k_sigma_<sensor> a scenario accepts (:data:`diagbench.robust.ROBUST_FIELDS`)
-K_SIGMA_MIN = 1.0
+#: the smallest k_sigma_<sensor> a scenario accepts (from :data:`diagbench.robust.ROBUST_FIELDS`)
+K_SIGMA_MIN = ROBUST_FIELDS["k_sigma_ay"].minimum
 MAX_LEVELS = 12
 
 
