@@ -48,10 +48,17 @@ class _Log:
     removal: Removal | None = None
     findings: list = field(default_factory=list)
     cut: dict = field(default_factory=lambda: {"start": None, "end": None})
+    rows: np.ndarray | None = None                 # file row of each sample (None: every row of the file)
+    file_raw: dict | None = None                   # the whole file in SI when repeated rows were dropped
+    repeated: dict = field(default_factory=lambda: {"duplicate_rows": 0, "repeated_times": 0})
 
     @property
     def t(self) -> np.ndarray:
         return self.raw["time"]
+
+    @property
+    def t_file(self) -> np.ndarray:
+        return self.raw["time"] if self.file_raw is None else self.file_raw["time"]
 
     @property
     def channels(self) -> list:
@@ -63,9 +70,14 @@ class _Log:
         return [k for k in self.channels if k in REQUIRED or (k == "steering_wheel" and self.ratio is not None)]
 
     def at(self, i: int) -> str:
-        lines = self.table.lines
-        line = f" (line {lines[i]})" if lines is not None and len(lines) == len(self.t) else ""
-        return f"t = {self.t[i] - self.t[0]:.3f} s{line}"
+        """Where sample ``i`` is: log time and file line."""
+        return self.at_file(i if self.rows is None else int(self.rows[i]))
+
+    def at_file(self, i: int) -> str:
+        """Where row ``i`` of the file is (an index into the whole file's arrays)."""
+        lines, t = self.table.lines, self.t_file
+        line = f" (line {lines[i]})" if lines is not None and len(lines) == len(t) else ""
+        return f"t = {t[i] - t[0]:.3f} s{line}"
 
     def note(self, kind: str, message: str, signal: str | None = None) -> None:
         self.findings.append(Finding(kind, message, signal))
@@ -167,6 +179,74 @@ def _map_columns(log: _Log, vehicle) -> None:
 def _time_base(log: _Log) -> None:
     check_time(log.t, log.table, log.use["time"], log.path)
     log.removal = Removal(log.t.size)
+    _drop_repeated(log)
+
+
+class _RowRemoval(Removal):
+    """A :class:`Removal` over the file's rows, marked through the samples left after repeated rows went."""
+
+    def __init__(self, n: int, rows: np.ndarray):
+        super().__init__(n)
+        self.rows = rows
+
+    def mark(self, sel, reason: str) -> int:
+        return super().mark(self.rows[np.arange(self.rows.size)[sel]], reason)
+
+    def mark_rows(self, rows, reason: str) -> int:
+        """Mark rows of the file (not samples)."""
+        return super().mark(rows, reason)
+
+
+#: reasons of the rows dropped by :func:`_drop_repeated` (a finding sums them up; they are not listed one by one)
+_REPEATED = ("an exact duplicate of the row before it", "a repeated time stamp")
+
+
+def _file_columns(log: _Log) -> tuple[list, np.ndarray]:
+    """Names and values (rows x columns) that make a row of the file: every column when the table is
+    read whole, else the columns loaded."""
+    n = log.t.size
+    cols = {k: v for k, v in log.table.columns.items() if v is not None and np.shape(v) == (n,)} \
+        if log.table.loader is None else {}
+    if not cols:
+        cols = {log.use[k]: log.raw[k] for k in log.raw if k in log.use}
+    return list(cols), np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
+
+
+def _drop_repeated(log: _Log) -> None:
+    """Rows with the time stamp of the row before: an exact copy (all columns equal) is a duplicate row,
+    otherwise a repeated time stamp; the first row of each time stamp is kept, the others are dropped
+    (with a finding, and in ``quality.repeated``).  Time going backwards is left to the segments."""
+    t = log.t
+    same = np.flatnonzero(np.diff(t) == 0) + 1
+    if not same.size:
+        return
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(t) != 0) + 1])
+    first = starts[np.searchsorted(starts, same, side="right") - 1]
+    names, x = _file_columns(log)
+    a, b = x[same], x[first]
+    differ = ~((a == b) | (np.isnan(a) & np.isnan(b)))
+    exact = ~differ.any(axis=1)
+    rows = np.setdiff1d(np.arange(t.size), same)
+    removal = _RowRemoval(t.size, rows)
+    removal.mark_rows(same[exact], _REPEATED[0])
+    removal.mark_rows(same[~exact], f"{_REPEATED[1]}: the first row with this time is kept")
+    log.removal, log.rows, log.file_raw = removal, rows, log.raw
+    log.raw = {k: v[rows] for k, v in log.raw.items()}
+    n_exact, n_other = int(exact.sum()), int((~exact).sum())
+    log.repeated = {"duplicate_rows": n_exact, "repeated_times": n_other}
+    if n_exact:
+        i = int(same[exact][0])
+        log.note("repeated", f"time: {n_exact} exact duplicate row{'s' if n_exact > 1 else ''} dropped (a row "
+                             f"repeated whole, as logger exports do), the first at {log.at_file(i)}")
+    if n_other:
+        j = int(np.argmax(~exact))
+        i, i0 = int(same[j]), int(first[j])
+        cols = [names[c] for c in np.flatnonzero(differ[j])]
+        shown = ", ".join(f"{c} {x[i0, names.index(c)]:.6g} then {x[i, names.index(c)]:.6g}" for c in cols[:3])
+        log.note("repeated", f"time: {n_other} repeated time stamp{'s' if n_other > 1 else ''} with other values "
+                             f"(the first at {log.at_file(i)}: {shown}{', ...' if len(cols) > 3 else ''}): the "
+                             f"first row of each time stamp is kept, the other {n_other} row"
+                             f"{'s are' if n_other > 1 else ' is'} dropped")
 
 
 def _cut(log: _Log, start, end) -> None:
@@ -346,13 +426,15 @@ def _invalid_summary(log: _Log, kept_mask: np.ndarray) -> dict:
 
 
 def _segment_notes(log: _Log, m: Measurement) -> None:
-    for j, d in enumerate(x for x in m.dropped if not x.reason.startswith(("before start", "after end"))):
+    for j, d in enumerate(x for x in m.dropped if not x.reason.startswith(("before start", "after end")
+                                                                           + _REPEATED)):
         if j < MAX_REPORTED:
-            log.note("dropped", f"left out {d.n} sample(s) from {log.at(d.start)} to {log.at(d.stop - 1)}: "
-                                f"{d.reason}")
-    spans = ", ".join(f"{s.t0 - log.t[0]:.3f}-{s.t1 - log.t[0]:.3f} s ({s.n} samples)" for s in m.segments)
+            log.note("dropped", f"left out {d.n} sample(s) from {log.at_file(d.start)} to "
+                                f"{log.at_file(d.stop - 1)}: {d.reason}")
+    t0 = log.t_file[0]
+    spans = ", ".join(f"{s.t0 - t0:.3f}-{s.t1 - t0:.3f} s ({s.n} samples)" for s in m.segments)
     log.note("segments", f"kept {len(m.segments)} segment(s) of uniform sampling at {1 / log.dt:.4g} Hz, log time "
-                         f"{spans}; {m.time.size} of {log.t.size} samples of the file")
+                         f"{spans}; {m.time.size} of {log.t_file.size} samples of the file")
 
 
 def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
@@ -362,8 +444,13 @@ def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
     invalid = _invalid_summary(log, kept_mask)
     w = log.window
     quality = quality_report(log.t[w], {k: v[w] for k, v in log.raw.items() if k != "time"})
+    quality.repeated = dict(log.repeated)
     quality.notes.extend(log.table.notes)
+    quality.notes.extend(str(f) for f in log.findings if f.kind == "repeated")
     quality.warnings.extend(log.table.warnings)
+    rows = index if log.rows is None else log.rows[index]
+    file_kept = np.zeros(log.t_file.size, dtype=bool)
+    file_kept[rows] = True
     valid = {k: ~_bad(log, k)[index] for k in log.channels}
     if log.ratio is not None:
         valid["steer"] = valid["steering_wheel"]
@@ -371,9 +458,9 @@ def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
     if log.ratio is not None and "steering_wheel" in held:
         held["steer"] = replace(held["steering_wheel"], signal="steer")
     m = Measurement(log.t[index], {k: cleaned[k][index] for k in SIGNALS if k in cleaned}, str(log.path), quality,
-                    log.origin, raw=log.raw, index=index, valid={k: valid[k] for k in SIGNALS if k in valid},
-                    segments=segments, dropped=log.removal.dropped(log.t, kept_mask), held=held, invalid=invalid,
-                    cut=dict(log.cut))
+                    log.origin, raw=log.raw if log.file_raw is None else log.file_raw, index=rows,
+                    valid={k: valid[k] for k in SIGNALS if k in valid}, segments=segments,
+                    dropped=log.removal.dropped(log.t_file, file_kept), held=held, invalid=invalid, cut=dict(log.cut))
     check_kinematics(m.signals, log.path, log.check, quality, log.origin, set(log.mapping.columns))
     _segment_notes(log, m)
     m.findings = _ordered(log.findings)

@@ -41,6 +41,9 @@ class QualityReport:
         Signal -> ``{"count", "spans": [(t0, t1, n)]}``.
     spikes : dict
         Signal -> ``{"count", "times"}``.
+    repeated : dict
+        Rows dropped before anything else: ``duplicate_rows`` (exact copies of the row before)
+        and ``repeated_times`` (the time stamp of the row before, other values).
     consistency : dict
         Kinematic checks (``ay_over_speed_yaw_rate``, ``samples``, ``steer_over_curvature`` [m],
         ``steer_samples``).
@@ -59,6 +62,7 @@ class QualityReport:
     nans: dict
     spikes: dict
     consistency: dict = field(default_factory=dict)
+    repeated: dict = field(default_factory=lambda: {"duplicate_rows": 0, "repeated_times": 0})
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
 
@@ -80,7 +84,8 @@ class QualityReport:
         dict
         """
         return {k: getattr(self, k) for k in ("n_samples", "median_dt", "jitter", "irregular", "n_irregular",
-                                               "gaps", "nans", "spikes", "consistency", "warnings", "notes")}
+                                               "gaps", "nans", "spikes", "consistency", "repeated", "warnings",
+                                               "notes")}
 
     def summary(self) -> str:
         """A few human-readable lines.

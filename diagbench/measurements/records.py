@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 __all__ = ["Finding", "Segment", "DroppedSegment", "HeldChannel", "FINDING_KINDS"]
 
 #: kinds of :class:`Finding`, in the order a log is processed
-FINDING_KINDS = ("read", "units", "limits", "cut", "gap", "held", "invalid", "dropped", "segments")
+FINDING_KINDS = ("read", "units", "limits", "repeated", "cut", "gap", "held", "invalid", "dropped", "segments")
 
 
 @dataclass(frozen=True)
@@ -18,9 +18,10 @@ class Finding:
     kind : str
         One of :data:`FINDING_KINDS`: ``read`` (how the file was read), ``units``
         (unit metadata of the file), ``limits`` (a channel loaded without its physical
-        limits), ``cut`` (``start``/``end``), ``gap`` (time breaks), ``held``
-        (sample-and-hold channels), ``invalid`` (impossible values), ``dropped`` (samples
-        left out) and ``segments`` (what was kept).
+        limits), ``repeated`` (repeated rows and time stamps, dropped), ``cut``
+        (``start``/``end``), ``gap`` (time breaks), ``held`` (sample-and-hold channels),
+        ``invalid`` (impossible values), ``dropped`` (samples left out) and ``segments``
+        (what was kept).
     message : str
         The line to show to the user (``str(finding)``).
     signal : str, optional

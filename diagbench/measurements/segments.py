@@ -160,7 +160,8 @@ def trim_pieces(pieces: list, bad: np.ndarray) -> list:
 
 
 def keep_pieces(pieces: list, t: np.ndarray, min_segment: float, removal: Removal) -> list:
-    """Keep pieces at least ``min_segment`` long whose time follows the pieces kept before.
+    """Keep pieces at least ``min_segment`` long; the samples of a piece whose time repeats time
+    already kept (the time went back) are left out, the rest of the piece is judged on its own.
 
     Parameters
     ----------
@@ -178,12 +179,18 @@ def keep_pieces(pieces: list, t: np.ndarray, min_segment: float, removal: Remova
     """
     out = []
     for a, b in pieces:
+        if out and t[a] <= t[out[-1][1] - 1]:  # the time went back: leave out only what repeats kept time
+            last = float(t[out[-1][1] - 1])
+            c = a + int(np.searchsorted(t[a:b], last, side="right"))
+            removal.mark(slice(a, c), f"its time ({t[a]:.6g} to {t[c - 1]:.6g} s in the file) repeats time "
+                                      f"already kept (up to {last:.6g} s): the time went back")
+            a = c
+            if a >= b:
+                continue
         dur = float(t[b - 1] - t[a])
         if b - a < 2 or dur < min_segment:
             removal.mark(slice(a, b), f"a segment of {b - a} sample(s) ({dur:.3g} s), shorter than "
                                       f"min_segment = {min_segment:g} s")
-        elif out and t[a] <= t[out[-1][1] - 1]:
-            removal.mark(slice(a, b), "its time overlaps a segment before it (the time went backwards)")
         else:
             out.append((a, b))
     return out

@@ -1,0 +1,147 @@
+"""Issue 17 "Hardening II": logs that used to load wrong or fail with a misleading message.
+
+Repeated rows and repeated time stamps (logger exports), a time column in milliseconds without a
+unit, a binary file or a directory given as the log, a European Excel export.  Every case goes
+through the CLI (``diagbench compare``) and checks what the user sees (``note:`` lines, the one-line
+error, exit code) and gets (``compare.json``), against a synthetic log whose truth is known.
+"""
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+from scipy.signal import butter, lfilter, sosfiltfilt
+
+from diagbench.cli import main
+from diagbench.errors import DataError
+from diagbench.measurements import load_measurement
+
+G0 = 9.80665
+RATIO = 15.5
+HEADER = ["time [s]", "speed [km/h]", "steering_wheel [deg]", "ay [g]", "yaw_rate [deg/s]", "roll_rate [deg/s]"]
+FMT = ["{:.2f}", "{:.2f}", "{:.1f}", "{:.4f}", "{:.3f}", "{:.3f}"]
+
+
+# ----------------------------------------------------------------------------- synthetic logs
+def truth(duration=24.0, fs=100.0, seed=0):
+    """Smooth random steering at 20-25 m/s through a first-order yaw response (ISO 8855 signs)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(duration * fs)) + 1) / fs
+    d = sosfiltfilt(butter(4, 0.8, fs=fs, output="sos"), rng.standard_normal(t.size))
+    steer = 0.04 * d / np.max(np.abs(d)) * np.clip(t / 2.0, 0, 1)
+    v = 22.0 + 3.0 * np.sin(2 * np.pi * t / duration)
+    a = np.exp(-1.0 / (fs * 0.12))
+    r = lfilter([1 - a], [1, -a], v * steer / (2.7 + 0.003 * v ** 2))
+    roll = 0.006 * lfilter([1 - a], [1, -a], v * r)
+    noise = np.random.default_rng(seed + 1)
+    return {"time": t, "speed": v + 0.02 * noise.standard_normal(t.size), "steering_wheel": steer * RATIO,
+            "ay": v * r + 0.03 * noise.standard_normal(t.size),
+            "yaw_rate": r + 0.002 * noise.standard_normal(t.size),
+            "roll_rate": np.gradient(roll, t) + 0.003 * noise.standard_normal(t.size)}
+
+
+def rows(sig, time_scale=1.0):
+    """The log's data lines (logger style: fixed decimals, units in the header)."""
+    cols = [sig["time"] * time_scale, sig["speed"] * 3.6, np.rad2deg(sig["steering_wheel"]), sig["ay"] / G0,
+            np.rad2deg(sig["yaw_rate"]), np.rad2deg(sig["roll_rate"])]
+    fmt = list(FMT)
+    if time_scale != 1.0:
+        fmt[0] = "{:.0f}"
+    return [",".join(f.format(v) for f, v in zip(fmt, row)) for row in zip(*cols)]
+
+
+def write(path, lines, header=None):
+    path.write_text("\n".join([",".join(header or HEADER)] + list(lines)) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def sig():
+    return truth()
+
+
+@pytest.fixture(scope="module")
+def lines(sig):
+    return rows(sig)
+
+
+def cli(args, capsys):
+    code = main([str(a) for a in args])
+    o = capsys.readouterr()
+    return code, o.out, o.err
+
+
+def compare(tmp_path, capsys, data, *extra, out="c"):
+    code, so, se = cli(["compare", "--vehicle", "sedan", "--data", data, "--out", tmp_path / out, *extra], capsys)
+    assert code == 0, se
+    return json.loads((tmp_path / out / "compare.json").read_text()), so
+
+
+def notes(out):
+    return [ln[len("note: "):] for ln in out.splitlines() if ln.startswith("note: ")]
+
+
+def error_line(tmp_path, capsys, data, *extra):
+    code, so, se = cli(["compare", "--vehicle", "sedan", "--data", data, "--out", tmp_path / "err", *extra], capsys)
+    assert code == 2, (so, se)
+    got = se.strip().splitlines()
+    assert len(got) == 1 and got[0].startswith("diagbench: error: "), se
+    assert not (tmp_path / "err").exists()
+    return got[0][len("diagbench: error: "):]
+
+
+# ----------------------------------------------------------------------------- 1. repeated rows
+def test_one_exact_duplicate_row_is_dropped_and_the_whole_log_kept(tmp_path, capsys, lines):
+    """A logger export repeats one line in the middle: it used to cut the log there (exit 0, half the log)."""
+    path = write(tmp_path / "dup.csv", lines[:1200] + [lines[1199]] + lines[1200:])
+    doc, out = compare(tmp_path, capsys, path)
+    [seg] = doc["data"]["segments"]
+    assert seg["t0"] == pytest.approx(0.0) and seg["t1"] == pytest.approx(24.0)
+    assert seg["samples"] == len(lines)
+    found = [n for n in notes(out) if "duplicate" in n]
+    assert len(found) == 1, notes(out)
+    assert "1 exact duplicate row dropped" in found[0] and "line 1202" in found[0], found
+    assert not any("went backwards" in n or "goes nowhere" in n for n in notes(out)), notes(out)
+    [d] = doc["data"]["dropped"]
+    assert (d["start"], d["stop"]) == (1200, 1201) and "exact duplicate" in d["reason"]
+    assert doc["data_quality"]["repeated"] == {"duplicate_rows": 1, "repeated_times": 0}
+
+
+def test_repeated_time_stamps_with_other_values_keep_the_first_row(tmp_path, capsys, sig, lines):
+    """A time stamp written twice every second (other values): a finding, the first row of each is kept."""
+    out_lines, extra = [], []
+    for i, ln in enumerate(lines):
+        out_lines.append(ln)
+        if i % 100 == 50:
+            c = ln.split(",")
+            c[1] = f"{float(c[1]) + 0.05:.2f}"  # the speed differs in the repeated row
+            out_lines.append(",".join(c))
+            extra.append(i)
+    path = write(tmp_path / "rep.csv", out_lines)
+    doc, out = compare(tmp_path, capsys, path)
+    [seg] = doc["data"]["segments"]
+    assert seg["samples"] == len(lines) and seg["t1"] == pytest.approx(24.0)
+    found = [n for n in notes(out) if "repeated time stamp" in n]
+    assert len(found) == 1, notes(out)
+    assert f"{len(extra)} repeated time stamps with other values" in found[0], found
+    assert "the first row of each time stamp is kept" in found[0] and "speed" in found[0], found
+    assert doc["data_quality"]["repeated"] == {"duplicate_rows": 0, "repeated_times": len(extra)}
+    # the first row was kept: the measurement equals the log without the repeated rows
+    m = load_measurement(path, vehicle="sedan")
+    np.testing.assert_allclose(m["speed"], np.round(sig["speed"] * 3.6, 2) / 3.6, atol=1e-9)
+
+
+def test_time_going_back_cuts_only_the_overlap_with_a_clear_reason(tmp_path, capsys, lines):
+    """Time that really goes back (a logger clock stepped 3 s back) is a cut: only the repeated span goes."""
+    t = np.array([float(ln.split(",", 1)[0]) for ln in lines])
+    back = [f"{t[i] - 3.0 if i >= 1500 else t[i]:.2f},{ln.split(',', 1)[1]}" for i, ln in enumerate(lines)]
+    path = write(tmp_path / "back.csv", back)
+    doc, out = compare(tmp_path, capsys, path)
+    segs = doc["data"]["segments"]
+    assert [(round(s["t0"], 2), round(s["t1"], 2), s["samples"]) for s in segs] == [
+        (0.0, 14.99, 1500), (15.0, 21.0, len(lines) - 1800)], segs
+    ns = notes(out)
+    assert any("goes back by 2.99 s" in n and "line 1502" in n for n in ns), ns
+    assert any("left out 300 sample(s)" in n and "repeats time already kept" in n for n in ns), ns
