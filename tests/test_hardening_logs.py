@@ -145,3 +145,48 @@ def test_time_going_back_cuts_only_the_overlap_with_a_clear_reason(tmp_path, cap
     ns = notes(out)
     assert any("goes back by 2.99 s" in n and "line 1502" in n for n in ns), ns
     assert any("left out 300 sample(s)" in n and "repeats time already kept" in n for n in ns), ns
+
+
+# ----------------------------------------------------------------------------- 2. time in milliseconds
+def ms_lines(sig):
+    return rows(sig, time_scale=1000.0)
+
+
+def test_time_in_ms_without_a_unit_is_refused_with_the_fix(tmp_path, capsys, sig):
+    """A 24-s log at 100 Hz with its time in ms and no unit used to load as a 0.1 Hz, 24,000-s log (exit 0)."""
+    path = write(tmp_path / "ms.csv", ms_lines(sig), ["time"] + HEADER[1:])
+    msg = error_line(tmp_path, capsys, path)
+    assert msg.startswith(f"{path}: column 'time' (time) has no unit and time looks like milliseconds: give the "
+                          "unit in the header (`time [ms]`) or the mapping (`time: {column: time, unit: ms}`)"), msg
+    assert "sampled at 0.1 Hz" in msg and "read as ms, 100 Hz for 24 s" in msg, msg
+    assert "if it really is in seconds, write `time [s]`" in msg
+
+
+@pytest.mark.parametrize("how", ["header", "mapping"])
+def test_time_in_ms_with_its_unit_is_read_right(tmp_path, capsys, sig, how):
+    header = ["time [ms]" if how == "header" else "time"] + HEADER[1:]
+    path = write(tmp_path / "ms.csv", ms_lines(sig), header)
+    extra = []
+    if how == "mapping":
+        (tmp_path / "map.yaml").write_text("time: {column: time, unit: ms}\n")
+        extra = ["--mapping", tmp_path / "map.yaml"]
+    doc, out = compare(tmp_path, capsys, path, *extra)
+    [seg] = doc["data"]["segments"]
+    assert seg["t1"] == pytest.approx(24.0) and seg["samples"] == sig["time"].size
+    assert doc["data_quality"]["median_dt"] == pytest.approx(0.01)
+
+
+def test_time_in_ms_loaded_as_seconds_when_the_user_insists(tmp_path, sig):
+    path = write(tmp_path / "ms.csv", ms_lines(sig), ["time"] + HEADER[1:])
+    m = load_measurement(path, vehicle="sedan", check_units=False)
+    assert m.duration == pytest.approx(24000.0)
+    assert any("time looks like milliseconds" in str(f) and "check_units is off" in str(f) for f in m.findings)
+
+
+def test_seconds_without_a_unit_still_load(tmp_path, sig, lines):
+    """The check judges rate and signals: a 100 Hz log, and a 4 Hz one, in seconds without a unit, load."""
+    path = write(tmp_path / "s.csv", lines, ["time"] + HEADER[1:])
+    assert load_measurement(path, vehicle="sedan").duration == pytest.approx(24.0)
+    slow = truth(duration=120.0, fs=4.0, seed=3)
+    path = write(tmp_path / "s4.csv", rows(slow), ["time"] + HEADER[1:])
+    assert load_measurement(path, vehicle="sedan").duration == pytest.approx(120.0)

@@ -14,7 +14,7 @@ from .columns import check_time, columns_to_si, read_table, resolve_columns
 from .held import HELD_CHOICES, detect_held, reconstruct_held
 from .mapping import REQUIRED, SIGNALS
 from .measurement import Measurement
-from .plausibility import check_channel_unit, check_kinematics
+from .plausibility import check_channel_unit, check_kinematics, check_time_unit
 from .quality import quality_report
 from .readers import RawTable
 from .records import FINDING_KINDS, Finding, HeldChannel
@@ -180,6 +180,11 @@ def _time_base(log: _Log) -> None:
     check_time(log.t, log.table, log.use["time"], log.path)
     log.removal = Removal(log.t.size)
     _drop_repeated(log)
+    col = log.use["time"]
+    stated = bool(log.table.units.get(col)) or (log.mapping.time is not None and log.mapping.time.unit is not None)
+    f = check_time_unit(log.t, log.raw, stated, col, log.path, log.check)
+    if f is not None:
+        log.findings.append(f)
 
 
 class _RowRemoval(Removal):

@@ -1,6 +1,10 @@
 """Is the unit of a channel right?  Judged on the whole channel, never on a few samples.
 
-Two checks, both switched off by ``check_units: false``:
+Three checks, all switched off by ``check_units: false``:
+
+* time unit: a time column without a unit (none in the header, none in the mapping) whose
+  steps read as seconds give a log sampled below :data:`MS_MAX_RATE_HZ` whose signals change
+  over tens of seconds is in milliseconds (a 100 Hz log read as 0.1 Hz): refused, with the fix;
 
 * range: the 99th percentile of ``|x|`` in SI beyond the physical limit of
   :data:`~.cleaning.LIMITS` (``yaw_rate`` of 40 "rad/s" is deg/s); a few samples beyond
@@ -21,7 +25,8 @@ from .cleaning import LIMITS
 from .quality import QualityReport
 from .records import Finding
 
-__all__ = ["STEER_LENGTH", "check_channel_unit", "check_kinematics"]
+__all__ = ["STEER_LENGTH", "MS_MAX_RATE_HZ", "MS_MIN_CHANGE_S", "check_time_unit", "check_channel_unit",
+           "check_kinematics"]
 
 G0 = 9.80665
 #: the unit a value probably has when it is implausible for the given one (same dimension)
@@ -39,6 +44,104 @@ _RATIOS = [
 ]
 #: plausible range of steer / (yaw_rate / speed) [m] (road-wheel angle; wheelbase + understeer * v^2)
 STEER_LENGTH = (0.5, 40.0)
+
+
+#: a log without a time unit sampled below this rate [Hz] (read as seconds) may be in milliseconds
+MS_MAX_RATE_HZ = 5.0
+#: ... and it is, when its signals change over at least this long [s] (read as seconds): driving changes
+#: in seconds (a lane change, a steering reversal), a log in ms read as s in thousands of seconds
+MS_MIN_CHANGE_S = 20.0
+#: sampling rates a log in milliseconds may have [Hz] (read as ms)
+_MS_RATES = (MS_MAX_RATE_HZ, 20000.0)
+
+
+def change_time(x: np.ndarray, dt: float) -> float:
+    """Time over which a signal changes: the lag where its autocorrelation first falls below 0.5 [s].
+
+    Parameters
+    ----------
+    x : ndarray
+        Samples on a uniform grid (NaN are taken as the mean).
+    dt : float
+        Its step [s].
+
+    Returns
+    -------
+    float
+        NaN for a constant signal.
+    """
+    x = np.asarray(x, dtype=float)
+    fin = np.isfinite(x)
+    if fin.sum() < 8:
+        return float("nan")
+    y = np.where(fin, x - np.mean(x[fin]), 0.0)
+    if not np.any(y):
+        return float("nan")
+    f = np.fft.rfft(y, 2 * y.size)
+    ac = np.fft.irfft(f * np.conj(f))[:y.size]
+    below = np.flatnonzero(ac < 0.5 * ac[0])
+    return float(below[0] * dt) if below.size else float(y.size * dt)
+
+
+def check_time_unit(t, signals: dict, stated: bool, column: str, path, check: bool) -> Finding | None:
+    """Refuse a time column without a unit that is in milliseconds, judged on the whole log.
+
+    Read as seconds, a log in ms is sampled below :data:`MS_MAX_RATE_HZ` (a 100 Hz log reads as
+    0.1 Hz) and its signals (``steer``, ``yaw_rate``, ``ay``) change over thousands of seconds
+    (:func:`change_time`, at least :data:`MS_MIN_CHANGE_S`); read as ms both are plausible.
+
+    Parameters
+    ----------
+    t : ndarray
+        Time as read [file values = s].
+    signals : dict
+        SI signals of the whole file.
+    stated : bool
+        The header or the mapping gives the time unit (then nothing is judged).
+    column : str
+        The time column, for the message.
+    path : str or Path
+        The file, for the message.
+    check : bool
+        ``check_units``: raise; else return a finding.
+
+    Returns
+    -------
+    Finding or None
+        None when the time unit is stated or plausible.
+
+    Raises
+    ------
+    DataError
+        The time looks like milliseconds and ``check`` is True.
+    """
+    if stated or t.size < 8:
+        return None
+    dt = np.diff(t)
+    pos = dt[dt > 0]
+    if pos.size < 8:
+        return None
+    step = float(np.median(pos))
+    rate = 1.0 / step
+    if not (rate < MS_MAX_RATE_HZ and _MS_RATES[0] <= 1000.0 * rate <= _MS_RATES[1]):
+        return None
+    changes = [change_time(signals[k], step) for k in ("steer", "yaw_rate", "ay") if k in signals]
+    changes = [c for c in changes if math.isfinite(c)]
+    if not changes:
+        return None
+    change = float(np.median(changes))
+    if change < MS_MIN_CHANGE_S:
+        return None
+    span = float(t[-1] - t[0])
+    why = (f"read as seconds, the log is sampled at {rate:.3g} Hz (median step {step:.4g} s) for {span:.6g} s and "
+           f"its steer and yaw rate change over {change:.3g} s (autocorrelation 0.5), implausible for driving; "
+           f"read as ms, {1000.0 * rate:.4g} Hz for {span / 1000.0:.4g} s")
+    if not check:
+        return Finding("units", f"{path}: column '{column}' (time): time looks like milliseconds ({why}); loaded as "
+                                "seconds anyway (check_units is off)", "time")
+    raise DataError(f"{path}: column '{column}' (time) has no unit and time looks like milliseconds: give the unit "
+                    f"in the header (`{column} [ms]`) or the mapping (`time: {{column: {column}, unit: ms}}`); {why} "
+                    f"(if it really is in seconds, write `{column} [s]`)")
 
 
 def _likely(unit: str) -> str | None:
