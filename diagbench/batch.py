@@ -342,7 +342,10 @@ def sensor_frame_signals(vehicle, rec: dict, dt: float | None = None) -> dict:
     dict
         ``ay, yaw_rate, roll_rate`` -> (n, R) (the true CG signals without such effects).
     """
-    sig = EffectChain.of(vehicle).sensor_signals({k: rec[k] for k in CG_SIGNALS}, dt=dt, causal=True)
+    from vehicle_models.effect_chain import input_signals  # steer, speed, ax: the inputs the effects may use
+    sig = EffectChain.of(vehicle).sensor_signals({**{k: rec[k] for k in CG_SIGNALS},
+                                                  **input_signals(rec.get("steer"), rec.get("speed"), dt)},
+                                                 dt=dt, causal=True)
     return {s: sig[s] for s in SENSORS}
 
 

@@ -174,7 +174,8 @@ class EKFBank:
         :meth:`run`.
         """
         sig = {"ay": f0[..., 0] + vx * z[..., 1], "yaw_rate": z[..., 1], "roll_rate": z[..., 2], "roll": z[..., 3],
-               "yaw_acc": f0[..., 1], "roll_acc": f0[..., 2]}
+               "yaw_acc": f0[..., 1], "roll_acc": f0[..., 2],
+               "speed": vx, "ax": np.zeros_like(vx)}  # the EKF has no a_x input: level running (no steer here)
         for e in self.chain.effects:
             e.nonlinear_output(sig)
         return np.stack([sig["ay"], sig["yaw_rate"], sig["roll_rate"]], axis=-1)

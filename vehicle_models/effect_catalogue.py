@@ -16,7 +16,8 @@ from .effect_registry import Effect, ParamSpec, register
 
 __all__ = [
     "SteeringDeadTime", "SteeringLag", "TireSaturation", "TireRelaxation", "AccelLeverArm", "RollGravity",
-    "AccelHeight", "SensorBias", "SensorDelay", "SteeringCompliance", "CorneringStiffnessScale",
+    "AccelHeight", "SensorBias", "SensorDelay", "SteeringCompliance", "CorneringStiffnessScale", "SteerOffset",
+    "ImuMisalignment", "mount_rotation",
 ]
 
 
@@ -160,6 +161,7 @@ class RollGravity(Effect):
 
     def nonlinear_output(self, sig):
         sig["ay"] = sig["ay"] + G * np.sin(sig["roll"])
+        sig["az"] = G * np.cos(sig["roll"])  # the body-z specific force (used by imu_misalignment)
 
 
 @register
@@ -305,3 +307,152 @@ class CorneringStiffnessScale(Effect):
         s = self.values["scale"]
         return dataclasses.replace(v, cornering_stiffness_front=v.cornering_stiffness_front * s,
                                    cornering_stiffness_rear=v.cornering_stiffness_rear * s)
+
+
+@register
+class SteerOffset(Effect):
+    """Zero error of the steering sensor: the logged road-wheel angle reads ``delta_true + offset``.
+
+    The model is driven by ``delta_meas - offset`` (before the dead time and
+    lags of the steer path): :meth:`EffectChain.steer_series
+    <vehicle_models.effect_chain.EffectChain.steer_series>` for a measured
+    series, :class:`~vehicle_models.effect_chain.SteerPath` in a scenario (the
+    actuator's angle is what the sensor reads), and the observers subtract the
+    known offset from the steer measurement
+    (:attr:`~vehicle_models.effect_chain.AugmentedModel.input_offset`).  With a
+    linear model a constant input offset is a constant response: the yaw rate,
+    for example, is biased by ``-G_r(v_x) offset`` in steady state, ``G_r`` the
+    steady-state yaw-rate gain.
+
+    The value is a **road-wheel** angle.  An offset read on the steering wheel
+    (``theta_sw``) is ``theta_sw / steering.ratio`` here (a 15.5 ratio: 1 deg at
+    the steering wheel is 0.065 deg = 1.13 mrad of road wheel); write it as such
+    in the vehicle file, e.g. ``steer_offset: {offset: 0.065 deg}``.
+
+    Parameters
+    ----------
+    offset : float
+        Measured minus true road-wheel angle [rad], positive to the left (ISO),
+        in [-2, 2] deg for the search.
+    """
+
+    name = "steer_offset"
+    params = {"offset": ParamSpec("angle", 0.0, -0.035, 0.035, 0.0,
+                                  "zero error of the road-wheel angle sensor, measured - true [rad road wheel]")}
+    doc = ("Zero error of the steering sensor: the logged road-wheel angle reads delta_true + offset, so the model is "
+           "driven by delta_meas - offset (a road-wheel angle: a steering-wheel offset divided by steering.ratio).")
+    category = "sensor"
+    observers = "known offset subtracted from the steer measurement before the observers use it (input_offset)"
+
+    def input_offset(self) -> float:
+        return self.values["offset"]
+
+
+def mount_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """``R = R_z(yaw) R_y(pitch) R_x(roll)``: the sensor block's axes in body axes (ZYX, intrinsic).
+
+    Column ``j`` of ``R`` is the sensor's axis ``j`` (x, y, z) written in the
+    body frame (ISO 8855: x forward, y left, z up); a body-frame vector ``v_B``
+    reads ``R.T @ v_B`` in the sensor frame.  The same matrix as
+    ``scipy.spatial.transform.Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()``.
+
+    Parameters
+    ----------
+    yaw, pitch, roll : float
+        Mounting angles [rad]: about the body z axis, then the once-turned y
+        axis, then the twice-turned x axis.
+
+    Returns
+    -------
+    (3, 3) array
+    """
+    cy, sy, cp, sp, cr, sr = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
+@register
+class ImuMisalignment(Effect):
+    """The sensor block is mounted turned by ``yaw, pitch, roll`` (ZYX) against the body axes.
+
+    **Convention.**  ``R = R_z(yaw) R_y(pitch) R_x(roll)`` (:func:`mount_rotation`,
+    intrinsic ZYX, ISO axes) takes sensor-frame coordinates to body-frame ones;
+    the sensors read the body-frame vectors rotated into their frame,
+    ``M = R^T``.  Positive yaw: the sensor's x axis points left of forward;
+    positive pitch: its x axis points down (nose down); positive roll: its y
+    axis points up (right side down, as a body roll).
+
+    **Specific force.**  In body axes the accelerometer block sees
+    ``f_B = (a_x, a_y, f_z)``: ``a_x = dv_x/dt`` (signal ``ax``), ``a_y`` the
+    lateral signal as the measurement chain has it so far (with ``roll_gravity``
+    it already holds ``+ g sin(phi)``), and ``f_z = g`` (gravity on the body z
+    axis; ``g cos(phi)`` with ``roll_gravity``, which sets ``az``).  The lateral
+    sensor is the sensor's y axis::
+
+        a_y,meas = M[1,0] a_x + M[1,1] a_y + M[1,2] f_z
+                 = (-cR sY + sR sP cY) a_x + (cR cY + sR sP sY) a_y + sR cP f_z
+                 ~ a_y - yaw a_x + roll g                    (small angles)
+
+    with ``cY = cos(yaw)``, ``sP = sin(pitch)``, ``cR = cos(roll)`` etc.
+
+    so the effect adds only the rotation: the body's own roll reaches the
+    accelerometer through ``roll_gravity`` (with both, ``a_y + g sin(phi) + g
+    roll_mount``: the two angles add, ``g sin(phi + roll_mount)`` to first
+    order).  Body pitch and the ``-v_y r`` part of the body-x acceleration are
+    not modelled.
+
+    **Angular rate.**  ``omega_B = (p, q, r)`` with ``q = 0`` (no pitch motion in
+    the model); the roll-rate gyro is the sensor's x axis, the yaw-rate gyro
+    its z axis::
+
+        roll_rate,meas = M[0,0] p + M[0,2] r = cP cY p - sP r                    ~ p - pitch r
+        yaw_rate,meas  = M[2,0] p + M[2,2] r = (sR sY + cR sP cY) p + cR cP r    ~ r + pitch p
+
+    **Observers** (linear, exact in the angles): the output rows become
+    ``T C``, ``T D`` and the offset ``T offset + (M[1,2] g, 0, 0)`` with
+    ``T = [[M11, 0, 0], [0, M22, M20], [0, M02, M00]]`` (rows ``ay, yaw_rate,
+    roll_rate``); the ``a_x`` term is left out (the lateral model has no
+    longitudinal input: level running at constant speed).  At constant speed a
+    roll mount angle is a constant ``a_y`` offset ``g sin(roll) cos(pitch)``
+    (indistinguishable from ``sensor_bias.ay``); the yaw angle shows only
+    while the car brakes or accelerates.
+
+    Parameters
+    ----------
+    yaw, pitch, roll : float
+        Mounting angles [rad], in [-10, 10] deg for the search.
+    """
+
+    name = "imu_misalignment"
+    params = {
+        "yaw": ParamSpec("angle", 0.0, -0.1745, 0.1745, 0.0, "mounting yaw of the sensor block (ZYX, first) [rad]"),
+        "pitch": ParamSpec("angle", 0.0, -0.1745, 0.1745, 0.0, "mounting pitch, nose down positive (second) [rad]"),
+        "roll": ParamSpec("angle", 0.0, -0.1745, 0.1745, 0.0, "mounting roll, right side down positive (third) [rad]"),
+    }
+    doc = ("The sensor block is mounted turned by yaw, pitch, roll (ZYX) against the body: a_y reads "
+           "-yaw a_x + roll g more (small angles), the yaw-rate gyro + pitch * roll rate, the roll-rate gyro "
+           "- pitch * yaw rate.")
+    category = "sensor"
+    observers = ("output rows rotated: C, D -> T C, T D with the mount rotation's rows, a_y offset += "
+                 "g sin(roll) cos(pitch) (the a_x term is left out: level running)")
+
+    def matrix(self) -> np.ndarray:
+        """``M = R^T``: body-frame vector -> sensor-frame reading (see the class docstring)."""
+        return mount_rotation(self.values["yaw"], self.values["pitch"], self.values["roll"]).T
+
+    def output_terms(self, m):
+        M = self.matrix()
+        T = np.array([[M[1, 1], 0.0, 0.0], [0.0, M[2, 2], M[2, 0]], [0.0, M[0, 2], M[0, 0]]])
+        m.C = np.einsum("ij,...jk->...ik", T, m.C)
+        m.D = np.einsum("ij,...jk->...ik", T, m.D)
+        m.offset = T @ m.offset + np.array([M[1, 2] * G, 0.0, 0.0])
+
+    def nonlinear_output(self, sig):
+        M = self.matrix()
+        fx, fy, fz = sig.get("ax", 0.0), sig["ay"], sig.get("az", G)
+        p, r = sig["roll_rate"], sig["yaw_rate"]
+        sig["ay"] = M[1, 0] * fx + M[1, 1] * fy + M[1, 2] * fz
+        sig["roll_rate"] = M[0, 0] * p + M[0, 2] * r
+        sig["yaw_rate"] = M[2, 0] * p + M[2, 2] * r

@@ -21,7 +21,8 @@ from .kernel_steer import steer_path_step
 from .linear import body_matrices, output_rows
 from .lti import DeadTime, FirstOrderLag, append_input_filter, append_output_filter, pade_filter
 
-__all__ = ["AugmentedModel", "SteerPath", "EffectChain", "augmented_matrices"]
+__all__ = ["AugmentedModel", "SteerPath", "EffectChain", "augmented_matrices", "longitudinal_acceleration",
+           "input_signals"]
 
 
 @dataclass
@@ -43,6 +44,10 @@ class AugmentedModel:
     output_states : dict
         Sensor -> index of the Padé state on its output row (``pade=True``): the
         observers of the *other* sensors cannot observe it and leave it at its pole.
+    input_offset : float
+        Known zero error of the steer sensor [rad] (``steer_offset``): the model's
+        input is ``delta_meas - input_offset`` (subtract it from a measured steer
+        before ``B``, ``D`` and the dead time).
     """
 
     A: np.ndarray
@@ -54,10 +59,15 @@ class AugmentedModel:
     delay: float = 0.0
     output_delay: np.ndarray = field(default_factory=lambda: np.zeros(3))
     output_states: dict = field(default_factory=dict)
+    input_offset: float = 0.0
 
 
 class SteerPath:
-    """The steer between the actuator and the tyres, streamed per plant step: dead time, then lags.
+    """The steer between the actuator and the tyres, streamed per plant step: offset, dead time, then lags.
+
+    The actuator's angle is what the steer sensor reads; a known sensor zero
+    error ``offset`` (``steer_offset``) is subtracted first, so the tyres see
+    ``angle - offset`` (the driver of a closed-loop run steers it away).
 
     Before the dead time has passed the first value is held (no invented
     step).  Each lag is a :class:`~vehicle_models.lti.FirstOrderLag` driven by
@@ -76,9 +86,12 @@ class SteerPath:
         Plant step [s].
     n : int
         Batch size.
+    offset : float
+        Steer-sensor zero error [rad], subtracted from the actuator's angle.
     """
 
-    def __init__(self, delay: float, lags, dt: float, n: int):
+    def __init__(self, delay: float, lags, dt: float, n: int, offset: float = 0.0):
+        self.offset = float(offset)
         self.dead_time = DeadTime(delay, dt, n)
         self.lags = [FirstOrderLag(tau, dt, n) for tau in lags]  # the lags' parameters; their state is ``z``
         # the lags' coefficients (L,) and the state (L + 1, n) of kernel_steer.steer_path_step
@@ -102,7 +115,7 @@ class SteerPath:
             Road-wheel angle at the tyres [rad].
         """
         d = self.dead_time
-        u = np.broadcast_to(np.asarray(steer, dtype=float), (d.n,))
+        u = np.broadcast_to(np.asarray(steer, dtype=float) - self.offset, (d.n,))
         out = steer_path_step(d.buf, self.z, d.k, d.whole, d.frac, self.alpha, u)
         d.k += 1
         return np.array(out)
@@ -152,8 +165,13 @@ class EffectChain:
 
     # -- selections
     def vehicle_part(self) -> "EffectChain":
-        """The effects of the vehicle itself (without the measurement chain)."""
-        return EffectChain([e for e in self.effects if e.category != "sensor"])
+        """The effects of the vehicle itself and of its input (without the output measurement chain).
+
+        A sensor effect on the *input* (``steer_offset``: it overrides
+        :meth:`Effect.input_offset`) changes what the vehicle is driven with,
+        so it belongs to this part.
+        """
+        return EffectChain([e for e in self.effects if e.category != "sensor" or _acts_on_input(e)])
 
     def linear_part(self) -> "EffectChain":
         """The effects the linear observer model can express (without ``tire_saturation``)."""
@@ -192,6 +210,11 @@ class EffectChain:
         return float(sum(e.input_delay() for e in self.effects))
 
     @property
+    def steer_offset(self) -> float:
+        """Zero error of the steer sensor [rad]: the tyres see ``steer_meas - steer_offset``."""
+        return float(sum(e.input_offset() for e in self.effects))
+
+    @property
     def steer_lags(self) -> tuple:
         """Time constants [s] of the first-order lags in the steer path (those > 1 us)."""
         return tuple(e.input_lag() for e in self.effects if e.input_lag() > 1e-6)
@@ -218,15 +241,18 @@ class EffectChain:
         if self.steer_delay < 0:
             raise ConfigError("effects.steering_dead_time: a negative dead time describes logging latency of a "
                               "measurement, not the vehicle; it cannot be simulated in a scenario")
-        return SteerPath(self.steer_delay, self.steer_lags, dt, n)
+        return SteerPath(self.steer_delay, self.steer_lags, dt, n, self.steer_offset)
 
     def steer_series(self, steer, dt: float) -> np.ndarray:
         """The steer at the tyres for a whole uniformly sampled steer series (negative dead time allowed).
 
+        The measured series less the steer sensor's offset, then the dead time
+        and the lags (sample for sample what :class:`SteerPath` streams).
+
         Parameters
         ----------
         steer : (T,) array
-            Road-wheel angle [rad].
+            Measured road-wheel angle [rad].
         dt : float
             Sample step [s].
 
@@ -234,7 +260,8 @@ class EffectChain:
         -------
         (T,) array
         """
-        s = DeadTime.shift(steer, self.steer_delay, dt)
+        off = self.steer_offset
+        s = DeadTime.shift(np.asarray(steer, dtype=float) - off if off else steer, self.steer_delay, dt)
         for tau in self.steer_lags:
             s = FirstOrderLag.series(s, tau, dt)
         return s
@@ -256,7 +283,9 @@ class EffectChain:
         ----------
         sig : mapping
             ``ay, yaw_rate, roll_rate, roll, yaw_acc, roll_acc`` arrays (SI), time
-            on the last axis; not modified.
+            on the last axis, and where the caller has them the inputs ``speed``
+            [m/s], ``ax`` [m/s^2] and ``steer`` [rad]; not modified.  Without
+            ``ax``, it is the time derivative of ``speed`` (with ``dt``).
         dt : float, optional
             Sample step [s]; needed when a sensor has a latency.
         causal : bool
@@ -273,6 +302,8 @@ class EffectChain:
             For a latency without ``dt``, or a negative one when ``causal``.
         """
         out = dict(sig)
+        if "ax" not in out and "speed" in out and dt:
+            out["ax"] = longitudinal_acceleration(out["speed"], dt)
         for e in self.effects:
             e.nonlinear_output(out)
         for k, delay in self.sensor_delays.items():
@@ -318,7 +349,8 @@ class EffectChain:
         for name, flt in filters:
             A, B, C, D = append_input_filter(A, B, C, D, flt)
             states = states + (name,)
-        m = AugmentedModel(A=A, B=B, C=C, D=D, offset=np.zeros(3), states=states, delay=float(delay))
+        m = AugmentedModel(A=A, B=B, C=C, D=D, offset=np.zeros(3), states=states, delay=float(delay),
+                           input_offset=self.steer_offset)
         for e in self.effects:
             e.output_terms(m)
         lat = self.sensor_delays
@@ -332,6 +364,56 @@ class EffectChain:
                 m.output_states[s] = m.A.shape[-1] - 1
                 m.states = m.states + (f"{s}_delay_pade_state",)
         return m
+
+
+def _acts_on_input(e) -> bool:
+    """The effect overrides :meth:`Effect.input_offset` (it changes the vehicle's input)."""
+    return type(e).input_offset is not Effect.input_offset
+
+
+def longitudinal_acceleration(speed, dt: float) -> np.ndarray:
+    """``a_x = d v_x / dt`` of a uniformly sampled speed series (central differences, one-sided at the ends).
+
+    Parameters
+    ----------
+    speed : (..., T) array
+        Forward speed [m/s], time on the last axis.
+    dt : float
+        Sample step [s].
+
+    Returns
+    -------
+    (..., T) array
+        [m/s^2]; zeros for fewer than two samples.
+    """
+    v = np.asarray(speed, dtype=float)
+    if v.shape[-1] < 2:
+        return np.zeros_like(v)
+    return np.gradient(v, float(dt), axis=-1)
+
+
+def input_signals(steer, speed, dt: float | None) -> dict:
+    """The inputs :meth:`EffectChain.sensor_signals` passes on to the effects: ``steer``, ``speed``, ``ax``.
+
+    Parameters
+    ----------
+    steer, speed : (..., T) arrays or None
+        Measured road-wheel angle [rad] and forward speed [m/s] (None: left out).
+    dt : float or None
+        Sample step [s] (``ax`` needs it; without it ``ax`` is left out).
+
+    Returns
+    -------
+    dict
+    """
+    out = {}
+    if steer is not None:
+        out["steer"] = np.asarray(steer, dtype=float)
+    if speed is not None:
+        out["speed"] = np.asarray(speed, dtype=float)
+        if dt:
+            out["ax"] = longitudinal_acceleration(out["speed"], dt)
+    return out
 
 
 def augmented_matrices(v, vx, effects=(), pade: bool = False) -> AugmentedModel:

@@ -152,6 +152,22 @@ class Effect:
         """
         return 0.0
 
+    def input_offset(self) -> float:
+        """Zero error of the steer sensor [rad road wheel]: the measured steer reads ``true + offset``.
+
+        Effects' offsets add up.  The steer path of a *measured* steer
+        (:meth:`EffectChain.steer_series`, a log) and the streamed steer path
+        of a scenario (:class:`SteerPath`: the actuator's angle is what the
+        steer sensor reads) subtract it before the dead time; the observer
+        model carries it in :attr:`AugmentedModel.input_offset`.
+
+        Returns
+        -------
+        float
+            Offset [rad]; 0 (default) for none.
+        """
+        return 0.0
+
     def input_lag(self) -> float:
         """Time constant of a first-order lag in series with the steer input [s].
 
@@ -192,7 +208,10 @@ class Effect:
         """Measurement-chain part of the effect on simulated signals.
 
         ``sig`` holds ``ay, yaw_rate, roll_rate, roll, yaw_acc, roll_acc`` arrays
-        (SI, CG signals); modify the dict in place.
+        (SI, CG signals) and the inputs ``speed`` [m/s], ``ax`` [m/s^2, the
+        speed's time derivative] and ``steer`` [rad, the measured road-wheel
+        angle] (where a caller has them; :meth:`EffectChain.sensor_signals`
+        derives ``ax`` from ``speed``); modify the dict in place.
 
         Parameters
         ----------

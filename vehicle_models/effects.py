@@ -11,6 +11,9 @@ up to four hooks, all optional:
 ``input_delay()``
     a pure delay of the steer input [s] (exact shift in simulations; Padé
     state in the observers).
+``input_offset()``
+    a zero error of the steer sensor [rad] (subtracted from the measured steer
+    before the steer path; ``AugmentedModel.input_offset`` for the observers).
 ``input_lag()``
     the time constant [s] of a first-order lag in series with the steer input
     (exact discretisation in simulations; one filter state in the observers).
@@ -48,8 +51,8 @@ from __future__ import annotations
 
 from .effect_registry import EFFECTS, Effect, ParamSpec, effects_of, make_effect, register, validate_effects
 from .effect_catalogue import (  # noqa: F401 - the catalogue classes, as before the split
-    AccelHeight, AccelLeverArm, CorneringStiffnessScale, RollGravity, SensorBias, SensorDelay, SteeringCompliance,
-    SteeringDeadTime, SteeringLag, TireRelaxation, TireSaturation,
+    AccelHeight, AccelLeverArm, CorneringStiffnessScale, ImuMisalignment, RollGravity, SensorBias, SensorDelay,
+    SteerOffset, SteeringCompliance, SteeringDeadTime, SteeringLag, TireRelaxation, TireSaturation,
 )
 from .effect_chain import AugmentedModel, EffectChain, SteerPath, augmented_matrices
 

@@ -261,7 +261,7 @@ class PlantKernel:
         pd = path.dead_time
         if delay.n != n or pd.n != n or angle.shape != (n,):
             raise ConfigError(f"plant: the steering actuator and steer path must be built for {n} runs")
-        aprm = np.array([a_whole, a_frac, max_angle, alpha, max_step, pd.whole, pd.frac], dtype=float)
+        aprm = np.array([a_whole, a_frac, max_angle, alpha, max_step, pd.whole, pd.frac, path.offset], dtype=float)
         self._call(x, t, speed, steer, cmd, k0, k1, True, int(delay.k), int(pd.k), slot, x_rec, u_rec,
                    (delay.buf, angle, aprm, pd.buf, path.z, path.alpha), angle_out)
         delay.k += int(k1) - int(k0)
@@ -296,7 +296,7 @@ def _call_normalised(fn, calls, actuated) -> None:
 
 # the actuator and steer path that advance() passes and the compiled loop does not touch (actuated is false):
 # the actuator's dead time, angle, parameters, the path's dead time, lags, coefficients; the angle per step
-_NO_ACTUATOR = (np.zeros((2, 1)), np.zeros(1), np.zeros(7), np.zeros((2, 1)), np.zeros((1, 1)), np.zeros(0))
+_NO_ACTUATOR = (np.zeros((2, 1)), np.zeros(1), np.zeros(8), np.zeros((2, 1)), np.zeros((1, 1)), np.zeros(0))
 _NO_ANGLE = np.zeros((1, 1))
 
 

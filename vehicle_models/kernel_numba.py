@@ -353,7 +353,7 @@ def _advance_runs(lo, hi, compliant, P, lag, rate, flags, x, t, speed, steer, cm
     relax, actuated = flags[0] != 0, flags[2] != 0
     k0, k1, ka, kp = ks[0], ks[1], ks[2], ks[3]
     a_whole, a_frac, max_angle, a_alpha, max_step = np.int64(aprm[0]), aprm[1], aprm[2], aprm[3], aprm[4]
-    p_whole, p_frac = np.int64(aprm[5]), aprm[6]
+    p_whole, p_frac, p_offset = np.int64(aprm[5]), aprm[6], aprm[7]
     nx = x.shape[1]
     N = t.size
     hs = np.zeros(4)
@@ -367,7 +367,8 @@ def _advance_runs(lo, hi, compliant, P, lag, rate, flags, x, t, speed, steer, cm
                 ang = _actuator_step(abuf, angle[i], ka + (k - k0), a_whole, a_frac, max_angle, a_alpha, max_step,
                                      cmd[i, k], i)
                 angle[i] = angle_out[i, k] = ang
-                steer[i, k] = delta[i - lo] = _steer_path_step(pbuf, pz, kp + (k - k0), p_whole, p_frac, palpha, ang, i)
+                steer[i, k] = delta[i - lo] = _steer_path_step(pbuf, pz, kp + (k - k0), p_whole, p_frac, palpha,
+                                                               ang - p_offset, i)
         else:
             for i in range(lo, hi):
                 delta[i - lo] = steer[i, k]
@@ -439,8 +440,9 @@ def advance_serial(P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec
         and their coefficients, the actuator's angle per step (as
         :func:`~vehicle_models.kernel_steer.actuator_step` and
         :func:`~vehicle_models.kernel_steer.steer_path_step`).
-    aprm : ndarray (7,)
-        ``whole, frac, max_angle, alpha, max_step`` of the actuator, ``whole, frac`` of the path's dead time.
+    aprm : ndarray (8,)
+        ``whole, frac, max_angle, alpha, max_step`` of the actuator, ``whole, frac`` of the path's dead time
+        and the steer sensor's offset (subtracted from the actuator's angle before the path).
     """
     _advance_runs(ks[4], ks[5], False, P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec, u_rec, W,
                   delta, abuf, angle, aprm, pbuf, pz, palpha, angle_out)
