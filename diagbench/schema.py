@@ -35,11 +35,31 @@ class _Refused(yaml.YAMLError):
 
 
 class _SafeLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses aliases (``*name``, also ``<<: *name``) and deep nesting.
+    """``yaml.SafeLoader`` that refuses aliases (``*name``, also ``<<: *name``), deep nesting and a key
+    given twice in one mapping.
 
     Refusing aliases at composition means a "billion laughs" bomb fails at its first
-    alias, before anything is expanded; anchors alone (``&name``) are harmless.
+    alias, before anything is expanded; anchors alone (``&name``) are harmless.  A key given
+    twice would silently keep the last value (plain YAML loaders do): it is refused, with both lines.
     """
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
+            for key_node, _ in node.value:
+                if not isinstance(key_node, yaml.ScalarNode):
+                    continue  # an unhashable key is refused by the constructor itself
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node)
+                except TypeError:
+                    continue
+                if first is not key_node:
+                    shown = f"'{key}'" if str(key).isprintable() else repr(str(key))
+                    raise _Refused(f"key {shown} is given twice in the same mapping (first on line "
+                                   f"{first.start_mark.line + 1}): give each key once (YAML would keep only the "
+                                   "last value)", key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
 
     _depth = 0
 
@@ -115,7 +135,8 @@ def load_yaml(path: str | Path, what: str = "file", allow_list: bool = False) ->
         The file does not exist, is larger than :data:`MAX_YAML_BYTES`, is not
         UTF-8 text or not valid YAML, uses an alias (``*name``: refused before
         anything is expanded, so a "billion laughs" bomb fails at once), nests
-        deeper than :data:`MAX_YAML_DEPTH`, or its top level is not a mapping.
+        deeper than :data:`MAX_YAML_DEPTH`, gives a key twice in one mapping (at any
+        depth; the message names the key and both lines), or its top level is not a mapping.
     """
     path = Path(path)
     if not path.is_file():

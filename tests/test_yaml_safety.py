@@ -228,3 +228,90 @@ def test_measurement_size_limit_is_2_gib(tmp_path):
                                         r"cut it"):
         load_measurement(path)
     assert time.perf_counter() - t0 < 1.0
+
+
+# ----------------------------------------------------------------------------- a key given twice (issue 17)
+def _cli_error(args, capsys) -> str:
+    code = main([str(a) for a in args])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("diagbench: error: "), err
+    return lines[0][len("diagbench: error: "):]
+
+
+def _twice(path: Path, line: int, first: int, key: str) -> str:
+    return (f"{path}: line {line}: key '{key}' is given twice in the same mapping (first on line {first}): give "
+            "each key once (YAML would keep only the last value)")
+
+
+def test_duplicate_key_in_scenario_top_level(tmp_path, capsys):
+    """`duration: 8 s` then `duration: 80 s`: the last one used to win silently."""
+    path = tmp_path / "s.yaml"
+    text = SCEN.read_text()
+    path.write_text(text.replace("duration: 8 s\n", "duration: 8 s\nduration: 80 s\n", 1))
+    line = text[:text.index("duration: 8 s")].count("\n") + 1
+    assert check_cli(path, capsys) == _twice(path, line + 1, line, "duration")
+
+
+def test_duplicate_key_in_nested_maneuver(tmp_path, capsys):
+    path = tmp_path / "s.yaml"
+    text = SCEN.read_text()
+    path.write_text(text.replace("  speed: 85 km/h\n", "  speed: 85 km/h\n  speed: 120 km/h\n", 1))
+    line = text[:text.index("  speed: 85 km/h")].count("\n") + 1
+    assert check_cli(path, capsys) == _twice(path, line + 1, line, "speed")
+
+
+def test_duplicate_key_in_vehicle_file(tmp_path, capsys):
+    car = tmp_path / "car.yaml"
+    text = shipped_vehicles()["sedan"].read_text()
+    assert "\nmass: " in text
+    car.write_text(text.replace("\nmass: ", "\nmass: 900\nmass: ", 1))
+    line = text[:text.index("\nmass: ")].count("\n") + 2
+    path = tmp_path / "s.yaml"
+    path.write_text(scenario_text(vehicle="car.yaml"))
+    assert check_cli(path, capsys) == _twice(car, line + 1, line, "mass")
+    msg = _cli_error(["compare", "--vehicle", car, "--data", DATA / "canonical.csv", "--out", tmp_path / "o"], capsys)
+    assert msg == _twice(car, line + 1, line, "mass")
+
+
+def test_duplicate_key_in_mapping_file(tmp_path, capsys):
+    m = tmp_path / "m.yaml"
+    m.write_text("format: csv\ndelimiter: \";\"\ndecimal: \",\"\nsteering_ratio: 15.5\n"
+                 "time: {column: Timestamp, unit: ms}\ncolumns:\n  speed: VehSpd\n  steering_wheel: SWA\n"
+                 "  ay: LatAccel\n  yaw_rate: {column: YawRate, unit: deg/s, sign: -1, sign: 1}\n"
+                 "  roll_rate: RollRate\n")
+    msg = _cli_error(["compare", "--vehicle", "sedan", "--data", DATA / "logger.csv", "--mapping", m,
+                      "--out", tmp_path / "o"], capsys)
+    assert msg == _twice(m, 10, 10, "sign")
+    with pytest.raises(ConfigError, match="key 'sign' is given twice"):
+        read_mapping_file(m)
+
+
+def test_duplicate_key_in_faults_and_study_files(tmp_path, capsys):
+    from diagbench.diagnose import read_faults_file
+    from diagbench.studies import load_study
+
+    faults = tmp_path / "faults.yaml"
+    faults.write_text("- sensor: yaw_rate\n  kind: bias\n  start: 3 s\n  magnitude: 2 deg/s\n  start: 5 s\n")
+    with pytest.raises(ConfigError) as info:
+        read_faults_file(faults)
+    assert str(info.value) == _twice(faults, 5, 3, "start")
+    msg = _cli_error(["diagnose", "--vehicle", "sedan", "--data", DATA / "canonical.csv", "--faults", faults,
+                      "--out", tmp_path / "o"], capsys)
+    assert msg == _twice(faults, 5, 3, "start")
+    study = tmp_path / "study.yaml"
+    text = (ROOT / "fault_scenarios" / "study_threshold_tuning.yaml").read_text()
+    shutil.copy(ROOT / "fault_scenarios" / "paper_dlc_85kmh.yaml", tmp_path / "paper_dlc_85kmh.yaml")
+    study.write_text(text.replace("runs: 24000\n", "runs: 24000\nruns: 10\n", 1))
+    line = text[:text.index("runs: 24000")].count("\n") + 1
+    with pytest.raises(ConfigError) as info:
+        load_study(study)
+    assert str(info.value) == _twice(study, line + 1, line, "runs")
+    assert check_cli(study, capsys) == _twice(study, line + 1, line, "runs")
+
+
+def test_same_key_in_different_mappings_is_fine(tmp_path):
+    path = tmp_path / "ok.yaml"
+    path.write_text("a: {unit: g}\nb: {unit: g}\nc: [{x: 1}, {x: 2}]\n")
+    assert load_yaml(path) == {"a": {"unit": "g"}, "b": {"unit": "g"}, "c": [{"x": 1}, {"x": 2}]}
