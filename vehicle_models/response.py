@@ -26,9 +26,22 @@ the inputs).
 
 Segments and initial state: a log cut at gaps is simulated segment by
 segment, each from its own initial state.  With the measured outputs ``y``
-given, each segment starts from the state that matches its first samples and
-is as close to steady state as the model allows (:func:`initial_state`), so a
-log that starts in a turn shows no start-up transient; otherwise from rest.
+given, each variant's initial state is estimated for every segment by least
+squares over its first :data:`INITIAL_WINDOW` seconds through the model's
+free and forced response and its measurement chain
+(:func:`estimate_initial_state`, ``initial="estimate"``, the default; MATLAB's
+``findstates``), so a log that starts in a turn, mid-manoeuvre or with a steer
+step at t = 0 shows no start-up transient, and every candidate model and every
+fitted variant gets its own start (no effect wins by repairing the start).
+``initial="steady"`` matches only the first samples nearest to steady state
+(:func:`initial_state`); ``initial="zero"``, and no ``y``, start from rest.
+
+Linear path: the output is the forced response from rest plus the free
+responses from each unit state weighted by the initial state (exact
+superposition); both are cached per vehicle part and inputs, so variants that
+differ only in their measurement chain still share one simulation.  The free
+responses are kept for :data:`FREE_HORIZON` seconds past the window (a stable
+model's free response has long decayed by then).
 
 Both paths are batched: :func:`simulate_models` runs several parameter
 variants in one call, which is how ``fit`` and ``explain`` get their
@@ -41,14 +54,15 @@ from collections import OrderedDict
 
 import numpy as np
 
-from diagbench.errors import ConfigError
+from diagbench.errors import ArgumentError, ConfigError
 from diagbench.signals import SENSORS
 
 from .effects import EffectChain, effects_of
 from .integrate import run_plant
 from .lti import DeadTime, discretise
 
-__all__ = ["simulate_models", "simulate_model", "initial_state", "OUT", "CG_SIGNALS", "MAX_SUBSTEP"]
+__all__ = ["simulate_models", "simulate_model", "initial_state", "estimate_initial_state", "OUT", "CG_SIGNALS",
+           "MAX_SUBSTEP", "INITIAL_WINDOW", "INITIAL_MODES"]
 
 OUT = SENSORS
 #: signals of the vehicle part the measurement chain works on
@@ -57,8 +71,20 @@ CG_SIGNALS = ("ay", "yaw_rate", "roll_rate", "roll", "yaw_acc", "roll_acc")
 MAX_SUBSTEP = 0.005
 #: speed grid step of the linear path [m/s]
 SPEED_STEP = 0.25
-#: samples averaged for the initial state
+#: samples averaged for the steady-state start (and the prior of the windowed estimate)
 INITIAL_SAMPLES = 5
+#: seconds at the start of each piece over which the initial state is estimated
+INITIAL_WINDOW = 2.0
+#: how a piece's initial state is chosen when measured outputs are given
+INITIAL_MODES = ("estimate", "steady", "zero")
+#: most Gauss-Newton steps refining a nonlinear model's initial state on the plant
+GN_ITERATIONS = 6
+#: a step that changes the window's weighted output by less than this share of its residual ends them
+_GN_TOL = 0.01
+#: finite-difference step of those steps [SI state units]
+_GN_STEP = 1e-6
+#: seconds past the window for which free responses are kept (later: decayed, taken as zero)
+FREE_HORIZON = 30.0
 #: typical output noise [SI] weighting the initial-state match (a_y, yaw rate, roll rate)
 _Y_SCALE = np.array([0.1, 0.005, 0.005])
 #: typical state magnitudes [SI] for the steady-state weight (vy, r, p, phi; others 0.02)
@@ -98,6 +124,8 @@ def initial_state(vehicle, chain: EffectChain, steer0: float, speed0: float, y0)
     outputs ``ay, yaw_rate, roll_rate`` weighted by their typical noise, the
     state derivatives by their typical size, so a log that starts in a steady
     turn starts the model in that turn (exact for data from the model itself).
+    This is the ``steady`` start (``initial="steady"``) and the prior of the
+    windowed estimate (:func:`estimate_initial_state`).
 
     Parameters
     ----------
@@ -118,7 +146,7 @@ def initial_state(vehicle, chain: EffectChain, steer0: float, speed0: float, y0)
     """
     m = chain.linear_part().observer_model(vehicle, float(speed0), pade=False)
     A, B, C, D = m.A, m.B[:, 0], m.C, m.D[:, 0]
-    xs = np.array([_X_SCALE.get(s, 0.02) for s in m.states])
+    xs = _state_scale(m)
     d_scale = np.abs(A) @ xs + np.abs(B) * 0.02
     ok = np.isfinite(np.asarray(y0, float))
     wy = 1.0 / _Y_SCALE[ok]
@@ -128,9 +156,18 @@ def initial_state(vehicle, chain: EffectChain, steer0: float, speed0: float, y0)
     return np.linalg.lstsq(M, rhs, rcond=None)[0]
 
 
-def _linear_cg(cases, t, steer, speed, x0s):
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.01
-    grid = _speed_grid(speed)
+def _state_scale(m) -> np.ndarray:
+    return np.array([_X_SCALE.get(s, 0.02) for s in m.states])
+
+
+def _dt(t) -> float:
+    return float(np.median(np.diff(t))) if t.size > 1 else 0.01
+
+
+def _linear_cg(cases, t, steer, speed, x0s, grid=None):
+    """CG signals (n, T, 6) of linear vehicle parts from states ``x0s`` (None: rest) on a speed ``grid``."""
+    dt = _dt(t)
+    grid = _speed_grid(speed) if grid is None else grid
     models = [chain.observer_model(v, grid, pade=False) for v, chain in cases]
     k = models[0].A.shape[-1]
     if any(m.A.shape[-1] != k for m in models):
@@ -166,7 +203,7 @@ def _linear_cg(cases, t, steer, speed, x0s):
 def _nonlinear_cg(cases, t, steer, speed, x0s):
     from .plant import NonlinearPlant
 
-    dt_data = float(np.median(np.diff(t))) if t.size > 1 else 0.01
+    dt_data = _dt(t)
     vehicles = [chain.vehicle(v) for v, chain in cases]
     relax = [chain.relaxation_length for _, chain in cases]
     U = np.stack([chain.steer_series(steer, dt_data) for _, chain in cases])  # (n, T) at the tyres
@@ -194,39 +231,261 @@ def _key(vehicle, chain: EffectChain, *arrays) -> bytes:
     h.update(repr(vehicle).encode())
     h.update(repr([(e.name, sorted(e.values.items())) for e in chain]).encode())  # exact float reprs
     for a in arrays:
+        if isinstance(a, str):
+            h.update(a.encode())
+            continue
         a = np.ascontiguousarray(np.asarray(a, dtype=float))
         h.update(str(a.shape).encode())
         h.update(a.tobytes())
     return h.digest()
 
 
-def _vehicle_signals(cases, t, steer, speed, y):
-    """Stage 1 for each ``(vehicle, vehicle-part chain)``: (n, T, 6) CG signals, cached."""
-    y0 = None
-    if y is not None:
-        head = np.asarray(y, float)[:INITIAL_SAMPLES]
-        ok = np.isfinite(head)
-        if ok.any():
-            y0 = np.where(ok.any(axis=0), np.where(ok, head, 0.0).sum(axis=0) / np.maximum(ok.sum(axis=0), 1), np.nan)
-    keys = [_key(v, chain, t, steer, speed, [] if y0 is None else y0) for v, chain in cases]
+def _cached(keys, compute):
+    """``compute(indices)`` -> list of arrays for the keys not cached; all arrays in key order."""
     got = {k: _CACHE[k] for k in keys if k in _CACHE}
     todo = [i for i, k in enumerate(keys) if k not in got]
-    if todo:
-        sub = [cases[i] for i in todo]
-        x0s = None if y0 is None else [initial_state(v, chain, steer[0], speed[0], y0) for v, chain in sub]
-        nonlinear = [chain.nonlinear for _, chain in sub]
-        if any(nonlinear) and not all(nonlinear):
-            raise ConfigError("variants of one batch must all be linear or all nonlinear")
+    todo_keys = list(dict.fromkeys(keys[i] for i in todo))  # one computation per distinct key
+    if todo_keys:
+        first = [keys.index(k) for k in todo_keys]
         # a variant far from the data may diverge (a search tries such values): it gives inf/NaN, judged so
         with np.errstate(over="ignore", invalid="ignore"):
-            out = (_nonlinear_cg if all(nonlinear) else _linear_cg)(sub, t, steer, speed, x0s)
-        for i, o in zip(todo, out):
-            got[keys[i]] = o
-            _CACHE[keys[i]] = o
-            _CACHE.move_to_end(keys[i])
+            out = compute(first)
+        for k, o in zip(todo_keys, out):
+            got[k] = o
+            _CACHE[k] = o
+            _CACHE.move_to_end(k)
         while len(_CACHE) > _CACHE_SIZE:
             _CACHE.popitem(last=False)
-    return np.stack([got[k] for k in keys])
+    return [got[k] for k in keys]
+
+
+def _forced(cases, t, steer, speed, grid):
+    """Stage 1 from rest (linear: the forced response), (n, T, 6), cached."""
+    keys = [_key(v, chain, "forced", t, steer, speed) for v, chain in cases]
+    return np.stack(_cached(keys, lambda idx: _linear_cg([cases[i] for i in idx], t, steer, speed, None, grid)))
+
+
+def _free(cases, t, speed, grid, horizon: int):
+    """Free responses of the linear vehicle parts from each unit state, (n, k, H, 6), cached.
+
+    ``H = horizon`` samples: the free response of a stable model has decayed
+    long before the end of a long piece; later samples are taken as zero.
+    """
+    t, speed = t[:horizon], speed[:horizon]
+
+    def compute(idx):
+        sub = [cases[i] for i in idx]
+        k = sub[0][1].observer_model(sub[0][0], float(speed[0]), pade=False).A.shape[-1]
+        rep = [c for c in sub for _ in range(k)]
+        eye = np.tile(np.eye(k), (len(sub), 1))
+        cg = _linear_cg(rep, t, np.zeros(t.size), speed, eye, grid)
+        return list(cg.reshape(len(sub), k, *cg.shape[1:]))
+
+    keys = [_key(v, chain, "free", t, speed, np.array([horizon, grid[0], grid[-1], grid.size]))
+            for v, chain in cases]
+    return _cached(keys, compute)
+
+
+def _sensors(chain: EffectChain, cg: np.ndarray, dt: float, extra: dict) -> np.ndarray:
+    """``(..., T, 6)`` CG signals -> ``(..., T, 3)`` sensor readings through the measurement chain."""
+    sig = {k: cg[..., j] for j, k in enumerate(CG_SIGNALS)}
+    sig.update(extra)
+    out = chain.sensor_signals(sig, dt)
+    return np.stack([out[k] for k in OUT], axis=-1)
+
+
+def _inputs(steer, speed, dt) -> dict:
+    """The measured inputs the measurement chain may use: ``steer``, ``speed`` and ``ax``."""
+    ax = np.gradient(speed, dt) if speed.size > 1 else np.zeros_like(speed)
+    return {"steer": steer, "speed": speed, "ax": ax}
+
+
+def _ls_rows(y_w, base_w, basis_w, scale):
+    """Weighted least-squares rows of ``y = base + basis x`` over finite samples: (M, k), (M,)."""
+    r = (y_w - base_w) / scale  # (W, 3)
+    F = np.moveaxis(basis_w, 0, -1) / scale[:, None]  # (W, 3, k)
+    ok = np.isfinite(r) & np.all(np.isfinite(F), axis=-1)
+    return F[ok], r[ok]
+
+
+def _solve(M, rhs, prior, prior_w):
+    """Least squares with a weak pull toward ``prior`` (directions the window does not see)."""
+    Mx = np.vstack([M, np.diag(prior_w)])
+    bx = np.concatenate([rhs, prior_w * prior])
+    if not (np.all(np.isfinite(Mx)) and np.all(np.isfinite(bx))):
+        return prior.copy()
+    return np.linalg.lstsq(Mx, bx, rcond=None)[0]
+
+
+def _scale(y) -> np.ndarray:
+    """Per-signal weight of the initial-state fit: the signal's spread (at least its typical noise)."""
+    with np.errstate(invalid="ignore"):
+        sd = np.array([np.nanstd(y[:, i]) if np.isfinite(y[:, i]).any() else np.nan for i in range(3)])
+    return np.where(np.isfinite(sd) & (sd > _Y_SCALE), sd, _Y_SCALE)
+
+
+def _window(t) -> int:
+    return int(min(t.size, max(2, round(INITIAL_WINDOW / _dt(t)) + 1)))
+
+
+def _prior(vehicle, chain, steer, speed, y):
+    head = np.asarray(y, float)[:INITIAL_SAMPLES]
+    ok = np.isfinite(head)
+    y0 = np.where(ok.any(axis=0), np.where(ok, head, 0.0).sum(axis=0) / np.maximum(ok.sum(axis=0), 1), np.nan)
+    m = chain.linear_part().observer_model(vehicle, float(speed[0]), pade=False)
+    return initial_state(vehicle, chain, steer[0], speed[0], y0), 1.0 / _state_scale(m)
+
+
+def _linear_estimate(chain, forced_w, free_w, dt, extra_w, y_w, scale, prior):
+    """Windowed least-squares initial state of one variant (linear superposition through its sensors)."""
+    k = free_w.shape[0]
+    stack = np.concatenate([forced_w[None], forced_w[None] + free_w])  # (k+1, W, 6)
+    ys = _sensors(chain, stack, dt, {n: np.broadcast_to(a, stack.shape[:2]) for n, a in extra_w.items()})
+    M, rhs = _ls_rows(y_w, ys[0], ys[1:] - ys[0], scale)
+    if M.shape[0] < k:
+        return prior[0]
+    return _solve(M, rhs, *prior)
+
+
+def estimate_initial_state(vehicle, effects, t, steer, speed, y) -> np.ndarray:
+    """Initial state of one piece by least squares over its first :data:`INITIAL_WINDOW` seconds.
+
+    The model's output over the window is its forced response (from rest,
+    driven by the measured steer and speed) plus its free response from the
+    initial state ``x0``; both go through the measurement chain (lever arm,
+    offsets, latencies), so ``x0`` solves the linear least-squares problem
+    ``min |W (y - y_forced - F x0)|^2`` with each signal weighted by its
+    spread, as MATLAB's ``findstates`` does.  A weak pull toward the
+    steady-state match of the first samples (:func:`initial_state`) fixes
+    directions the window does not excite.  For a nonlinear model (tyre
+    saturation) the linear estimate is refined by :data:`GN_ITERATIONS`
+    Gauss-Newton steps on the nonlinear plant over the same window.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    effects : EffectChain or sequence of Effect
+        The whole model (vehicle part and measurement chain).
+    t, steer, speed : (T,) arrays
+        One piece: time [s] (uniform), road-wheel angle [rad], speed [m/s].
+    y : (T, 3) array
+        Measured ``ay, yaw_rate, roll_rate`` (NaN: not used).
+
+    Returns
+    -------
+    (n,) array
+        In the state order of ``chain.linear_part().observer_model(vehicle, speed[0], pade=False)``.
+    """
+    chain = effects if isinstance(effects, EffectChain) else EffectChain(effects)
+    t, steer, speed, y = (np.asarray(a, float) for a in (t, steer, speed, y))
+    cases = [(vehicle, chain.vehicle_part())]
+    if chain.nonlinear:
+        return _nonlinear_estimates(cases, [chain], t, steer, speed, y)[0]
+    grid = _speed_grid(speed)
+    W = _window(t)
+    forced = _forced(cases, t, steer, speed, grid)
+    free = _free(cases, t, speed, grid, W)
+    return _linear_estimates(cases, [chain], forced, free, t, steer, speed, y)[0]
+
+
+def _linear_estimates(cases, chains, forced, free, t, steer, speed, y):
+    """Windowed initial states of linear variants from their forced and free responses (list of (k,))."""
+    dt, W = _dt(t), _window(t)
+    scale = _scale(y)
+    extra = _inputs(steer[:W], speed[:W], dt)
+    return [_linear_estimate(chain, forced[i][:W], free[i][:, :W], dt, extra, y[:W], scale,
+                             _prior(v, vpart, steer, speed, y))
+            for i, ((v, vpart), chain) in enumerate(zip(cases, chains))]
+
+
+def _nonlinear_estimates(cases, chains, t, steer, speed, y):
+    """Initial states of nonlinear variants: the linear parts' estimate, then Gauss-Newton on the plant."""
+    W = _window(t)
+    tw, sw, vw, yw = t[:W], steer[:W], speed[:W], y[:W]
+    lin = [(v, c.linear_part()) for v, c in cases]
+    grid = _speed_grid(vw)
+    x0s = _linear_estimates(lin, chains, _forced(lin, tw, sw, vw, grid), _free(lin, tw, vw, grid, W),
+                            tw, sw, vw, yw)
+    return _refine_nonlinear(cases, chains, tw, sw, vw, yw, _scale(y), x0s, _inputs(sw, vw, _dt(t)))
+
+
+def _refine_nonlinear(cases, chains, t, steer, speed, y, scale, x0s, extra):
+    """Gauss-Newton steps of the initial states on the nonlinear plant over the window.
+
+    All variants step together (one batched plant run per iteration); a
+    variant stops when its step no longer lowers the window's cost (the step
+    is then undone) or changes its output by less than :data:`_GN_TOL`.
+    """
+    dt = _dt(t)
+    x0s = [np.asarray(x, float) for x in x0s]
+    cost = [np.inf] * len(x0s)
+    prev = list(x0s)
+    active = list(range(len(x0s)))
+    for _ in range(GN_ITERATIONS + 1):
+        if not active:
+            break
+        rep, starts = [], []
+        for i in active:
+            x = x0s[i]
+            rep += [cases[i]] * (x.size + 1)
+            starts += [x] + [x + _GN_STEP * np.eye(x.size)[j] for j in range(x.size)]
+        with np.errstate(over="ignore", invalid="ignore"):
+            cg = _nonlinear_cg(rep, t, steer, speed, starts)
+        pos, still = 0, []
+        for i in active:
+            x, k = x0s[i], x0s[i].size
+            ys = _sensors(chains[i], cg[pos:pos + k + 1], dt,
+                          {n: np.broadcast_to(a, (k + 1, t.size)) for n, a in extra.items()})
+            pos += k + 1
+            M, rhs = _ls_rows(y, ys[0], (ys[1:] - ys[0]) / _GN_STEP, scale)
+            c = float(rhs @ rhs) if np.all(np.isfinite(rhs)) else np.inf
+            if not c < cost[i]:  # no better than the last step: keep the last state
+                x0s[i] = prev[i]
+                continue
+            cost[i], prev[i] = c, x
+            if M.shape[0] < k or not (np.all(np.isfinite(M)) and np.isfinite(c)):
+                continue
+            dx = np.linalg.lstsq(M, rhs, rcond=None)[0]
+            x0s[i] = x + dx
+            if np.linalg.norm(M @ dx) > _GN_TOL * np.sqrt(max(c, 1e-300)):
+                still.append(i)
+        active = still
+    return x0s
+
+
+def _piece(cases, chains, t, steer, speed, y, initial):
+    """Outputs (n, T, 3) of every variant on one piece from its initial state."""
+    dt = _dt(t)
+    nonlinear = [c.nonlinear for _, c in cases]
+    if any(nonlinear) and not all(nonlinear):
+        raise ConfigError("variants of one batch must all be linear or all nonlinear")
+    estimate = y is not None and initial == "estimate"
+    x0s = None
+    if y is not None and initial == "steady":
+        x0s = [_prior(v, vpart, steer, speed, y)[0] for v, vpart in cases]
+    if all(nonlinear):
+        if estimate:
+            x0s = _nonlinear_estimates(cases, chains, t, steer, speed, y)
+        keys = [_key(v, c, "nonlinear", t, steer, speed, [] if x0s is None else x0s[i])
+                for i, (v, c) in enumerate(cases)]
+        cg = np.stack(_cached(keys, lambda idx: _nonlinear_cg(
+            [cases[i] for i in idx], t, steer, speed, None if x0s is None else [x0s[i] for i in idx])))
+    else:
+        grid = _speed_grid(speed)
+        cg = _forced(cases, t, steer, speed, grid)
+        if x0s is not None or estimate:
+            H = min(t.size, _window(t) + int(round(FREE_HORIZON / dt)))
+            free = _free(cases, t, speed, grid, H)
+            if estimate:
+                x0s = _linear_estimates(cases, chains, cg, free, t, steer, speed, y)
+            cg = cg.copy()
+            for i, x in enumerate(x0s):
+                cg[i, :H] += np.einsum("k,kts->ts", x, free[i])
+    extra = _inputs(steer, speed, dt)
+    out = np.empty((len(cases), t.size, len(OUT)))
+    for i, chain in enumerate(chains):
+        out[i] = _sensors(chain, cg[i], dt, extra)
+    return out
 
 
 def _segments(T: int, segments):
@@ -238,7 +497,7 @@ def _segments(T: int, segments):
     return out
 
 
-def simulate_models(variants, t, steer, speed, segments=None, y=None) -> np.ndarray:
+def simulate_models(variants, t, steer, speed, segments=None, y=None, initial: str = "estimate") -> np.ndarray:
     """Simulate model variants on given inputs.
 
     Parameters
@@ -256,7 +515,13 @@ def simulate_models(variants, t, steer, speed, segments=None, y=None) -> np.ndar
         (a log cut at gaps); default one segment.
     y : (T, 3) array, optional
         Measured ``ay, yaw_rate, roll_rate``: each segment then starts from
-        :func:`initial_state` matched to its first samples; without it, from rest.
+        an initial state matched to the data (``initial``); without it, from rest.
+    initial : {"estimate", "steady", "zero"}
+        With ``y``: ``estimate`` (default) fits each variant's initial state
+        to the first :data:`INITIAL_WINDOW` seconds of every piece
+        (:func:`estimate_initial_state`), ``steady`` matches the first
+        samples nearest to steady state (:func:`initial_state`), ``zero``
+        starts from rest.
 
     Returns
     -------
@@ -267,7 +532,11 @@ def simulate_models(variants, t, steer, speed, segments=None, y=None) -> np.ndar
     ------
     ConfigError
         For mixed linear and nonlinear variants, bad segments or a speed below 1 m/s.
+    ArgumentError
+        For an unknown ``initial``.
     """
+    if initial not in INITIAL_MODES:
+        raise ArgumentError("initial", f"expected one of {', '.join(INITIAL_MODES)}, got {initial!r}")
     t = np.asarray(t, float)
     steer = np.asarray(steer, float)
     speed = np.asarray(speed, float)
@@ -275,15 +544,12 @@ def simulate_models(variants, t, steer, speed, segments=None, y=None) -> np.ndar
     cases = [(v, c.vehicle_part()) for (v, _), c in zip(variants, chains)]
     out = np.full((len(variants), t.size, len(OUT)), np.nan)
     for a, b in _segments(t.size, segments):
-        dt = float(np.median(np.diff(t[a:b]))) if b - a > 1 else 0.01
-        cg = _vehicle_signals(cases, t[a:b], steer[a:b], speed[a:b], None if y is None else y[a:b])
-        for i, chain in enumerate(chains):
-            sig = chain.sensor_signals({k: cg[i, :, j] for j, k in enumerate(CG_SIGNALS)}, dt)
-            out[i, a:b] = np.stack([sig[k] for k in OUT], axis=-1)
+        yy = None if y is None else np.asarray(y, float)[a:b]
+        out[:, a:b] = _piece(cases, chains, t[a:b], steer[a:b], speed[a:b], yy, initial)
     return out
 
 
-def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None) -> dict:
+def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None, initial: str = "estimate") -> dict:
     """One model (the vehicle's own ``effects`` unless given) -> dict of output arrays.
 
     Parameters
@@ -293,7 +559,7 @@ def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None
         As in :func:`simulate_models`.
     effects : sequence of Effect, optional
         Default: the vehicle's own effects.
-    segments, y : optional
+    segments, y, initial : optional
         As in :func:`simulate_models`.
 
     Returns
@@ -302,5 +568,5 @@ def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None
         ``ay, yaw_rate, roll_rate`` -> (T,) arrays.
     """
     effs = effects_of(vehicle.effects) if effects is None else list(effects)
-    out = simulate_models([(vehicle, effs)], t, steer, speed, segments=segments, y=y)[0]
+    out = simulate_models([(vehicle, effs)], t, steer, speed, segments=segments, y=y, initial=initial)[0]
     return {k: out[:, i] for i, k in enumerate(OUT)}
