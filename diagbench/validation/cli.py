@@ -197,7 +197,7 @@ def _cmd_compare(args) -> int:
     tol = _parse_tolerance(args.tolerance)
     v, ms, _, prog = _load(args, "compare")
     prog.say("simulating")
-    res = compare(v, ms, tolerance=tol, baseline=args.baseline)
+    res = compare(v, ms, tolerance=tol, baseline=args.baseline, initial=args.initial)
     inp = res.inputs
     prog.close()
     main = res.summary
@@ -229,7 +229,7 @@ def _cmd_fit(args) -> int:
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     v, ms, inp, prog = _load(args, "fit")
     prog.say(f"fitting {', '.join(names)}")
-    fr = fit(v, inp, names)
+    fr = fit(v, inp, names, initial=args.initial)
     prog.close()
     doc = {**_files(args), **fr.to_dict(), "data": _data_doc(ms, inp)}
     doc["warnings"] = checks(fr.vehicle_, inp, _outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
@@ -263,7 +263,7 @@ def _cmd_explain(args) -> int:
     v, ms, inp, prog = _load(args, "explain")
     warnings = checks(v, inp, _outputs(inp, v, v.effects), ms)
     res = explain(v, inp, candidates=_names(args.candidates) or None, steps=args.steps, fit=_names(args.fit),
-                  progress=prog)
+                  progress=prog, initial=args.initial)
     prog.close()
     doc = {**_files(args), **res.to_dict(), "data": _data_doc(ms, inp), "warnings": warnings,
            "vehicle_info": vehicle_info(v)}
@@ -314,6 +314,9 @@ def add_commands(sub) -> None:
         p.add_argument("--keep-held", action="store_true",
                        help="keep sample-and-hold channels as logged (default: rebuild them)")
         p.add_argument("--force", action="store_true", help="replace an existing non-empty --out folder whole")
+        p.add_argument("--initial", choices=("estimate", "steady", "zero"), default="estimate",
+                       help="each piece's initial state: fitted to its first seconds (default), matched to its "
+                            "first samples near steady state, or rest")
 
     c = sub.add_parser("compare", help="compare the model with a measurement: where it fails")
     add(c)

@@ -251,7 +251,7 @@ def _pick(ranking: list):
 
 def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: float = 0.01,
                     min_share: float = 0.2, max_harm: float = 0.3, refit=(), fit=(), segments=None,
-                    log_index=None, progress=None) -> ExplainResult:
+                    log_index=None, progress=None, initial: str = "estimate") -> ExplainResult:
     """Rank the candidate effects for one record (arrays; :func:`diagbench.explain` takes measurements).
 
     Parameters
@@ -276,6 +276,9 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
         Log of every sample; with several logs the folds are the logs.
     progress : callable, optional
         ``progress(done, total, label)`` after each candidate (a terminal progress line).
+    initial : {"estimate", "steady", "zero"}
+        How each piece's initial state is chosen; ``estimate`` re-fits it for
+        every candidate and every fitted variant, so no effect wins by repairing the start.
 
     Returns
     -------
@@ -291,7 +294,7 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
     segments = tuple(segments) if segments else ((0, t.size),)
     log_index = np.zeros(t.size, int) if log_index is None else np.asarray(log_index)
     prob = Problem(vehicle, t, np.asarray(steer, float), np.asarray(speed, float), y, segments, log_index,
-                   tuple(refit) + tuple(fit))
+                   tuple(refit) + tuple(fit), initial)
     base_effs = {k: dict(v) for k, v in vehicle.effects.items()}
     names = [c for c in (candidates or DEFAULT_CANDIDATES) if c not in base_effs]
     total = len(names) + 1
@@ -362,7 +365,8 @@ def _advice(top, verdict, excess, min_excess) -> str:
     return msg
 
 
-def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=None, **kw) -> ExplainResult:
+def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=None, initial: str = "estimate",
+                  **kw) -> ExplainResult:
     """Repeat :func:`explain_signals`, adding each verdict to the model; re-fit all additions jointly at the end.
 
     A physics or sensor verdict is added as an effect with its fitted
@@ -385,6 +389,8 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
         Vehicle parameters fitted jointly with every candidate.
     progress : callable, optional
         ``progress(done, total, label)``.
+    initial : {"estimate", "steady", "zero"}
+        How each piece's initial state is chosen (as in :func:`explain_signals`).
     **kw
         Passed to :func:`explain_signals` (``candidates``, ``segments``, ``log_index``, rules).
 
@@ -399,14 +405,14 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
             if progress:
                 progress(done, total, f"step {_s + 1}: {label}")
 
-        r = explain_signals(v, t, steer, speed, y, fit=fit, progress=prog, **kw)
+        r = explain_signals(v, t, steer, speed, y, fit=fit, progress=prog, initial=initial, **kw)
         results.append(r)
         if r.verdict is None:
             break
         row = r.best
         if r.verdict_category == "parameter":
             names = list(EFFECTS[r.verdict].refit_params)
-            fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=kw.get("segments"))
+            fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=kw.get("segments"), initial=initial)
             r.refitted = dict(zip(names, map(float, fr.values_)))
             v = dataclasses.replace(fr.vehicle_, effects=dict(v.effects))
         else:
@@ -414,18 +420,18 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
             v = dataclasses.replace(v, effects={k: dict(p) for k, p in r.verdict_all_params.items()}, **changes)
     first = results[0]
     first.steps = results
-    first.final = _final_fit(vehicle, v, t, steer, speed, y, fit, kw.get("segments"))
+    first.final = _final_fit(vehicle, v, t, steer, speed, y, fit, kw.get("segments"), initial)
     return first
 
 
-def _final_fit(original, v, t, steer, speed, y, fit, segments) -> dict:
+def _final_fit(original, v, t, steer, speed, y, fit, segments, initial="estimate") -> dict:
     """Joint re-fit of every added effect parameter (and ``fit``) on the whole record."""
     names = [f"{e}.{p}" for e in v.effects if e not in original.effects for p in EFFECTS[e].params]
     names += [n for n in fit if n not in names]
     out = {"vehicle": v, "effects": dict(v.effects), "names": names}
     if not names:
         return out
-    fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=segments, max_nfev=40)
+    fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=segments, max_nfev=40, initial=initial)
     out.update(vehicle=dataclasses.replace(fr.vehicle_, effects=fr.effects_), effects=fr.effects_,
                values={n: float(x) for n, x in zip(names, fr.values_)}, nrmse=fr.nrmse_after,
                overall_nrmse=float(np.mean(list(fr.nrmse_after.values()))), at_bound=list(fr.at_bound),

@@ -288,8 +288,8 @@ def nrmse_per_signal(y, yhat, mask=None) -> dict:
 
 
 class _Objective:
-    def __init__(self, par: Parameterisation, t, steer, speed, y, mask, segments=None):
-        self.par, self.t, self.steer, self.speed = par, t, steer, speed
+    def __init__(self, par: Parameterisation, t, steer, speed, y, mask, segments=None, initial="estimate"):
+        self.par, self.t, self.steer, self.speed, self.initial = par, t, steer, speed, initial
         self.segments, self.y_meas = segments, y
         self.mask = np.ones(t.size, bool) if mask is None else mask
         ok = np.isfinite(y) & self.mask[:, None]
@@ -303,7 +303,8 @@ class _Objective:
     def sim(self, X):
         variants = [self.par.variant(x)[:2] for x in X]
         self.n_eval += len(X)
-        return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y_meas)
+        return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y_meas,
+                               initial=self.initial)
 
     def resid_of(self, yhat):
         r = np.nan_to_num(self.y - yhat) * self.w
@@ -363,7 +364,7 @@ def _covariance(r: np.ndarray, J: np.ndarray, ok: np.ndarray, p: int):
 
 
 def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None, max_nfev: int = 60,
-                   x0=None, segments=None) -> FitResult:
+                   x0=None, segments=None, initial: str = "estimate") -> FitResult:
     """Estimate ``names`` by simulation-error minimisation.
 
     Parameters
@@ -387,6 +388,9 @@ def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None,
     segments : list of (start, stop), optional
         Pieces simulated separately from matched initial states
         (:func:`vehicle_models.response.simulate_models`).
+    initial : {"estimate", "steady", "zero"}
+        How each piece's initial state is chosen (re-estimated for every
+        variant the search tries; :func:`vehicle_models.response.simulate_models`).
 
     Returns
     -------
@@ -401,7 +405,7 @@ def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None,
     start = par.x0 if x0 is None else np.clip(np.asarray(x0, float), par.lower, par.upper)
     start = np.clip(start, par.lower + 1e-12, par.upper - 1e-12)
     obj = _Objective(par, np.asarray(t, float), np.asarray(steer, float), np.asarray(speed, float),
-                     np.asarray(y, float), mask, segments)
+                     np.asarray(y, float), mask, segments, initial)
     y0 = obj.sim([start])[0]
     before = nrmse_per_signal(obj.y_meas, y0, obj.mask)
     res = least_squares(obj.fun, start / par.scale, jac=obj.jac,

@@ -68,6 +68,9 @@ class ModelInputs:
         What was done to make the data usable (resampled, cut below a speed, pieces dropped).
     dt : float
         Sample step [s].
+    initial : {"estimate", "steady", "zero"}
+        How each piece's initial state is chosen
+        (:func:`vehicle_models.response.simulate_models`).
     """
 
     t: np.ndarray
@@ -81,6 +84,7 @@ class ModelInputs:
     logs: tuple = ()
     findings: tuple = ()
     dt: float = 0.0
+    initial: str = "estimate"
 
     def __post_init__(self):
         T = self.t.size
@@ -113,7 +117,28 @@ class ModelInputs:
         """
         from vehicle_models.response import simulate_models
 
-        return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y)
+        return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y,
+                               initial=self.initial)
+
+    def startup_mask(self, seconds: float | None = None) -> np.ndarray:
+        """True on the first ``seconds`` (default the initial-state window) of every piece.
+
+        Parameters
+        ----------
+        seconds : float, optional
+            Default :data:`vehicle_models.response.INITIAL_WINDOW`.
+
+        Returns
+        -------
+        (T,) bool array
+        """
+        from vehicle_models.response import INITIAL_WINDOW
+
+        n = int(round((INITIAL_WINDOW if seconds is None else seconds) / self.dt))
+        m = np.zeros(self.t.size, bool)
+        for a, b in self.segments:
+            m[a:min(b, a + n)] = True
+        return m
 
     def to_log_time(self, t_model):
         """Model time(s) -> log time(s) (for reports: where in the file).
@@ -344,6 +369,40 @@ def _intervals_to_log_time(summary: dict, inp: ModelInputs) -> None:
                             iv[k] = round(float(inp.to_log_time(iv[k])), 6)
 
 
+def startup_error(inp: ModelInputs, y: np.ndarray) -> dict:
+    """The error of the first seconds of every piece apart from the rest (``compare.json`` ``startup``).
+
+    Each part's RMS error is divided by the signal's spread over the whole
+    record, so the two NRMSE add up as shares of one scale.
+
+    Parameters
+    ----------
+    inp : ModelInputs
+    y : (T, 3) array
+        The model's outputs.
+
+    Returns
+    -------
+    dict
+        ``initial`` (how the state was chosen), ``window_s``, and per signal
+        ``nrmse_start`` and ``nrmse_rest``.
+    """
+    from vehicle_models.response import INITIAL_WINDOW
+
+    m = inp.startup_mask()
+    out = {"initial": inp.initial, "window_s": INITIAL_WINDOW, "signals": {}}
+    for i, k in enumerate(SENSORS):
+        a, b = inp.y[:, i], y[:, i]
+        ok = np.isfinite(a) & np.isfinite(b)
+        sd = float(np.std(a[ok])) if ok.any() else 0.0
+        row = {}
+        for name, sel in (("nrmse_start", m & ok), ("nrmse_rest", ~m & ok)):
+            row[name] = round(float(np.sqrt(np.mean((a[sel] - b[sel]) ** 2)) / sd), 6) if sel.any() and sd > 0 \
+                else None
+        out["signals"][k] = row
+    return out
+
+
 def _summary(vehicle, inp: ModelInputs, tolerance) -> tuple[dict, dict]:
     from vehicle_models.effects import effects_of
 
@@ -353,6 +412,7 @@ def _summary(vehicle, inp: ModelInputs, tolerance) -> tuple[dict, dict]:
     sim = {k: y[:, i] for i, k in enumerate(SENSORS)}
     s = compare_summary(inp.measured, sim, inp.t, {"steer": inp.steer, "speed": inp.speed}, tolerance,
                         min_duration=0.05, merge_gap=0.2)
+    s["startup"] = startup_error(inp, y)
     _intervals_to_log_time(s, inp)
     s["vehicle"] = vehicle.name
     s["effects"] = {k: dict(p) for k, p in vehicle.effects.items()}
@@ -396,7 +456,17 @@ def checks(vehicle, inp: ModelInputs, simulated: dict, measurements=()) -> list:
     return out
 
 
-def compare(vehicle, measurement, tolerance=None, baseline=None) -> CompareResult:
+def _initial(inp: ModelInputs, initial: str) -> ModelInputs:
+    from dataclasses import replace
+
+    from vehicle_models.response import INITIAL_MODES
+
+    if initial not in INITIAL_MODES:
+        raise ArgumentError("initial", f"expected one of {', '.join(INITIAL_MODES)}, got {initial!r}")
+    return replace(inp, initial=initial)
+
+
+def compare(vehicle, measurement, tolerance=None, baseline=None, initial: str = "estimate") -> CompareResult:
     """Compare the model with a measurement: fit per signal, where and how it fails.
 
     Parameters
@@ -409,6 +479,9 @@ def compare(vehicle, measurement, tolerance=None, baseline=None) -> CompareResul
         Sensor -> error tolerance (SI) of the failure intervals; default :data:`DEFAULT_TOLERANCE`.
     baseline : VehicleParams, str or Path, optional
         A second model, compared on the same data.
+    initial : {"estimate", "steady", "zero"}
+        Each piece's initial state: fitted to its first seconds (default),
+        matched to its first samples near steady state, or rest.
 
     Returns
     -------
@@ -432,6 +505,7 @@ def compare(vehicle, measurement, tolerance=None, baseline=None) -> CompareResul
         tol[k] = float(val)
     v = _vehicle(vehicle)
     inp, ms = _inputs(measurement, v)
+    inp = _initial(inp, initial)
     summary, sim = _summary(v, inp, tol)
     out = CompareResult(summary, sim, inp, measurement=ms[0] if len(ms) == 1 else ms,
                         warnings=checks(v, inp, sim, ms))
@@ -440,7 +514,7 @@ def compare(vehicle, measurement, tolerance=None, baseline=None) -> CompareResul
     return out
 
 
-def fit(vehicle, measurement, params, max_nfev: int = 60):
+def fit(vehicle, measurement, params, max_nfev: int = 60, initial: str = "estimate"):
     """Estimate vehicle (or effect) parameters by simulation-error minimisation.
 
     Parameters
@@ -453,6 +527,8 @@ def fit(vehicle, measurement, params, max_nfev: int = 60):
         Vehicle keys (``cornering_stiffness_front``) or ``effect.param``.
     max_nfev : int
         Most function evaluations of the least-squares search.
+    initial : {"estimate", "steady", "zero"}
+        Each piece's initial state (as in :func:`compare`), re-estimated for every variant tried.
 
     Returns
     -------
@@ -468,11 +544,12 @@ def fit(vehicle, measurement, params, max_nfev: int = 60):
 
     v = _vehicle(vehicle)
     inp, _ = _inputs(measurement, v)
+    inp = _initial(inp, initial)
     return fit_parameters(v, v.effects, list(params), inp.t, inp.steer, inp.speed, inp.y, max_nfev=max_nfev,
-                          segments=inp.segments)
+                          segments=inp.segments, initial=inp.initial)
 
 
-def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progress=None):
+def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progress=None, initial: str = "estimate"):
     """Rank the catalogue effects the model lacks and name the ones the data need.
 
     Parameters
@@ -489,6 +566,8 @@ def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progr
         Vehicle parameters fitted jointly with every candidate and the baseline.
     progress : callable, optional
         ``progress(done, total, label)`` after each candidate.
+    initial : {"estimate", "steady", "zero"}
+        Each piece's initial state (as in :func:`compare`), re-estimated for every candidate and fit.
 
     Returns
     -------
@@ -519,5 +598,6 @@ def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progr
         except ArgumentError as err:
             raise ArgumentError("fit", err.detail) from None
     inp, _ = _inputs(measurement, v)
+    inp = _initial(inp, initial)
     return explain_steps(v, inp.t, inp.steer, inp.speed, inp.y, steps=steps, candidates=candidates, fit=tuple(fit),
-                         segments=inp.segments, log_index=inp.log_index, progress=progress)
+                         segments=inp.segments, log_index=inp.log_index, progress=progress, initial=inp.initial)

@@ -297,7 +297,22 @@ def _fit_table(doc: dict) -> list[str]:
     out += md_table(["signal", "unit", "fit [%]", "NRMSE [-]", "RMSE [unit]", "max abs error [unit]", "bias [unit]",
                      "lag [s]"], rows)
     return out + [f"Overall NRMSE (mean of the three): **{_f(doc.get('overall_nrmse'))}**; "
-                  "lag > 0: the model is late.", ""]
+                  "lag > 0: the model is late.", "", *_startup(doc)]
+
+
+def _startup(doc: dict) -> list[str]:
+    """The start-up error apart: the first seconds of every piece against the rest."""
+    s = doc.get("startup")
+    if not isinstance(s, dict) or not s.get("signals"):
+        return []
+    how = {"estimate": f"fitted to the first {s['window_s']:g} s of each piece (least squares through the model)",
+           "steady": "matched to the first samples, nearest to steady state",
+           "zero": "rest"}.get(s.get("initial"), str(s.get("initial")))
+    rows = [(k, _f(r.get("nrmse_start")), _f(r.get("nrmse_rest"))) for k, r in s["signals"].items()]
+    return ["## Start-up", "", f"Initial state: {how} (`--initial {s.get('initial')}`). The error of the first "
+            f"{s['window_s']:g} s of each piece apart from the rest (both over the signal's spread of the whole "
+            "record): a start-up error far above the rest means the model starts in the wrong state.", "",
+            *md_table(["signal", f"NRMSE first {s['window_s']:g} s", "NRMSE rest"], rows), ""]
 
 
 def _side_by_side(doc: dict) -> list[str]:

@@ -68,6 +68,8 @@ class Problem:
         Log of every sample (folds are the logs when there are several).
     fit_names : tuple of str
         Vehicle or effect parameters fitted jointly with every candidate (and the baseline).
+    initial : str
+        How each piece's initial state is chosen (``estimate``: fitted for every variant).
     """
 
     vehicle: object
@@ -78,6 +80,7 @@ class Problem:
     segments: tuple
     log_index: np.ndarray
     fit_names: tuple = ()
+    initial: str = "estimate"
     blocks: list = field(init=False)
     fold: np.ndarray = field(init=False)
 
@@ -106,7 +109,7 @@ class Problem:
     def simulate(self, variants) -> np.ndarray:
         """Outputs (n, T, 3) of ``(vehicle, effects mapping)`` variants."""
         return simulate_models([(v, effects_of(e)) for v, e in variants], self.t, self.steer, self.speed,
-                               segments=self.segments, y=self.y)
+                               segments=self.segments, y=self.y, initial=self.initial)
 
     def cost(self, yhat, mask) -> float:
         """Mean NRMSE over the three signals on ``mask``."""
@@ -179,7 +182,7 @@ def _ls_fit(prob: Problem, effs: dict, names: list, vehicle) -> tuple:
     x0 = None
     for f in range(prob.n_folds):
         fr = fit_parameters(vehicle, effs, names, prob.t, prob.steer, prob.speed, prob.y, mask=prob.fold != f,
-                            max_nfev=20, x0=x0, segments=prob.segments)
+                            max_nfev=20, x0=x0, segments=prob.segments, initial=prob.initial)
         out.append(dict(zip(names, map(float, fr.values_))))
         bound |= set(fr.at_bound)
         x0 = fr.values_  # a warm start for the next fold
