@@ -190,3 +190,64 @@ def test_seconds_without_a_unit_still_load(tmp_path, sig, lines):
     slow = truth(duration=120.0, fs=4.0, seed=3)
     path = write(tmp_path / "s4.csv", rows(slow), ["time"] + HEADER[1:])
     assert load_measurement(path, vehicle="sedan").duration == pytest.approx(120.0)
+
+
+# ----------------------------------------------------------------------------- 4. messages that mislead
+def test_binary_file_given_as_a_log_says_so(tmp_path, capsys):
+    """It said 'line 5: expected 2 fields like the header, got 1'."""
+    path = tmp_path / "log.csv"
+    path.write_bytes(bytes(range(256)) * 40)
+    assert error_line(tmp_path, capsys, path) == (
+        f"{path}: is a binary file, not a text log (CSV or VBO); export the log as text (CSV), or give its format "
+        "(mdf, mat) in the mapping ('format:')")
+    path.write_bytes(b"PK\x03\x04" + bytes(range(256)) * 4)
+    assert error_line(tmp_path, capsys, path).endswith(
+        "is a binary file, not a text log (CSV or VBO); it looks like a ZIP archive (an Excel .xlsx workbook?): "
+        "export the sheet as CSV")
+
+
+def test_utf16_text_log_is_read(tmp_path, sig, lines):
+    path = tmp_path / "u16.csv"
+    path.write_bytes("\n".join([",".join(HEADER)] + lines).encode("utf-16"))
+    assert load_measurement(path, vehicle="sedan").time.size == len(lines)
+
+
+def test_directory_given_as_a_log_says_so(tmp_path, capsys, lines):
+    """It said 'measurement file not found'."""
+    d = tmp_path / "logs"
+    d.mkdir()
+    write(d / "run1.csv", lines)
+    write(d / "run2.csv", lines)
+    assert error_line(tmp_path, capsys, d) == (f"{d}: is a directory, not a measurement file; give a file in it "
+                                               "(it holds run1.csv, run2.csv)")
+
+
+def european(lines, header=HEADER):
+    return [";".join(header)] + [ln.replace(",", ";").replace(".", ",") for ln in lines]
+
+
+def test_european_excel_export_is_read_with_a_note(tmp_path, capsys, lines):
+    """';' separators and decimal commas: it failed with "cannot read '0,00' as a number" and no hint."""
+    path = tmp_path / "eu.csv"
+    path.write_text("\n".join(european(lines)) + "\n")
+    doc, out = compare(tmp_path, capsys, path)
+    assert doc["data"]["segments"][0]["samples"] == len(lines)
+    assert any("numbers with a decimal comma (like '0,00') in a ';'-separated file" in n
+               and 'set decimal: "," in the mapping' in n for n in notes(out)), notes(out)
+    ref, _ = compare(tmp_path, capsys, write(tmp_path / "us.csv", lines), out="ref")
+    assert doc["overall_nrmse"] == ref["overall_nrmse"]
+
+
+def test_european_export_the_mapping_refuses_says_how_to_map_it(tmp_path, capsys, lines):
+    path = tmp_path / "eu.csv"
+    path.write_text("\n".join(european(lines)) + "\n")
+    (tmp_path / "m.yaml").write_text('decimal: "."\n')
+    msg = error_line(tmp_path, capsys, path, "--mapping", tmp_path / "m.yaml")
+    assert msg == (f"{path}: line 2, column 'time': cannot read '0,00' as a number (a decimal comma? set "
+                   "decimal: \",\" in the mapping, and delimiter: \";\" if the fields are separated by ';')")
+    # a thousands separator makes the decimal comma ambiguous: not guessed, the hint is given
+    text = european(lines)
+    text[5] = text[5].replace("79,", "1.079,", 1)
+    path.write_text("\n".join(text) + "\n")
+    msg = error_line(tmp_path, capsys, path)
+    assert "cannot read '0,00' as a number (a decimal comma? set decimal: \",\" in the mapping" in msg, msg

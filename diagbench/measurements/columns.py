@@ -44,6 +44,8 @@ def read_table(path, mapping) -> tuple[Path, ColumnMapping, RawTable]:
         Missing file, unknown format, unreadable file.
     """
     path = Path(path)
+    if path.is_dir():
+        raise DataError(f"{path}: is a directory, not a measurement file; give a file in it{_listing(path)}")
     if not path.is_file():
         raise DataError(f"{path}: measurement file not found")
     m = _as_mapping(mapping)
@@ -52,6 +54,17 @@ def read_table(path, mapping) -> tuple[Path, ColumnMapping, RawTable]:
         raise DataError(f"{path}: cannot tell the file format from '{path.suffix}'; set 'format:' "
                         f"({'|'.join(FORMATS)}) in the mapping")
     return path, m, READERS[fmt](path, m)
+
+
+def _listing(path: Path) -> str:
+    """`` (it holds a.csv, b.csv, ...)`` for a directory given as a log."""
+    try:
+        names = sorted(p.name for p in path.iterdir() if p.is_file())
+    except OSError:
+        return ""
+    if not names:
+        return " (it holds no file)"
+    return f" (it holds {', '.join(names[:5])}{', ...' if len(names) > 5 else ''})"
 
 
 def _find(name: str, table: RawTable) -> str | None:

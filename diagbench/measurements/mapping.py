@@ -89,8 +89,9 @@ class ColumnMapping:
         Plausibility checks of units.
     delimiter : str, optional
         CSV delimiter (default: sniffed).
-    decimal : str
-        CSV decimal mark, ``"."`` or ``","``.
+    decimal : str, optional
+        CSV decimal mark, ``"."`` or ``","``; None (not given): ``"."``, or ``","`` in a
+        ``;``-separated file whose numbers all have a decimal comma (read so, with a finding).
     source : str
         Where the mapping came from, for messages.
     """
@@ -101,7 +102,7 @@ class ColumnMapping:
     steering_ratio: float | None = None
     check_units: bool = True
     delimiter: str | None = None
-    decimal: str = "."
+    decimal: str | None = None
     source: str = ""
 
     def to_dict(self) -> dict:
@@ -119,7 +120,8 @@ class ColumnMapping:
         out["check_units"] = self.check_units
         if self.delimiter is not None:
             out["delimiter"] = self.delimiter
-        out["decimal"] = self.decimal
+        if self.decimal is not None:
+            out["decimal"] = self.decimal
         if self.time is not None:
             out["time"] = {k: v for k, v in self.time.to_dict().items() if k in _TIME_KEYS}
         out["columns"] = {k: s.to_dict() for k, s in self.columns.items()}
@@ -241,8 +243,8 @@ def mapping_from_dict(data, where: str = "mapping") -> ColumnMapping:
     delim = data.get("delimiter")
     if delim is not None and (not isinstance(delim, str) or len(delim) != 1):
         raise ConfigError(f"{where}.delimiter: expected one character such as ',' ';' or '\\t', got {delim!r}")
-    dec = data.get("decimal", ".")
-    if dec not in (".", ","):
+    dec = data.get("decimal")
+    if dec is not None and dec not in (".", ","):
         raise ConfigError(f"{where}.decimal: expected '.' or ',', got {dec!r}")
     return ColumnMapping(fmt, time, columns, ratio, check, delim, dec, where)
 

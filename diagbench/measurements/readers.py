@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import DataError
 from .mapping import ColumnMapping
 
-__all__ = ["RawTable", "split_header", "read_csv_table", "read_vbo_table", "read_mat_table",
+__all__ = ["RawTable", "split_header", "check_text", "read_csv_table", "read_vbo_table", "read_mat_table",
            "read_mdf_table", "READERS", "parse_hhmmss", "MAX_MEASUREMENT_BYTES", "check_size"]
 
 #: largest measurement file read [bytes]; a text log is read whole into memory
@@ -111,9 +111,50 @@ def _size(n: int) -> str:
     return f"{n / 2**30:.3g} GiB" if n >= 2**30 else f"{n / 2**20:.3g} MiB" if n >= 2**20 else f"{n} bytes"
 
 
+#: start of a file -> what it is, for a binary file given as a text log
+_MAGIC = [(b"MDF     ", "an MDF file: set 'format: mdf' in the mapping or name it .mf4"),
+          (b"MATLAB 5.0 MAT-file", "a MAT file: set 'format: mat' in the mapping or name it .mat"),
+          (b"\x89HDF", "an HDF5 file (MAT v7.3?): save it with '-v7' or export CSV"),
+          (b"PK\x03\x04", "a ZIP archive (an Excel .xlsx workbook?): export the sheet as CSV"),
+          (b"\xd0\xcf\x11\xe0", "an Office file (an Excel .xls workbook?): export the sheet as CSV"),
+          (b"\x93NUMPY", "a NumPy .npy array: give the folder of per-channel arrays (NAME.npy + NAME_t.npy)"),
+          (b"\x1f\x8b", "a gzip archive: unpack it first")]
+_TEXT_CONTROLS = set(b"\t\n\r\x0c\x1a")
+
+
+def check_text(path: Path, raw: bytes) -> None:
+    """Refuse a binary file given as a text log (a NUL byte or many control characters at its start).
+
+    Parameters
+    ----------
+    path : Path
+    raw : bytes
+        The file (its first 8 kB are judged).
+
+    Raises
+    ------
+    DataError
+        The file is binary; the message says what it looks like when its start tells.
+    """
+    head = raw[:8192]
+    controls = sum(1 for b in head if b < 32 and b not in _TEXT_CONTROLS)
+    if b"\x00" not in head and controls <= 0.01 * len(head):
+        return
+    what = next((text for magic, text in _MAGIC if raw.startswith(magic)), None)
+    hint = what or "export the log as text (CSV), or give its format (mdf, mat) in the mapping ('format:')"
+    raise DataError(f"{path}: is a binary file, not a text log (CSV or VBO){'; it looks like ' if what else '; '}"
+                    f"{hint}")
+
+
 def _read_text(path: Path) -> list[str]:
     check_size(path)
     raw = path.read_bytes()
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 with its byte-order mark ("Unicode text" exports)
+        try:
+            return raw.decode("utf-16").splitlines()
+        except UnicodeDecodeError:
+            pass
+    check_text(path, raw)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -131,8 +172,10 @@ def _to_float(rows: list[list[str]], names, lines, path) -> np.ndarray:
                 try:
                     float(c) if c.strip() else None
                 except ValueError:
-                    raise DataError(f"{path}: line {line}, column '{name}': cannot read {c.strip()!r} "
-                                    "as a number") from None
+                    err = DataError(f"{path}: line {line}, column '{name}': cannot read {c.strip()!r} "
+                                    "as a number")
+                    err.cell = c
+                    raise err from None
         raise  # pragma: no cover
 
 
@@ -176,10 +219,43 @@ def read_csv_table(path: Path, m: ColumnMapping) -> RawTable:
     for r, ln in zip(rows, lines):
         if len(r) != len(names):
             raise DataError(f"{path}: line {ln}: expected {len(names)} fields like the header, got {len(r)}")
-    if m.decimal == ",":
+    notes = []
+    if m.decimal is None and delim == ";" and _decimal_commas(rows):
+        notes.append(f"numbers with a decimal comma (like {_decimal_commas(rows)!r}) in a ';'-separated file (a "
+                     "European spreadsheet export): read with decimal ',' (set decimal: \",\" in the mapping to "
+                     "say so)")
+        rows = [[c.replace(",", ".") for c in r] for r in rows]
+    elif m.decimal == ",":
         rows = [[c.replace(",", ".") for c in r] for r in rows]
     aliases = {h.strip().strip('"').strip(): n for h, n in zip(header, names)}
-    return _table(path, names, list(units), rows, lines, aliases)
+    try:
+        table = _table(path, names, list(units), rows, lines, aliases)
+    except DataError as err:
+        if m.decimal != "," and _COMMA_NUMBER.match(str(getattr(err, "cell", ""))):
+            raise DataError(f"{err} (a decimal comma? set decimal: \",\" in the mapping, and delimiter: \";\" if "
+                            "the fields are separated by ';')") from None
+        raise
+    table.notes.extend(notes)
+    return table
+
+
+_COMMA_NUMBER = re.compile(r"^\s*[+-]?(\d+,\d*|,\d+)([eE][+-]?\d+)?\s*$")
+_DOT_NUMBER = re.compile(r"^\s*[+-]?(\d+\.\d*|\.\d+)([eE][+-]?\d+)?\s*$")
+
+
+def _decimal_commas(rows: list) -> str | None:
+    """The first cell with a decimal comma when the numbers of ``rows`` use decimal commas, and none uses a
+    decimal point (so reading ',' as the decimal mark is unambiguous); else None."""
+    first = None
+    for r in rows:
+        for c in r:
+            if "," in c:
+                if not _COMMA_NUMBER.match(c):
+                    return None
+                first = first or c.strip()
+            elif _DOT_NUMBER.match(c):
+                return None
+    return first
 
 
 #: units of VBOX standard channels (by short column name); time is UTC HHMMSS.SS
