@@ -172,6 +172,9 @@ class Inputs:
         out = []
         for tt, arrs in ((t - dead, (self._s,)), (t, (self._v, self._a))):
             u = (tt - self.t0) / self.dt
+            ru = round(u)
+            if abs(u - ru) < 1e-7:
+                u = float(ru)  # exactly on a grid point (a jump in the input is then seen at its time)
             i = int(u)
             if i < 0:
                 i, f = 0, 0.0
