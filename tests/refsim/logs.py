@@ -213,7 +213,8 @@ def _build(car: RefCar, excitation: str, start: str, amp: float, duration: float
     L, K = car.wheelbase, car.understeer_gradient
     ay_per_steer = v * v / (L + K * v * v)
     steer = np.clip(amp * s / ay_per_steer, -MAX_STEER, MAX_STEER)
-    inputs = Inputs(-n_pre * GRID_DT, GRID_DT, steer, v, ax)
+    jump = 0.0 if start == "step" else -math.inf
+    inputs = Inputs(-n_pre * GRID_DT, GRID_DT, steer, v, ax, jump=jump, before=0.0)
     return inputs, t0_int, start == "turn"
 
 
@@ -249,6 +250,9 @@ def true_car_options(car: RefCar, hidden: dict | None) -> tuple[RefCar, Options,
 
 def _run(car, inputs, t0_int, steady, opts, t_end, rtol=1e-6, max_step=0.02):
     sim = Simulation(car, inputs, opts)
+    # a steer step seen early by the tyres (negative dead time): start where they see it
+    if math.isfinite(inputs.jump):
+        t0_int = min(t0_int, inputs.jump + opts.dead_time)
     x0 = sim.steady_state(t0_int) if steady else np.zeros(sim.n_states)
     sol = sim.integrate(t0_int, t_end, x0, rtol=rtol, max_step=max_step)
 

@@ -154,41 +154,57 @@ class Options:
 
 @dataclass
 class Inputs:
-    """Steer (steering-system input, road-wheel angle) and speed on a fine uniform grid."""
+    """Steer (steering-system input, road-wheel angle) and speed on a fine uniform grid.
+
+    ``jump``: the steer jumps at this time (a start with a steer step): before it, the steer is
+    ``before``; the grid value at the jump's grid point is the value after it.  The integrator is
+    stopped at the time the tyres see the jump, with :attr:`left` set for the segment before it.
+    """
 
     t0: float
     dt: float
     steer: np.ndarray
     speed: np.ndarray
     ax: np.ndarray
+    jump: float = -math.inf
+    before: float = 0.0
 
     def __post_init__(self):
         self.n = len(self.steer)
         self.grid = self.t0 + self.dt * np.arange(self.n)
         self._s, self._v, self._a = (self.steer.tolist(), self.speed.tolist(), self.ax.tolist())
+        self.left = False
+
+    def _lookup(self, tt, arrs, out):
+        u = (tt - self.t0) / self.dt
+        ru = round(u)
+        if abs(u - ru) < 1e-7:
+            u = float(ru)  # exactly on a grid point
+        i = int(u)
+        if i < 0:
+            i, f = 0, 0.0
+        elif i >= self.n - 1:
+            i, f = self.n - 2, 1.0
+        else:
+            f = u - i
+        for a in arrs:
+            out.append(a[i] + f * (a[i + 1] - a[i]))
 
     def scalar(self, t: float, dead: float):
         """(steer at t - dead, speed, a_x) at a float time (fast linear interpolation)."""
         out = []
-        for tt, arrs in ((t - dead, (self._s,)), (t, (self._v, self._a))):
-            u = (tt - self.t0) / self.dt
-            ru = round(u)
-            if abs(u - ru) < 1e-7:
-                u = float(ru)  # exactly on a grid point (a jump in the input is then seen at its time)
-            i = int(u)
-            if i < 0:
-                i, f = 0, 0.0
-            elif i >= self.n - 1:
-                i, f = self.n - 2, 1.0
-            else:
-                f = u - i
-            for a in arrs:
-                out.append(a[i] + f * (a[i + 1] - a[i]))
+        ts = t - dead
+        if ts < self.jump - 1e-12 or (self.left and ts <= self.jump + 1e-12):
+            out.append(self.before)
+        else:
+            self._lookup(ts, (self._s,), out)
+        self._lookup(t, (self._v, self._a), out)
         return out
 
     def array(self, t: np.ndarray, dead: float):
-        return (np.interp(t - dead, self.grid, self.steer), np.interp(t, self.grid, self.speed),
-                np.interp(t, self.grid, self.ax))
+        ts = t - dead
+        steer = np.where(ts < self.jump - 1e-12, self.before, np.interp(ts, self.grid, self.steer))
+        return steer, np.interp(t, self.grid, self.speed), np.interp(t, self.grid, self.ax)
 
 
 class _Math:
@@ -354,12 +370,45 @@ class Simulation:
         return xs
 
     def integrate(self, t0: float, t1: float, x0, rtol: float = 1e-6, max_step: float = 0.02):
-        """RK45 with tight tolerances (relative error ~1e-6 of the states); dense output."""
-        sol = solve_ivp(self.rhs, (t0, t1), np.asarray(x0, float), method="RK45", rtol=rtol,
-                        atol=1e-9, max_step=max_step, dense_output=True)
-        if not sol.success:  # pragma: no cover
-            raise RuntimeError(f"refsim: integration failed: {sol.message}")
-        return sol
+        """RK45 with tight tolerances (relative error ~1e-6 of the states); dense output ``sol.sol(t)``.
+
+        Integrated in two pieces when the tyres see a steer jump inside ``(t0, t1)``.
+        """
+        tb = self.inputs.jump + self.opts.dead_time
+        pieces = [(t0, tb), (tb, t1)] if t0 < tb < t1 else [(t0, t1)]
+        sols, x = [], np.asarray(x0, float)
+        for k, (a, b) in enumerate(pieces):
+            self.inputs.left = len(pieces) == 2 and k == 0
+            try:
+                sol = solve_ivp(self.rhs, (a, b), x, method="RK45", rtol=rtol, atol=1e-9, max_step=max_step,
+                                dense_output=True)
+            finally:
+                self.inputs.left = False
+            if not sol.success:  # pragma: no cover
+                raise RuntimeError(f"refsim: integration failed: {sol.message}")
+            sols.append((a, b, sol))
+            x = sol.y[:, -1]
+        return _Piecewise(sols)
+
+
+class _Piecewise:
+    """Dense output over consecutive pieces (``.sol(t)`` like one solve_ivp result)."""
+
+    def __init__(self, pieces):
+        self.pieces = pieces
+        self.nfev = sum(p[2].nfev for p in pieces)
+        self.success = True
+
+    def sol(self, t):
+        t = np.atleast_1d(np.asarray(t, float))
+        out = np.empty((self.pieces[0][2].y.shape[0], t.size))
+        for k, (a, b, s) in enumerate(self.pieces):
+            m = (t >= a) if k else np.ones(t.size, bool)
+            if k + 1 < len(self.pieces):
+                m &= t < b
+            if np.any(m):
+                out[:, m] = s.sol(t[m])
+        return out
 
 
 def simulate(car: RefCar, inputs: Inputs, t0: float, t1: float, x0=None, opts: Options = Options(),
