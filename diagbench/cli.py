@@ -39,6 +39,36 @@ def _cmd_run(args) -> int:
     return 0
 
 
+#: ``check`` of a study designs the observers of at most this many of its designs (each takes ~0.3 s)
+CHECK_DESIGNS = 20
+
+
+def _is_study_file(path) -> bool:
+    from .scenario import is_study_mapping
+    from .schema import load_yaml
+
+    try:
+        return is_study_mapping(load_yaml(Path(path), "scenario file"))
+    except DiagbenchError:
+        return False  # reported by the scenario loader
+
+
+def _check_study(args) -> int:
+    """``check`` of a study file: what ``sweep`` checks before it simulates, and the observers of its designs."""
+    from .batch import preflight
+    from .studies import load_study
+
+    study = load_study(args.scenario)
+    designs = list(study.check().values())  # every run expanded, every design, fault and plant vehicle built
+    banks = [preflight(sc) for sc in designs[:CHECK_DESIGNS]]
+    lo, hi = min(b.speed_range[0] for b in banks), max(b.speed_range[1] for b in banks)
+    checked = "" if len(designs) <= CHECK_DESIGNS else f" (observers of the first {CHECK_DESIGNS} designed)"
+    print(f"{args.scenario}: ok (study {study.name}: {study.runs} runs, {len(designs)} design(s){checked}; "
+          f"base scenario {study.base.source}; method {study.base.diagnosis.method}; observers designed for "
+          f"{lo * 3.6:.0f}-{hi * 3.6:.0f} km/h)")
+    return 0
+
+
 def _cmd_check(args) -> int:
     from .batch import preflight
     from .scenario import load_scenario
@@ -47,6 +77,8 @@ def _cmd_check(args) -> int:
 
     from .batch import noise_warnings
 
+    if _is_study_file(args.scenario):  # checked as `sweep` would check it, without simulating
+        return _check_study(args)
     sc = load_scenario(args.scenario)
     bank = preflight(sc)  # everything `run` checks, observers over the speeds the manoeuvre reaches included
     lo, hi = bank.speed_range
@@ -264,8 +296,8 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output folder (written whole or not at all)")
     r.add_argument("--force", action="store_true", help="replace an existing non-empty --out folder whole")
     r.set_defaults(func=_cmd_run)
-    c = sub.add_parser("check", help="validate a scenario file without running it")
-    c.add_argument("scenario")
+    c = sub.add_parser("check", help="validate a scenario or study file without running it")
+    c.add_argument("scenario", help="scenario YAML file, or a study file (checked as sweep and tune would)")
     c.set_defaults(func=_cmd_check)
     v = sub.add_parser("vehicles", help="list the shipped vehicles")
     v.set_defaults(func=_cmd_vehicles)
@@ -345,7 +377,9 @@ def main(argv=None) -> int:
         stderr; an :class:`~diagbench.errors.ArgumentError` names the CLI
         option (:data:`OPTIONS`) instead of the library argument; 130 after
         Ctrl-C (``diagbench: interrupted; nothing written``).  ``--out`` is
-        validated before any work (:func:`~diagbench.report.check_output`).
+        validated before any work (:func:`~diagbench.outputs.check_output`) and
+        claimed for this process until the command ends
+        (:class:`~diagbench.outputs.claim_output`).
 
     Raises
     ------
@@ -360,13 +394,18 @@ def main(argv=None) -> int:
     # parse never needs the other sub-commands, whose modules are slow to import
     parser = _build_parser(extras=False) if argv and argv[0] in _CORE_COMMANDS else build_parser()
     args = parser.parse_args(argv)
+    claim = None
     try:
-        if hasattr(args, "out"):  # validated before any work
-            from .report import check_output
+        if hasattr(args, "out"):  # validated and claimed before any work
+            from .outputs import check_output, claim_output, set_command
 
+            set_command(argv)
             # a sweep folder may already hold the same study's sweep (it is continued): run_sweep decides
-            resumable = args.command in ("sweep", "tune")
-            check_output(args.out, _inputs(args), force=getattr(args, "force", False) or resumable)
+            check = dict(inputs=_inputs(args), force=getattr(args, "force", False),
+                         resumable=args.command in ("sweep", "tune"))
+            check_output(args.out, **check)
+            claim = claim_output(args.out).acquire()  # a second process writing the same --out is refused
+            check_output(args.out, **check)  # as the folder is now that it is ours
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("diagbench: interrupted; nothing written", file=sys.stderr)
@@ -379,6 +418,9 @@ def main(argv=None) -> int:
     except OSError as err:
         print(f"diagbench: error: {err.filename or ''}: {err.strerror}", file=sys.stderr)
         return 2
+    finally:
+        if claim is not None:
+            claim.release()
 
 
 if __name__ == "__main__":  # pragma: no cover

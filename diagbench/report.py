@@ -17,14 +17,12 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .outputs import atomic_output_dir, check_output  # noqa: F401  (part of this module's API)
 from .residuals import DECISIONS, SENSORS
 from .validity import validity_report
 
@@ -573,115 +571,6 @@ def _csv_text(signals: dict) -> str:
     for row in zip(*cols):
         w.writerow([f"{x:.9g}" if isinstance(x, (float, np.floating)) else str(x) for x in row])
     return buf.getvalue()
-
-
-def check_output(out, inputs=(), force: bool = False) -> Path:
-    """Validate an output folder before any work: new (or ``force``), writable, never holding an input.
-
-    Parameters
-    ----------
-    out : str or Path
-        The output folder (``--out``).
-    inputs : iterable of str or Path
-        Every file the command reads (scenario, vehicle, data, mapping, baseline).
-    force : bool
-        Allow an existing non-empty folder: it is then replaced whole (``--force``).
-
-    Returns
-    -------
-    Path
-
-    Raises
-    ------
-    ConfigError
-        An empty path, a file in the way, an existing non-empty folder without
-        ``force``, a folder that would hold (or replace) an input, or a place
-        that cannot be written.
-    """
-    from .errors import ConfigError
-
-    if out is None or not str(out).strip():
-        raise ConfigError("--out: give an output folder (an empty path would write into the working directory)")
-    out = Path(out)
-    for anc in [out, *out.parents]:
-        if anc.exists() and not anc.is_dir():
-            what = "a file of that name exists" if anc == out else f"'{anc}' is a file, not a folder"
-            raise ConfigError(f"{out}: --out must be a folder, but {what}")
-        if anc.exists():
-            try:  # a probe, not os.access: root passes access() on read-only mounts such as /proc
-                os.rmdir(tempfile.mkdtemp(prefix=".diagbench-probe-", dir=anc))
-            except OSError:
-                raise ConfigError(f"{out}: --out cannot be created: '{anc}' is not writable") from None
-            break
-    res = out.resolve()
-    for f in inputs:
-        if f is None:
-            continue
-        p = Path(f).resolve()
-        if p == res or res in p.parents:
-            raise ConfigError(f"{out}: --out holds the input {f}; the outputs would replace or remove it: "
-                              "choose another folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise ConfigError(f"{out}: --out exists and is not empty; choose a new folder, or --force to replace it "
-                          "whole")
-    return out
-
-
-class atomic_output_dir:
-    """Context manager: write into a staging folder, put it in place of ``out`` on success only.
-
-    ``with atomic_output_dir(out) as tmp:`` gives the staging folder, a new
-    hidden folder next to ``out``.  On success it becomes ``out``: a new
-    folder, or (``force``) the whole old folder is replaced, so no stale file
-    of an older run stays beside the new ones.  On an exception (Ctrl-C
-    included) nothing in ``out`` changes.  The staging folder never outlives
-    the call.
-
-    Parameters
-    ----------
-    out : str or Path
-        The output folder.
-    force : bool
-        Replace an existing non-empty folder (see :func:`check_output`).
-
-    Raises
-    ------
-    ConfigError
-        On entry, as :func:`check_output`.
-    """
-
-    def __init__(self, out: str | Path, force: bool = False):
-        self.out = Path(out)
-        self.force = bool(force)
-
-    def __enter__(self) -> Path:
-        check_output(self.out, force=self.force)
-        self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=".diagbench-", dir=self.out.parent))
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            return False
-        old = None
-        try:
-            if self.out.exists():
-                old = Path(tempfile.mkdtemp(prefix=".diagbench-old-", dir=self.out.parent))
-                os.replace(self.out, old / "out")
-            mask = os.umask(0)
-            os.umask(mask)
-            os.chmod(self.tmp, 0o777 & ~mask)  # a folder as mkdir would make it, not mkdtemp's 0700
-            os.replace(self.tmp, self.out)
-        except BaseException:
-            if old is not None and not self.out.exists():
-                os.replace(old / "out", self.out)  # put the old folder back
-            raise
-        finally:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        return False
 
 
 def _markdown(summary: dict, result, figs: dict, i: int = 0) -> str:

@@ -19,7 +19,8 @@ from .schema import Field, check_keys, choice, load_yaml, read_mapping
 from .signals import SENSORS
 from .units import parse_quantity
 
-__all__ = ["Scenario", "load_scenario", "scenario_from_dict", "SCENARIO_KEYS", "DEFAULT_THRESHOLDS"]
+__all__ = ["Scenario", "load_scenario", "scenario_from_dict", "is_study_mapping", "SCENARIO_KEYS",
+           "DEFAULT_THRESHOLDS"]
 
 SCENARIO_KEYS = (
     "name", "description", "vehicle", "maneuver", "duration", "seed", "driver", "plant", "sensors", "faults",
@@ -341,8 +342,43 @@ def load_scenario(path: str | Path) -> Scenario:
     Raises
     ------
     ConfigError
-        For a missing file, bad YAML, unknown keys or bad values (one line, naming file and key).
+        For a missing file, bad YAML, unknown keys or bad values (one line, naming file and key), or a
+        study file (:func:`is_study_mapping`).
+    ArgumentError
+        ``path`` is not a path (a str or :class:`os.PathLike`).
     """
-    path = Path(path)
+    path = _path_argument(path, "path", "a scenario YAML file")
     data = load_yaml(path, "scenario file")
+    if is_study_mapping(data):
+        raise ConfigError(f"{path} is a study file (a base scenario plus axes), not a scenario: use `diagbench "
+                          "sweep` / `diagbench tune` (or diagbench.studies.load_study)")
     return scenario_from_dict(data, str(path), base_dir=path.parent)
+
+
+def is_study_mapping(data) -> bool:
+    """Whether a mapping read from YAML is a study file: a ``scenario`` key (its base scenario) and neither
+    ``vehicle`` nor ``maneuver``, which every scenario has (a study with a misspelt key is still one).
+
+    Parameters
+    ----------
+    data : object
+
+    Returns
+    -------
+    bool
+    """
+    return isinstance(data, dict) and "scenario" in data and not {"vehicle", "maneuver"} & set(data)
+
+
+def _path_argument(value, argument: str, what: str) -> Path:
+    """``value`` as a Path, or :class:`~diagbench.errors.ArgumentError` naming ``argument``."""
+    import os
+
+    from .errors import ArgumentError
+
+    if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)):
+        raise ArgumentError(argument, f"expected the path of {what} (a str or pathlib.Path), got "
+                                      f"{type(value).__name__} {value!r:.60}")
+    if not str(value).strip():
+        raise ArgumentError(argument, f"expected the path of {what}, got an empty string")
+    return Path(value)

@@ -138,3 +138,61 @@ def test_out_that_is_a_file_is_refused_before_running(tmp_path, capsys):
     assert code == 2 and "--out must be a folder" in err
     assert f.read_text() == "keep me"
     assert [p.name for p in tmp_path.iterdir()] == ["taken"]  # no staging folder left behind
+
+
+STUDY = SCEN / "study_threshold_tuning.yaml"
+
+
+def test_a_study_file_given_to_run_is_named_as_one(tmp_path, capsys):
+    out = tmp_path / "o"
+    code, _, err = run_cli(["run", str(STUDY), "--out", str(out)], capsys)
+    assert code == 2 and err == (f"diagbench: error: {STUDY} is a study file (a base scenario plus axes), not a "
+                                 "scenario: use `diagbench sweep` / `diagbench tune` (or "
+                                 "diagbench.studies.load_study)\n"), err
+    assert not out.exists()
+
+
+def _small_study(tmp_path, **changes):
+    d = {"name": "small", "scenario": str(SCEN / "paper_dlc_85kmh.yaml"), "runs": 6, "seed": 1,
+         "axes": {"speed": ["60 km/h", "80 km/h"], "duration": ["2 s"],
+                  "fault.sensor": {"choice": ["none", "yaw_rate"]}, "fault.kind": ["bias"],
+                  "fault.magnitude": {"yaw_rate": {"choice": ["6 deg/s"]}}, "fault.start": {"uniform": ["0.5 s", "1 s"]}}}
+    d.update(changes)
+    return write(tmp_path / "study.yaml", d)
+
+
+def test_check_of_a_study_checks_it_as_sweep_would_without_simulating(tmp_path, capsys, monkeypatch):
+    import diagbench.batch as batch
+
+    called = []
+    monkeypatch.setattr(batch, "simulate_plant", lambda *a, **k: called.append(1))
+    path = _small_study(tmp_path)
+    code, out, err = run_cli(["check", str(path)], capsys)
+    assert code == 0, err
+    assert out == (f"{path}: ok (study small: 6 runs, 2 design(s); base scenario {SCEN / 'paper_dlc_85kmh.yaml'}; "
+                   "method paper; observers designed for 58-80 km/h)\n"), out
+    bad = _small_study(tmp_path, axes={"duration": ["2 s"], "fault.sensor": {"choice": ["yaw_rate"]},
+                                       "fault.kind": ["bias"], "fault.magnitude": {"yaw_rate": {"choice": ["6 deg/s"]}},
+                                       "fault.start": {"uniform": ["2.5 s", "3 s"]}})
+    code, _, err = run_cli(["check", str(bad)], capsys)  # what sweep refuses before it simulates
+    assert code == 2 and err.count("\n") == 1 and "after the end of the run (2 s)" in err, err
+    code, _, err = run_cli(["check", str(_small_study(tmp_path, axs={}))], capsys)  # a study's own key errors
+    assert code == 2 and "unknown key 'axs' (did you mean 'axes'?)" in err, err
+    assert not called
+
+
+def test_tune_or_sweep_on_a_folder_that_is_not_a_sweep_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    import diagbench.studies as studies
+
+    def never(*a, **k):
+        raise AssertionError("the study was loaded")
+
+    monkeypatch.setattr(studies, "load_study", never)
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "n.txt").write_text("mine")
+    for cmd in ("tune", "sweep"):
+        code, _, err = run_cli([cmd, str(STUDY), "--out", str(out)], capsys)
+        assert code == 2 and err == (f"diagbench: error: {out}: --out exists and is not empty and holds no sweep; "
+                                     "choose a new folder, or --force to start again\n"), err
+    assert [p.name for p in out.iterdir()] == ["n.txt"]

@@ -10,7 +10,8 @@ folder is only ever written by the caller.  Two pools:
   study once, limits its BLAS, OpenMP and numba threads to its share of the
   cores (:data:`THREAD_ENV`, unless a variable is already set) and ignores
   SIGINT: Ctrl-C reaches the parent, which cancels what is pending and ends
-  the workers.  As with any ``spawn`` pool, a script that calls
+  the workers.  A worker ends by itself when the parent dies (a SIGKILL
+  leaves nobody to end it; :func:`_die_with_parent`).  As with any ``spawn`` pool, a script that calls
   :func:`~diagbench.studies.run_sweep` with workers needs the
   ``if __name__ == "__main__":`` guard.
 * :class:`~diagbench.studies.dask_pool.DaskPool`: the workers of a running
@@ -34,6 +35,7 @@ import multiprocessing
 import os
 import signal
 import statistics
+import sys
 import threading
 import time
 from collections import deque
@@ -130,12 +132,70 @@ def resolve_workers(workers, study, batches) -> int:
 _STUDY = None
 
 
-def _set_study(study) -> None:
-    """In a worker process: keep the study for the batches that follow; Ctrl-C is the parent's."""
+def _set_study(study, parent: int | None = None) -> None:
+    """In a worker process: keep the study for the batches that follow; Ctrl-C is the parent's.
+
+    With ``parent`` (the sweep's pid) the worker also ends when that process dies (:func:`_die_with_parent`).
+    """
     global _STUDY
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent is not None:
+        _die_with_parent(parent)
     _STUDY = study
+
+
+#: how often a worker looks whether the sweep's process is still there [s]
+PARENT_POLL_S = 0.5
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this worker process as soon as the sweep's process ``parent`` dies.
+
+    A sweep killed with SIGKILL (or by the out-of-memory killer) cannot stop
+    its workers, which would otherwise wait for work forever (about 120 MB
+    each).  On Linux the kernel sends the worker SIGKILL when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); everywhere a daemon thread checks every
+    :data:`PARENT_POLL_S` that the parent is still this process's parent and
+    alive, and ends the process (``os._exit``) when it is not.
+
+    Parameters
+    ----------
+    parent : int
+        The pid of the process that started the pool.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # pragma: no cover - no libc prctl: the thread below suffices
+            pass
+    first = os.getppid()
+
+    def gone() -> bool:
+        return os.getppid() != first or not _pid_alive(parent)
+
+    if gone():  # it died before the prctl above took effect
+        os._exit(1)
+
+    def watch():
+        while not gone():
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="diagbench-parent-watch", daemon=True).start()
 
 
 def _local_task(batch):
@@ -186,7 +246,7 @@ class LocalPool:
             ex = cf.ProcessPoolExecutor(1, mp_context=ctx)
             self._ex.append(ex)
             with _spawn_env(threads):  # the process starts in submit (a few ms with SIGINT ignored)
-                self._ready.append(ex.submit(_set_study, study))
+                self._ready.append(ex.submit(_set_study, study, os.getpid()))  # workers die with this process
 
     def slots(self) -> dict:
         """Batches each worker runs at once.

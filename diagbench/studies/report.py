@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 from pathlib import Path
 
 import matplotlib
@@ -260,9 +259,9 @@ def report_markdown(result: dict) -> str:
 
 
 def _write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    from ..outputs import write_atomic
+
+    write_atomic(path, data)  # synced to disk, then renamed into place
 
 
 def _png(fig) -> bytes:

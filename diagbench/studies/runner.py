@@ -3,6 +3,7 @@
 The folder (``--out DIR``)::
 
     study.json     the study, its base scenario and vehicle (written first; a resume must match it)
+    .diagbench-output  the marker of a folder diagbench wrote (``--force`` replaces nothing else)
     .lock          held while a sweep runs (a second sweep into the folder is refused)
     parts/         one file per finished batch: its runs' CSV rows and reduced arrays (atomic)
     results.csv    one row per run (appended as batches finish; sorted by run when the sweep completes)
@@ -17,7 +18,9 @@ bytes as an uninterrupted one, whatever the batch size.  ``--runs`` may change
 between calls (runs already done are reused); a call that adds runs removes
 the older ``tune`` outputs (:data:`TUNE_OUTPUTS`).  A folder that holds anything
 else (or a sweep of another study) is refused unless ``force``, which starts
-from nothing.
+from nothing, and only in a folder diagbench wrote (:mod:`diagbench.outputs`).
+While a sweep runs, its folder is claimed (:class:`~diagbench.outputs.claim_output`):
+a second process is refused before it writes anything.
 
 Where the batches run (``workers``, ``scheduler``; :mod:`~diagbench.studies.executors`):
 in this process, in local worker processes, or on a ``dask.distributed``
@@ -38,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..outputs import MARKER, check_output, claim_output, is_diagbench_output, write_atomic, write_marker
 from .batches import columns, simulate_batch
 from .executors import LocalPool, check_workers, resolve_workers, run_batches
 
@@ -141,17 +145,15 @@ def _csv_lines(cols, rows) -> list:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    write_atomic(path, data)
 
 
-def _prepare(study, out: Path, force: bool) -> None:
+def _prepare(study, out: Path, force: bool, write: bool = True) -> None:
+    """Refuse a folder the sweep must not use; with ``write``, make (or start again) the sweep folder."""
     manifest = json.dumps(study.manifest(), sort_keys=True, default=str)
     mpath = out / MANIFEST
+    inputs = [study.source, getattr(study.base, "source", None)]
+    check_output(out, [p for p in inputs if p and Path(p).is_file()], force=force, resumable=True)
     if out.is_dir() and any(out.iterdir()):
         same = False
         if mpath.is_file():
@@ -161,18 +163,28 @@ def _prepare(study, out: Path, force: bool) -> None:
             new.pop("runs", None)
             same = old == new
         if force:
+            if not is_diagbench_output(out):  # a folder with a study.json that diagbench did not write
+                raise ConfigError(f"{out} was not written by diagbench (no {MARKER}); refusing to replace it: "
+                                  "move or delete it yourself, or choose another --out")
+            if not write:
+                return
             shutil.rmtree(out)
-        elif not mpath.is_file():
+        elif not mpath.is_file():  # pragma: no cover - refused by check_output
             raise ConfigError(f"{out}: --out exists and is not empty and holds no sweep; choose a new folder, "
                               "or --force to start again")
         elif not same:
             raise ConfigError(f"{out}: --out holds a sweep of another study (the study or its base scenario "
                               "changed); choose a new folder, or --force to start again")
-        else:
-            if mpath.read_text(encoding="utf-8") != manifest + "\n":  # another --runs
+        else:  # the same study: continued
+            if write and mpath.read_text(encoding="utf-8") != manifest + "\n":  # another --runs
                 _atomic_write(mpath, (manifest + "\n").encode())
+            if write and not (out / MARKER).is_file():  # a sweep folder of an older diagbench
+                write_marker(out)
             return
+    if not write:
+        return
     (out / PARTS).mkdir(parents=True, exist_ok=True)
+    write_marker(out)
     _atomic_write(mpath, (manifest + "\n").encode())
 
 
@@ -242,19 +254,21 @@ def run_sweep(study, out, force: bool = False, batch_size: int | None = None, pr
         raise ConfigError("--workers and --scheduler: give one of them (the cluster's workers run the batches)")
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1):
         raise ConfigError(f"--batch-size: expected an integer >= 1, got {batch_size!r}")
-    study.check()
-    pool = None
-    if scheduler is not None:  # reached before anything is written
-        from .dask_pool import DaskPool
+    with claim_output(out):  # a second process is refused before anything is written
+        _prepare(study, out, force, write=False)  # a folder it must not use is refused before the study's checks
+        study.check()
+        pool = None
+        if scheduler is not None:  # reached before anything is written
+            from .dask_pool import DaskPool
 
-        pool = DaskPool(study, scheduler)
-    try:
-        _prepare(study, out, force)
-        with _locked(out):
-            return _sweep(study, out, batch_size, progress, workers, pool)
-    finally:
-        if pool is not None:
-            pool.close()
+            pool = DaskPool(study, scheduler)
+        try:
+            _prepare(study, out, force)
+            with _locked(out):
+                return _sweep(study, out, batch_size, progress, workers, pool)
+        finally:
+            if pool is not None:
+                pool.close()
 
 
 class _locked:

@@ -380,13 +380,19 @@ class Study:
     def _fault_axes(self) -> bool:
         return any(k.startswith("fault.") for k in self.axes)
 
-    def check(self, progress=None) -> None:
+    def check(self, progress=None) -> dict:
         """Expand every run and build every design, fault and plant vehicle (no simulation).
 
         Parameters
         ----------
         progress : callable, optional
             Unused hook, reserved.
+
+        Returns
+        -------
+        dict
+            Design key -> the design's fault-free scenario (:meth:`design_scenario`), in the order of
+            their first runs.
 
         Raises
         ------
@@ -395,14 +401,16 @@ class Study:
         """
         from .plant import plant_vehicle
 
-        seen = set()
+        seen, designs = set(), {}
         for i in range(self.runs):
             spec = self.run(i)
             sc = self.design_scenario(spec)
+            designs.setdefault(spec.design_key, sc)
             self.fault_of(spec, sc.duration)
             if spec.vehicle and spec.vehicle not in seen:
                 seen.add(spec.vehicle)
                 plant_vehicle(sc.vehicle, spec.vehicle, f"{self.source}.axes (run {i})")
+        return designs
 
 
 def _short(v):
