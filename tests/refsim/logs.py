@@ -24,9 +24,29 @@ Conventions (ISO 8855, SI):
 Sensor chain per channel: true -> location effects (lever arm, height, roll gravity)
 -> mounting rotation -> latency -> bias -> white noise -> resolution.
 
-Nonlinearity of the "none" log: the tanh tyre gives ``F/F_lin = tanh(x)/x``;
-at a steady ``a_y = 3 m/s^2`` (20 m/s) the axle force falls short of the linear
-``C alpha`` by about 3 % (see :func:`tyre_shortfall`, reported by the tests).
+Nonlinearity of the "none" log: the tanh tyre gives ``F/F_lin = tanh(x)/x`` per wheel, and the
+inner/outer load transfer adds to it.  In a steady turn at ``a_y = 3 m/s^2`` (20 m/s) the axle force
+falls short of the linear ``C alpha`` by 3.7 % front and rear (sedan; SUV 4.1 % front, 3.8 % rear),
+and the yaw-rate gain is 1.4 % (SUV 1.5 %) below the linear formula (:func:`tyre_shortfall`,
+asserted in the tests); at 0.5 m/s^2 the shortfall is below 0.3 %.  A random-steer log with
+``ay_peak=3`` then differs from the linear-equivalent vehicle file by an RMS of about 0.02-0.04 m/s^2
+in a_y (about 1 % of its spread), below the "low" sensor noise.
+
+Speed profiles: constant ``speed`` (default the car's, 20 m/s) except "rest_fade" (from 3 m/s at
+2 m/s^2, jerk-limited, up to ``speed``) and "braking" (from max(speed, 20) + 8 m/s: braking at
+``brake_decel`` from 0.6 s before the log down to 8 m/s, then +2 m/s^2 back up, braking again ...).
+The steer is scaled by ``1 / (a_y/delta)_steady(v)`` so the target a_y does not depend on the speed.
+
+Starts: "step" (straight at constant speed, all states 0; the steer jumps at t = 0 to a value of
+half the excitation's peak or more, so a_y(0) != 0 while r(0) = p(0) = 0); "mid" (3-6 s of the
+manoeuvre simulated from straight running, faded in over 1 s, and cut where the steer moves fast
+away from zero); "turn" (steady state, by root finding, at a constant steer giving 40 % of the peak
+a_y, then the manoeuvre starts from a zero of the excitation); "rest_fade" (3 m/s, states 0, the
+steer fades in over 8 s while the speed ramps up); "braking" (as "mid", braking through the log).
+Excitations (peak 1 before scaling): "random" (40 sines 0.1-1.5 Hz, seeded phases and
+amplitudes), "sweep" (linear chirp 0.2-2 Hz over the log), "steps" (2.5-s holds, 0.2-s ramps,
+both signs, seeded amplitudes), "dwell" (NHTSA-like 0.7 Hz sine with a 0.5-s dwell every 5 s,
+alternating sign).
 """
 from __future__ import annotations
 
