@@ -55,7 +55,8 @@ class _SafeLoader(yaml.SafeLoader):
                 except TypeError:
                     continue
                 if first is not key_node:
-                    shown = f"'{key}'" if str(key).isprintable() else repr(str(key))
+                    text = key_node.value  # as written in the file (`null`, `1.0`), not as read
+                    shown = f"'{text}'" if text.isprintable() else repr(text)
                     raise _Refused(f"key {shown} is given twice in the same mapping (first on line "
                                    f"{first.start_mark.line + 1}): give each key once (YAML would keep only the "
                                    "last value)", key_node.start_mark)

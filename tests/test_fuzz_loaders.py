@@ -4,8 +4,8 @@ Generated scenario, vehicle and mapping structures (valid files mutated at rando
 places: values replaced by NaN, huge or negative numbers, wrong types, random
 unicode, quantities with random units; keys deleted, added, misspelt), raw YAML
 texts (shipped files with characters cut, inserted or swapped) and CSV / VBOX logs
-(random headers, units, delimiters, decimal marks, NaN, garbage cells, truncated
-rows) go to:
+(random headers, units, delimiters, decimal marks, NaN, garbage cells, truncated,
+repeated rows and repeated time stamps, time steps in unit-less milliseconds) go to:
 
 * ``diagbench.scenario.scenario_from_dict`` and ``diagbench.scenario.load_scenario``
 * ``vehicle_models.params.load_vehicle``
@@ -348,7 +348,7 @@ def csv_logs(draw):
     header = [n if u is None else f"{n} {style.format(u)}" for n, u in zip(names, units)]
     delim = draw(st.sampled_from([",", ";", "\t"]))
     n = draw(st.sampled_from([0, 1, 2, 3, 50, 150, 250]))
-    dt = draw(st.sampled_from([0.01, 0.02, 0.1, 1.0, 0.0, -0.02, 1e-9, 1e9]))
+    dt = draw(st.sampled_from([0.01, 0.02, 0.1, 1.0, 0.0, -0.02, 1e-9, 1e9, 10.0, 20.0]))  # 10, 20: ms unit-less
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     t = np.arange(n) * dt
     table = [[repr(float(x)) for x in row] for row in
@@ -357,7 +357,7 @@ def csv_logs(draw):
         if not table:
             break
         i = draw(st.integers(0, len(table) - 1))
-        op = draw(st.sampled_from(["cell", "cell", "truncate", "extra", "drop", "time"]))
+        op = draw(st.sampled_from(["cell", "cell", "truncate", "extra", "drop", "time", "dup_row", "same_time"]))
         if not table[i] and op in ("cell", "time"):
             op = "extra"
         if op == "cell":
@@ -368,6 +368,10 @@ def csv_logs(draw):
             table[i].append(draw(CELLS))
         elif op == "drop":
             del table[i]
+        elif op == "dup_row":  # a logger export repeats a row whole
+            table.insert(i + 1, list(table[i]))
+        elif op == "same_time":  # a row with the time stamp of the one before, other values
+            table.insert(i + 1, [table[i][0]] + [draw(CELLS) for _ in table[i][1:]])
         else:
             table[i][0] = draw(number_text)
     lines = [delim.join(header)] + [delim.join(r) for r in table]
@@ -421,6 +425,129 @@ def test_fuzz_yaml_text_any_loader(work, text):
     check(lambda: read_mapping_file(path), str(path), counter="any_yaml")
 
 
+# ----------------------------------------------------------------------------- issue 17: what hardening II found
+# H1 an exact duplicate row, or a repeated time stamp, cut the log there and dropped the rest (exit 0);
+# H2 a time column in ms without a unit loaded as seconds (a 100 Hz log as 0.1 Hz); H3 a key given twice
+# in a YAML mapping kept the last value.  Properties, on generated cases:
+KEY_LINE = re.compile(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*):( |$)")
+YAML_TEXTS = SCENARIO_TEXTS + VEHICLE_TEXTS + [(DATA / "logger_mapping.yaml").read_text(),
+                                               (ROOT / "examples" / "mappings" / "vbox.yaml").read_text()]
+
+
+def _block_keys(text: str) -> list:
+    """(line index, key) of the block-style keys of a YAML text (from its composed nodes)."""
+    out, lines = [], text.splitlines()
+
+    def walk(node):
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                i = k.start_mark.line
+                if isinstance(k, yaml.ScalarNode) and not node.flow_style and i < len(lines):
+                    m = KEY_LINE.match(lines[i])
+                    one_line = v.start_mark.line == i and v.end_mark.line == i and not (
+                        isinstance(v, yaml.ScalarNode) and v.style in ("|", ">"))
+                    below = v.start_mark.line > i and not isinstance(v, yaml.ScalarNode)
+                    if m and m.group(2) == k.value and len(m.group(1)) == k.start_mark.column and (one_line or below):
+                        out.append((i, k.value, below))
+                walk(v)
+        elif isinstance(node, yaml.SequenceNode):
+            for v in node.value:
+                walk(v)
+
+    walk(yaml.compose(text, Loader=yaml.SafeLoader))
+    return out
+
+
+@st.composite
+def twice_keyed(draw):
+    """(text, line, key): a valid YAML file with one of its block keys given again on the next line."""
+    text = draw(st.sampled_from(YAML_TEXTS) | mappings.map(_yaml_text) | scenarios().map(_yaml_text))
+    keyed = _block_keys(text)
+    if not keyed:
+        text = YAML_TEXTS[0]
+        keyed = _block_keys(text)
+    i, key, opens_block = draw(st.sampled_from(keyed))
+    lines = text.splitlines()
+    indent = KEY_LINE.match(lines[i]).group(1)
+    value = "" if opens_block else " " + draw(st.sampled_from(["1", "x", "[]", "{}", "2 s", "~"]))
+    return "\n".join(lines[:i + 1] + [f"{indent}{key}:{value}"] + lines[i + 1:]) + "\n", i + 2, key
+
+
+@settings(PROFILE)
+@given(case=twice_keyed())
+def test_fuzz_key_given_twice_is_refused_by_every_loader(work, case):
+    """H3: whatever the file and the key, every YAML loader refuses it, naming the file, the line and the key."""
+    text, line, key = case
+    path = work / "twice.yaml"
+    path.write_text(text, encoding="utf-8")
+    COUNTS["key_twice"] = COUNTS.get("key_twice", 0) + 1
+    for load in (load_scenario, load_vehicle, read_mapping_file):
+        with pytest.raises(DiagbenchError) as info:
+            load(path)
+        assert str(info.value).startswith(f"{path}: line {line}: key '{key}' is given twice in the same mapping"), (
+            str(info.value), text)
+
+
+CANON_LINES = (DATA / "canonical.csv").read_text().splitlines()  # a comment, the header, 201 rows at 50 Hz
+
+
+@settings(PROFILE)
+@given(dups=st.lists(st.integers(0, 200), max_size=6), same=st.lists(st.integers(0, 200), max_size=6),
+       seed=st.integers(0, 2**16))
+def test_fuzz_repeated_rows_keep_the_whole_log(work, dups, same, seed):
+    """H1: exact duplicate rows and repeated time stamps (other values) anywhere: the log loads whole, as
+    without them (the first row of each time stamp kept), and the counts are reported."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    head, body = CANON_LINES[:2], [[ln] for ln in CANON_LINES[2:]]
+    for i in dups:
+        body[i].append(body[i][0])
+    for i in same:
+        cells = body[i][0].split(",")
+        cells[1 + rng.integers(len(cells) - 1)] = repr(float(rng.normal()))
+        body[i].append(",".join(cells))
+    path = work / "repeated.csv"
+    path.write_text("\n".join(head + [ln for b in body for ln in b]) + "\n")
+    COUNTS["repeated_rows"] = COUNTS.get("repeated_rows", 0) + 1
+    m, ref = load_measurement(path), load_measurement(DATA / "canonical.csv")
+    np.testing.assert_array_equal(m.time, ref.time)
+    for k, v in ref.signals.items():
+        np.testing.assert_array_equal(m.signals[k], v)
+    assert m.quality.repeated == {"duplicate_rows": len(dups), "repeated_times": len(same)}
+
+
+@settings(PROFILE, max_examples=max(PROFILE.max_examples // 6, 20))  # each case simulates a log
+@given(fs=st.sampled_from([20.0, 50.0, 100.0, 200.0, 250.0, 500.0]), duration=st.floats(5.0, 60.0),
+       seed=st.integers(0, 2**16), how=st.sampled_from(["none", "header", "mapping"]))
+def test_fuzz_unitless_ms_time_is_refused(work, fs, duration, seed, how):
+    """H2: a log at 20-500 Hz with its time in ms: refused without a unit, read right with one."""
+    import numpy as np
+    from scipy.signal import butter, sosfiltfilt
+
+    from diagbench.errors import DataError
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(duration * fs)) / fs
+    d = sosfiltfilt(butter(2, min(1.0, 0.4 * fs / 2), fs=fs, output="sos"), rng.standard_normal(t.size))
+    steer = 0.03 * d / np.max(np.abs(d))
+    v = 20.0 + 0.01 * rng.standard_normal(t.size)
+    r = v * steer / 2.8
+    cols = {"time": t * 1000.0, "speed": v, "steer": steer, "ay": v * r, "yaw_rate": r, "roll_rate": 0.1 * r}
+    header = ["time [ms]" if how == "header" else "time"] + list(cols)[1:]
+    path = work / "ms.csv"
+    path.write_text("\n".join([",".join(header)] + [",".join(f"{x:.6g}" for x in row) for row in zip(*cols.values())])
+                    + "\n")
+    COUNTS["ms_time"] = COUNTS.get("ms_time", 0) + 1
+    if how == "none":
+        with pytest.raises(DataError, match=r"\(time\) has no unit and time looks like milliseconds: give the unit "
+                                            r"in the header \(`time \[ms\]`\) or the mapping"):
+            load_measurement(path)
+    else:
+        m = load_measurement(path, {"time": {"column": "time", "unit": "ms"}} if how == "mapping" else None)
+        assert m.quality.median_dt == pytest.approx(1.0 / fs, rel=1e-3)
+
+
 # ----------------------------------------------------------------------------- known issues, pinned
 def _base_scenario(**maneuver):
     d = copy.deepcopy(SCENARIO)
@@ -465,7 +592,7 @@ def test_fixed_k6_vehicle_path_control_character(work):
 def test_thorough_profile_ran_at_least_10000_cases():
     """In the thorough profile, the tests above ran at least 10,000 generated cases in all."""
     fuzzed = {k: n for k, n in COUNTS.items() if k != "known"}
-    if not THOROUGH or len(fuzzed) < 7:
+    if not THOROUGH or len(fuzzed) < 10:
         pytest.skip("counts cases only in a full run with HYPOTHESIS_PROFILE=thorough")
     print(fuzzed)
     assert sum(fuzzed.values()) >= 10_000, fuzzed
