@@ -268,7 +268,7 @@ def true_car_options(car: RefCar, hidden: dict | None) -> tuple[RefCar, Options,
     return car, Options(**kw), full
 
 
-def _run(car, inputs, t0_int, steady, opts, t_end, rtol=1e-6, max_step=0.02):
+def _run(car, inputs, t0_int, steady, opts, t_end, rtol=1e-6, max_step=0.05):
     sim = Simulation(car, inputs, opts)
     # a steer step seen early by the tyres (negative dead time): start where they see it
     if math.isfinite(inputs.jump):

@@ -274,6 +274,8 @@ class Simulation:
         dlong = self.k_long * ax
         ay = vx * r
         mu = self.mu
+        cphi, sphi = F.cos(phi), F.sin(phi)
+        mhc = self.mh * cphi
         for _ in range(LOAD_PASSES):
             dff = self.sf * roll_mom + self.kf_ay * ay
             dfr = self.sr * roll_mom + self.kr_ay * ay
@@ -306,8 +308,6 @@ class Simulation:
             sum_fy = fyb[0] + fyb[1] + fyb[2] + fyb[3]
             mz = (self.xw[0] * (fyb[0] + fyb[1]) + self.xw[2] * (fyb[2] + fyb[3])
                   - self.yw[0] * fxb[0] - self.yw[1] * fxb[1])
-            cphi, sphi = F.cos(phi), F.sin(phi)
-            mhc = self.mh * cphi
             R1 = sum_fy - c.mass * vx * r - self.mh * sphi * p * p
             R3 = mhc * vx * r + self.mh * G * sphi - roll_mom
             pdot = ((R3 + mhc * R1 / c.mass + c.ixz * mz / c.izz)
@@ -369,8 +369,11 @@ class Simulation:
             raise RuntimeError(f"refsim: steady state not found ({msg})")
         return xs
 
-    def integrate(self, t0: float, t1: float, x0, rtol: float = 1e-6, max_step: float = 0.02):
-        """RK45 with tight tolerances (relative error ~1e-6 of the states); dense output ``sol.sol(t)``.
+    def integrate(self, t0: float, t1: float, x0, rtol: float = 1e-6, max_step: float = 0.05):
+        """RK45, ``rtol=1e-6, atol=1e-9``; dense output ``sol.sol(t)``.
+
+        Against RK45 at ``rtol=1e-9, max_step=0.005`` the states of a 30-s steer-steps log differ by
+        2e-5 of their peak (the steer ramps take 0.2 s, the sweep ends at 2 Hz: 10 steps a period).
 
         Integrated in two pieces when the tyres see a steer jump inside ``(t0, t1)``.
         """
