@@ -51,8 +51,9 @@ from __future__ import annotations
 
 from .effect_registry import EFFECTS, Effect, ParamSpec, effects_of, make_effect, register, validate_effects
 from .effect_catalogue import (  # noqa: F401 - the catalogue classes, as before the split
-    AccelHeight, AccelLeverArm, CorneringStiffnessScale, ImuMisalignment, RollGravity, SensorBias, SensorDelay,
-    SteerOffset, SteeringCompliance, SteeringDeadTime, SteeringLag, TireRelaxation, TireSaturation,
+    AccelHeight, AccelLeverArm, CorneringStiffnessScale, ImuMisalignment, LongitudinalLoadTransfer, RollBumpStop,
+    RollGravity, SensorBias, SensorDelay, SteerOffset, SteeringCompliance, SteeringDeadTime, SteeringLag,
+    TireRelaxation, TireSaturation,
 )
 from .effect_chain import AugmentedModel, EffectChain, SteerPath, augmented_matrices
 

@@ -108,11 +108,12 @@ def simulate(f: Callable, x0, t_grid, u) -> np.ndarray:
 
 
 def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel=None, actuator=None,
-              steer_path=None, every=1, actuator_angle=None):
+              steer_path=None, every=1, actuator_angle=None, accel=None):
     """Step a vehicle plant with RK4 over a time grid; the one plant loop of diagbench.
 
     At step ``k`` the input ``u = [steer_k, speed_k]`` is held over
-    ``[t_k, t_{k+1})``.  The state and input of each recorded step are kept
+    ``[t_k, t_{k+1})`` (``[steer_k, speed_k, accel_k]`` for a plant with an
+    ``a_x`` input, ``plant.accel_input``: the nonlinear plant).  The state and input of each recorded step are kept
     and the outputs are evaluated from them once, after the loop (the same
     numbers as evaluating them step by step).
 
@@ -165,6 +166,10 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
         With ``actuator`` and a callable ``steer``: steps between its calls (>= 1).
     actuator_angle : (n, N) array, optional
         With ``actuator``: filled with the actuator's angle at every step.
+    accel : (N,) array, optional
+        Longitudinal acceleration ``a_x`` [m/s^2] at each step (the same for all
+        runs), for a plant with ``accel_input`` (its longitudinal load transfer);
+        default the time derivative of ``speed`` (central differences on ``t``).
 
     Returns
     -------
@@ -189,8 +194,15 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
     rec_idx = np.arange(N) if record is None else np.asarray(record, dtype=int)
     slot = np.full(N, -1, dtype=np.int64)
     slot[rec_idx] = np.arange(rec_idx.size)
-    x_rec, u_rec = np.empty((n, rec_idx.size, nx)), np.empty((n, rec_idx.size, 2))
-    advance, compiled = _stepper(plant, kernel)
+    nu = 3 if getattr(plant, "accel_input", False) else 2
+    x_rec, u_rec = np.empty((n, rec_idx.size, nx)), np.empty((n, rec_idx.size, nu))
+    if nu == 3:
+        if accel is None:
+            accel = _derivative(speed, t)
+        accel = np.array(np.broadcast_to(np.asarray(accel, dtype=float), t.shape))
+    else:
+        accel = None
+    advance, compiled = _stepper(plant, kernel, accel)
     if actuator is not None:
         _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec, u_rec, actuator, steer_path,
                       every, actuator_angle)
@@ -244,7 +256,8 @@ def _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec,
             c = np.asarray(steer(k, t[k], view), dtype=float)
             cmd[:, k:k + m] = (c if c.shape == (n,) else np.broadcast_to(c, (n,)))[:, None]
         if compiled is not None:
-            compiled.advance_steer(x, t, speed, cmd, k, k + m, slot, x_rec, u_rec, actuator, path, buf, angle)
+            compiled.advance_steer(x, t, speed, cmd, k, k + m, slot, x_rec, u_rec, actuator, path, buf, angle,
+                                   compiled.accel)
         else:
             for q in range(k, k + m):  # the steer does not depend on the state within a block
                 angle[:, q] = actuator.step(cmd[:, q])
@@ -256,6 +269,16 @@ def _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec,
         k += m
     if angle_out is not None:
         angle_out[...] = angle
+
+
+def _derivative(v, t) -> np.ndarray:
+    """``dv/dt`` by central differences (one-sided at the ends): exactly zero where ``v`` is constant."""
+    out = np.zeros(t.size)
+    if t.size > 1:
+        out[1:-1] = (v[2:] - v[:-2]) / (t[2:] - t[:-2])
+        out[0] = (v[1] - v[0]) / (t[1] - t[0])
+        out[-1] = (v[-1] - v[-2]) / (t[-1] - t[-2])
+    return out
 
 
 #: recorded samples per ``plant.outputs`` call (chunks along time: cache-sized temporaries)
@@ -290,9 +313,10 @@ def _recorded_outputs(plant, t_rec, x_rec, u_rec, signals) -> dict:
     return rec
 
 
-def _stepper(plant, kernel):
+def _stepper(plant, kernel, accel=None):
     """``(advance, compiled)``: ``advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> x``, the compiled
-    or the numpy loop, and the :class:`~vehicle_models.kernel.PlantKernel` (``None`` for numpy)."""
+    or the numpy loop, and the :class:`~vehicle_models.kernel.PlantKernel` (``None`` for numpy); ``accel``
+    (N,): the plant's ``a_x`` input (None: a plant without one)."""
     from . import kernel as _kernel
 
     if kernel not in (None, "numba", "numpy"):
@@ -304,15 +328,19 @@ def _stepper(plant, kernel):
         raise ConfigError("run_plant: the compiled kernel is not available (install numba: pip install "
                           "'diagbench[fast]'; or DIAGBENCH_KERNEL=numpy is set)")
     if compiled is not None:
+        compiled.accel = accel
+
         def advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec):
-            compiled.advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec)
+            compiled.advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec, accel)
             return x
         return advance, compiled
 
     def advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec):
-        u = np.empty((x.shape[0], 2))
+        u = np.empty((x.shape[0], 2 if accel is None else 3))
         for k in range(k0, k1):
             u[:, 0], u[:, 1] = steer[:, k], speed[k]
+            if accel is not None:
+                u[:, 2] = accel[k]
             if slot[k] >= 0:
                 x_rec[:, slot[k]], u_rec[:, slot[k]] = x, u
             if k < t.size - 1:

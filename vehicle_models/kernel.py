@@ -152,6 +152,8 @@ class PlantKernel:
         else:
             self.lag, self.rate = np.zeros(m, dtype=np.bool_), np.zeros(m)
         self.compliant = bool(plant.compliant)
+        #: the plant's a_x input per step (set by :func:`~vehicle_models.integrate.run_plant`; None: zero)
+        self.accel = None
         self._n_state = _compiled().N_STATE
         self._cache = {}
         self._flags = {a: np.array([self.relax, self.compliant, a], dtype=np.int64) for a in (False, True)}
@@ -175,7 +177,7 @@ class PlantKernel:
             self._cache[key] = blocks
         return self._cache[key]
 
-    def _call(self, x, t, speed, steer, cmd, k0, k1, actuated, ka, kp, slot, x_rec, u_rec, act, angle_out):
+    def _call(self, x, t, speed, accel, steer, cmd, k0, k1, actuated, ka, kp, slot, x_rec, u_rec, act, angle_out):
         """The compiled loop over steps ``k0 .. k1-1`` (``act``: the actuator's and steer path's arrays).
 
         The arrays go to the compiled function as they are (one compiled signature:
@@ -186,7 +188,9 @@ class PlantKernel:
         n = x.shape[0]
         threads = _threads() if n >= THREADED_MIN_RUNS and n * (int(k1) - int(k0)) >= THREADED_MIN_STEPS else 1
         fn = _ENTRIES.get(self.compliant) or _entry(self.compliant)
-        calls = [[P, lag, rate, self._flags[actuated], x, t, speed, steer, steer if cmd is None else cmd,
+        if accel is None:
+            accel = np.zeros(np.shape(t))
+        calls = [[P, lag, rate, self._flags[actuated], x, t, speed, accel, steer, steer if cmd is None else cmd,
                   np.array([k0, k1, ka, kp, lo, hi], dtype=np.int64), slot, x_rec, u_rec, W, delta, *act, angle_out]
                  for lo, hi, P, lag, rate, W, delta in self._blocks(n, threads)]
         try:
@@ -194,7 +198,7 @@ class PlantKernel:
         except TypeError:  # an array of another dtype or layout (no matching compiled signature)
             _call_normalised(fn, calls, actuated)
 
-    def advance(self, x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> None:
+    def advance(self, x, t, speed, steer, k0, k1, slot, x_rec, u_rec, accel=None) -> None:
         """Record and step runs from step ``k0`` to ``k1`` (exclusive); ``x`` is updated in place.
 
         Parameters
@@ -211,17 +215,22 @@ class PlantKernel:
             Record slot of each step, ``-1`` for steps not recorded.
         x_rec : ndarray (n, R, nx), writable
             Recorded states (written at the recorded steps).
-        u_rec : ndarray (n, R, 2), writable
-            Recorded inputs ``[steer, speed]``.
+        u_rec : ndarray (n, R, 2) or (n, R, 3), writable
+            Recorded inputs ``[steer, speed]`` (and ``a_x`` in a third column).
+        accel : ndarray (N,), optional
+            Longitudinal acceleration ``a_x`` [m/s^2] at each step (held like the
+            speed; the plant's longitudinal load transfer); default zero.
 
         Raises
         ------
         ConfigError
             ``x`` has another number of runs than the plant's vehicles.
         """
-        self._call(x, t, speed, steer, None, k0, k1, False, 0, 0, slot, x_rec, u_rec, _NO_ACTUATOR, _NO_ANGLE)
+        self._call(x, t, speed, accel, steer, None, k0, k1, False, 0, 0, slot, x_rec, u_rec, _NO_ACTUATOR,
+                   _NO_ANGLE)
 
-    def advance_steer(self, x, t, speed, cmd, k0, k1, slot, x_rec, u_rec, actuator, path, steer, angle_out) -> None:
+    def advance_steer(self, x, t, speed, cmd, k0, k1, slot, x_rec, u_rec, actuator, path, steer, angle_out,
+                      accel=None) -> None:
         """:meth:`advance` with a steering actuator and a steer path stepped in the loop.
 
         At each step the actuator is driven by ``cmd``, its angle by the steer
@@ -234,7 +243,7 @@ class PlantKernel:
 
         Parameters
         ----------
-        x, t, speed, k0, k1, slot, x_rec, u_rec
+        x, t, speed, k0, k1, slot, x_rec, u_rec, accel
             As :meth:`advance`.
         cmd : ndarray (n, N)
             The actuator's command [rad]; columns ``k0 .. k1-1`` are read.
@@ -262,22 +271,23 @@ class PlantKernel:
         if delay.n != n or pd.n != n or angle.shape != (n,):
             raise ConfigError(f"plant: the steering actuator and steer path must be built for {n} runs")
         aprm = np.array([a_whole, a_frac, max_angle, alpha, max_step, pd.whole, pd.frac, path.offset], dtype=float)
-        self._call(x, t, speed, steer, cmd, k0, k1, True, int(delay.k), int(pd.k), slot, x_rec, u_rec,
+        self._call(x, t, speed, accel, steer, cmd, k0, k1, True, int(delay.k), int(pd.k), slot, x_rec, u_rec,
                    (delay.buf, angle, aprm, pd.buf, path.z, path.alpha), angle_out)
         delay.k += int(k1) - int(k0)
         pd.k += int(k1) - int(k0)
 
 
 #: positions in the compiled function's arguments of the caller's arrays: written (x, x_rec, u_rec,
-#: angle_out; the steer when actuated), read (t, speed, the steer when not actuated, cmd), and slot
-_WRITTEN, _READ, _SLOT = (4, 11, 12, 21), (5, 6, 7, 8), 10
+#: angle_out; the steer when actuated), read (t, speed, accel, the steer when not actuated, cmd), and slot
+_WRITTEN, _READ, _SLOT = (4, 12, 13, 22), (5, 6, 7, 8, 9), 11
+_STEER, _CMD = 8, 9
 
 
 def _call_normalised(fn, calls, actuated) -> None:
     """:func:`_run_blocks` with the caller's arrays made C-contiguous float64 (int64 ``slot``) where they are
     not; the written ones through writable copies, copied back."""
     args = calls[0]
-    written = _WRITTEN + ((7,) if actuated else ())
+    written = _WRITTEN + ((_STEER,) if actuated else ())
     new, back = {}, []
     for i in set(written) | set(_READ) | {_SLOT}:
         a = np.asarray(args[i])
@@ -288,7 +298,7 @@ def _call_normalised(fn, calls, actuated) -> None:
             if i in written:
                 back.append((args[i], new[i]))
     if not actuated:  # the command is not read: the steer stands in for it
-        new[8] = new[7]
+        new[_CMD] = new[_STEER]
     _run_blocks(fn, [[new.get(i, a) for i, a in enumerate(c)] for c in calls])
     for a, b in back:
         a[...] = b

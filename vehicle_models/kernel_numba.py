@@ -244,14 +244,14 @@ def _where(cond, a, b):
 
 
 @numba.njit(**_INLINE)
-def _axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, p):  # FL, FR, RL, RR at the loads fz0 -+ dfz
-    fl = _force(alpha_f, p.fz0f - dfz_f, p.fz0f, p.cf, p.friction, p.shape, p.curvature,
+def _axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, dz, p):  # FL, FR, RL, RR at the loads fz0 -+ dz -+ dfz
+    fl = _force(alpha_f, p.fz0f - (dz + dfz_f), p.fz0f, p.cf, p.friction, p.shape, p.curvature,
                 p.stiffness_load_sensitivity, p.friction_load_sensitivity)
-    fr = _force(alpha_f, p.fz0f + dfz_f, p.fz0f, p.cf, p.friction, p.shape, p.curvature,
+    fr = _force(alpha_f, p.fz0f + (dfz_f - dz), p.fz0f, p.cf, p.friction, p.shape, p.curvature,
                 p.stiffness_load_sensitivity, p.friction_load_sensitivity)
-    rl = _force(alpha_r, p.fz0r - dfz_r, p.fz0r, p.cr, p.friction, p.shape, p.curvature,
+    rl = _force(alpha_r, p.fz0r + (dz - dfz_r), p.fz0r, p.cr, p.friction, p.shape, p.curvature,
                 p.stiffness_load_sensitivity, p.friction_load_sensitivity)
-    rr = _force(alpha_r, p.fz0r + dfz_r, p.fz0r, p.cr, p.friction, p.shape, p.curvature,
+    rr = _force(alpha_r, p.fz0r + (dz + dfz_r), p.fz0r, p.cr, p.friction, p.shape, p.curvature,
                 p.stiffness_load_sensitivity, p.friction_load_sensitivity)
     return fl + fr, rl + rr
 
@@ -265,21 +265,21 @@ params_col = numba.njit(**_INLINE)(params_col)  # noqa: F821 - defined by the ex
 
 
 @numba.njit(**_INLINE)
-def _deriv(x, delta, vx, p, lag, rate, relax, compliant):
+def _deriv(x, delta, vx, ax, p, lag, rate, relax, compliant):
     """The nine state rates of one run (``x``: a 9-tuple)."""
-    rates, _aux = _rhs(x[0], x[1], x[2], x[3], x[4], x[7], x[8], delta, vx, p, lag, rate, relax, compliant)
+    rates, _aux = _rhs(x[0], x[1], x[2], x[3], x[4], x[7], x[8], delta, vx, p, lag, rate, relax, compliant, ax)
     return rates
 
 
 @numba.njit(**_INLINE)
-def _deriv_loop(m, X, D, delta, vx, P, lag, rate, relax, compliant):
+def _deriv_loop(m, X, D, delta, vx, ax, P, lag, rate, relax, compliant):
     """``D = f(X)`` for the ``m`` runs of a block (run ``i``: ``[9 i, 9 i + 9)``).  The body is one run's
     rates on scalars: LLVM vectorises the loop across runs (indices from 0: no negative-index checks)."""
     for i in range(m):
         b = N_STATE * i
         x = (X[b], X[b + 1], X[b + 2], X[b + 3], X[b + 4], X[b + 5], X[b + 6], X[b + 7], X[b + 8])
         D[b], D[b + 1], D[b + 2], D[b + 3], D[b + 4], D[b + 5], D[b + 6], D[b + 7], D[b + 8] = _deriv(
-            x, delta[i], vx, params_col(P, i), lag[i], rate[i], relax, compliant)
+            x, delta[i], vx, ax, params_col(P, i), lag[i], rate[i], relax, compliant)
 
 
 # the rates of a block of runs: compiled on their own (one copy of the physics per entry point, called four
@@ -288,23 +288,23 @@ _DERIV = dict(nogil=True, error_model="numpy", cache=True)
 
 
 @numba.njit(**_DERIV)
-def _deriv_runs(m, X, D, delta, vx, P, lag, rate, relax):
+def _deriv_runs(m, X, D, delta, vx, ax, P, lag, rate, relax):
     """:func:`_deriv_loop` of a plant without steering compliance."""
-    _deriv_loop(m, X, D, delta, vx, P, lag, rate, relax, False)
+    _deriv_loop(m, X, D, delta, vx, ax, P, lag, rate, relax, False)
 
 
 @numba.njit(**_DERIV)
-def _deriv_runs_compliant(m, X, D, delta, vx, P, lag, rate, relax):
+def _deriv_runs_compliant(m, X, D, delta, vx, ax, P, lag, rate, relax):
     """:func:`_deriv_loop` of a plant with steering compliance."""
-    _deriv_loop(m, X, D, delta, vx, P, lag, rate, relax, True)
+    _deriv_loop(m, X, D, delta, vx, ax, P, lag, rate, relax, True)
 
 
 @numba.njit(**_INLINE)
-def _rates(m, X, D, delta, vx, P, lag, rate, relax, compliant):
+def _rates(m, X, D, delta, vx, ax, P, lag, rate, relax, compliant):
     if compliant:
-        _deriv_runs_compliant(m, X, D, delta, vx, P, lag, rate, relax)
+        _deriv_runs_compliant(m, X, D, delta, vx, ax, P, lag, rate, relax)
     else:
-        _deriv_runs(m, X, D, delta, vx, P, lag, rate, relax)
+        _deriv_runs(m, X, D, delta, vx, ax, P, lag, rate, relax)
 
 
 @numba.njit(**_INLINE)
@@ -315,7 +315,7 @@ def _stage(m, Xt, X, h, D):
 
 
 @numba.njit(**_INLINE)
-def _step_runs(m, W, hs, delta, vx, dt, P, lag, rate, relax, compliant):
+def _step_runs(m, W, hs, delta, vx, ax, dt, P, lag, rate, relax, compliant):
     """One RK4 step of ``dt`` of the ``m`` runs of a block, the input held: the arithmetic of
     :func:`~vehicle_models.integrate.rk4_step`, in the same order.
 
@@ -328,7 +328,7 @@ def _step_runs(m, W, hs, delta, vx, dt, P, lag, rate, relax, compliant):
         Xt[j] = X[j]
     for stage in range(4):  # a loop, the same body each time: one copy of the physics in the compiled code
         D = W[2 + stage]
-        _rates(m, Xt, D, delta, vx, P, lag, rate, relax, compliant)
+        _rates(m, Xt, D, delta, vx, ax, P, lag, rate, relax, compliant)
         _stage(m, Xt, X, hs[stage], D)  # the state of the next stage (after the last: unused)
     D1, D2, D3, D4 = W[2], W[3], W[4], W[5]
     w = dt / 6.0
@@ -345,7 +345,7 @@ _actuator_step, _steer_path_step = (numba.njit(**_STEER)(f) for f in make_steer_
 
 
 @numba.njit(**_INLINE)
-def _advance_runs(lo, hi, compliant, P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec, u_rec, W,
+def _advance_runs(lo, hi, compliant, P, lag, rate, flags, x, t, speed, accel, steer, cmd, ks, slot, x_rec, u_rec, W,
                   delta, abuf, angle, aprm, pbuf, pz, palpha, angle_out):
     """Record and step runs ``lo .. hi-1`` over steps ``ks[0] .. ks[1]-1`` (see :func:`advance_serial`);
     ``compliant`` is a constant of the caller (LLVM drops the other branch).  ``P``, ``lag``, ``rate``, ``W``
@@ -355,6 +355,7 @@ def _advance_runs(lo, hi, compliant, P, lag, rate, flags, x, t, speed, steer, cm
     a_whole, a_frac, max_angle, a_alpha, max_step = np.int64(aprm[0]), aprm[1], aprm[2], aprm[3], aprm[4]
     p_whole, p_frac, p_offset = np.int64(aprm[5]), aprm[6], aprm[7]
     nx = x.shape[1]
+    nu = u_rec.shape[2]
     N = t.size
     hs = np.zeros(4)
     X = W[0]
@@ -373,17 +374,20 @@ def _advance_runs(lo, hi, compliant, P, lag, rate, flags, x, t, speed, steer, cm
             for i in range(lo, hi):
                 delta[i - lo] = steer[i, k]
         vx = speed[k]
+        ax = accel[k]
         s = slot[k]
         if s >= 0:
             for i in range(lo, hi):
                 for q in range(nx):
                     x_rec[i, s, q] = X[N_STATE * (i - lo) + q]
                 u_rec[i, s, 0], u_rec[i, s, 1] = delta[i - lo], vx
+                if nu > 2:
+                    u_rec[i, s, 2] = ax
         if k + 1 < N:
             dt = t[k + 1] - t[k]
             hs[0] = hs[1] = 0.5 * dt
             hs[2] = dt
-            _step_runs(hi - lo, W, hs, delta, vx, dt, P, lag, rate, relax, compliant)
+            _step_runs(hi - lo, W, hs, delta, vx, ax, dt, P, lag, rate, relax, compliant)
     for i in range(lo, hi):
         for q in range(nx):
             x[i, q] = X[N_STATE * (i - lo) + q]
@@ -396,12 +400,12 @@ _RI1 = nbtypes.Array(nbtypes.int64, 1, "C", readonly=True)
 #: the one signature of the entry points (:mod:`vehicle_models.kernel` compiles or loads it on first use and
 #: then disables compiling: other argument types are refused, not compiled again; ``t``, ``speed``, ``cmd``
 #: and ``slot`` may be read-only)
-SIGNATURE = nbtypes.void(_F2, nbtypes.boolean[::1], _F1, _I1, _F2, _R1, _R1, _F2, _R2, _I1, _RI1, _F3, _F3, _F2, _F1,
-                         _F2, _F1, _F1, _F2, _F2, _F1, _F2)
+SIGNATURE = nbtypes.void(_F2, nbtypes.boolean[::1], _F1, _I1, _F2, _R1, _R1, _R1, _F2, _R2, _I1, _RI1, _F3, _F3, _F2,
+                         _F1, _F2, _F1, _F1, _F2, _F2, _F1, _F2)
 
 
 @numba.njit(**_OPTS)
-def advance_serial(P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec, u_rec, W, delta,
+def advance_serial(P, lag, rate, flags, x, t, speed, accel, steer, cmd, ks, slot, x_rec, u_rec, W, delta,
                    abuf, angle, aprm, pbuf, pz, palpha, angle_out):
     """Record and RK4-step runs ``ks[4] .. ks[5]-1`` from step ``ks[0]`` to ``ks[1]`` (exclusive), no compliance.
 
@@ -420,8 +424,8 @@ def advance_serial(P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec
         compliance: the entry point says); the steer comes from the actuator and the steer path.
     x : ndarray (n, nx)
         State at step ``ks[0]``, updated in place.
-    t, speed : ndarray (N,)
-        Time grid and speed.
+    t, speed, accel : ndarray (N,)
+        Time grid, speed and its time derivative ``a_x`` (held over each step, as the speed).
     steer : ndarray (n, N)
         The angle at the tyres: read (not ``actuated``) or written (``actuated``).
     cmd : ndarray (n, N)
@@ -431,8 +435,8 @@ def advance_serial(P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec
         block of runs ``lo, hi`` to step (the other runs are not touched).
     slot : ndarray (N,) of int64
         Record slot of each step (``-1``: not recorded).
-    x_rec, u_rec : ndarray (n, R, nx), (n, R, 2)
-        Recorded states and inputs.
+    x_rec, u_rec : ndarray (n, R, nx), (n, R, 2 or 3)
+        Recorded states and inputs (``steer, speed`` and, with a third column, ``a_x``).
     W, delta : ndarray (6, 9 m), (m,)
         The block's work space: the runs' states, the RK4 stage state and rates; the steer of the step.
     abuf, angle, pbuf, pz, palpha, angle_out
@@ -444,15 +448,15 @@ def advance_serial(P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec
         ``whole, frac, max_angle, alpha, max_step`` of the actuator, ``whole, frac`` of the path's dead time
         and the steer sensor's offset (subtracted from the actuator's angle before the path).
     """
-    _advance_runs(ks[4], ks[5], False, P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec, u_rec, W,
+    _advance_runs(ks[4], ks[5], False, P, lag, rate, flags, x, t, speed, accel, steer, cmd, ks, slot, x_rec, u_rec, W,
                   delta, abuf, angle, aprm, pbuf, pz, palpha, angle_out)
 
 
 @numba.njit(**_OPTS)
-def advance_serial_compliant(P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec, u_rec, W, delta,
+def advance_serial_compliant(P, lag, rate, flags, x, t, speed, accel, steer, cmd, ks, slot, x_rec, u_rec, W, delta,
                              abuf, angle, aprm, pbuf, pz, palpha, angle_out):
     """:func:`advance_serial` for a plant with steering compliance (three times the tyre evaluations)."""
-    _advance_runs(ks[4], ks[5], True, P, lag, rate, flags, x, t, speed, steer, cmd, ks, slot, x_rec, u_rec, W,
+    _advance_runs(ks[4], ks[5], True, P, lag, rate, flags, x, t, speed, accel, steer, cmd, ks, slot, x_rec, u_rec, W,
                   delta, abuf, angle, aprm, pbuf, pz, palpha, angle_out)
 
 

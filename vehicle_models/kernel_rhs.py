@@ -33,9 +33,9 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
     where : callable
         ``where(cond, a, b)``: ``numpy.where``, or a scalar ``a if cond else b``.
     axle_forces : callable
-        ``axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, p) -> (F_yf, F_yr)``: the
+        ``axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, dz, p) -> (F_yf, F_yr)``: the
         four wheels of :func:`~vehicle_models.tyres.tyre_force` at the loads
-        ``fz0 -+ dfz`` (left, right), summed per axle.
+        ``fz0f - dz -+ dfz_f`` and ``fz0r + dz -+ dfz_r`` (left, right), summed per axle.
     xp : module, optional
         Where ``arctan``, ``cos`` and ``sin`` come from: numpy (default), or a
         namespace with the same functions (the compiled kernel's).
@@ -43,16 +43,16 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
     Returns
     -------
     callable
-        ``rhs(vy, r, p_roll, phi, psi, lag_f, lag_r, delta, vx, p, lag, rate, relax, compliant)``
+        ``rhs(vy, r, p_roll, phi, psi, lag_f, lag_r, delta, vx, p, lag, rate, relax, compliant, ax=0)``
         returning ``(rates, aux)``: the nine state rates (the last two, the
         lagged slips', are 0 without ``relax``) and ``(alpha_f, alpha_r, F_yf,
-        F_yr, kin_f, kin_r, dfz_f, dfz_r)``.  ``p`` has the attributes of
+        F_yr, kin_f, kin_r, dfz_f, dfz_r, dz)``.  ``p`` has the attributes of
         :class:`PlantParams`; ``lag``/``rate`` are the relaxation mask and
         ``1/sigma``; ``relax``/``compliant`` say whether the plant has lag
         states / steering compliance.
     """
 
-    def rhs(vy, r, pr, phi, psi, lag_f, lag_r, delta, vx, p, lag, rate, relax, compliant):
+    def rhs(vy, r, pr, phi, psi, lag_f, lag_r, delta, vx, p, lag, rate, relax, compliant, ax=0.0):
         """State rates and tyre quantities of the nonlinear plant (ISO 8855, SI).
 
         Parameters
@@ -71,20 +71,28 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
             ``1 / sigma`` [1/m] of those runs.
         relax, compliant : bool
             The plant has relaxation states / steering compliance.
+        ax : float or ndarray
+            The speed's time derivative ``a_x`` [m/s^2] (the longitudinal load
+            transfer, ``p.long_transfer``).
 
         Returns
         -------
         rates : tuple of 9
             ``vy', r', p', phi', psi', X', Y'`` and the two lagged slips' rates.
-        aux : tuple of 8
-            ``alpha_f, alpha_r, F_yf, F_yr, kin_f, kin_r, dfz_f, dfz_r``.
+        aux : tuple of 9
+            ``alpha_f, alpha_r, F_yf, F_yr, kin_f, kin_r, dfz_f, dfz_r, dz``
+            (``dz``: the load each front wheel gives to each rear wheel under ``a_x``).
         """
         kin_f = delta - xp.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
         kin_r = p.roll_steer_rear * phi - xp.arctan((vy - p.lr * r) / vx)
         alpha_f, alpha_r = kin_f, kin_r
         if relax:  # the tyres see the lagged slips (runs with sigma <= MIN_RELAXATION: the kinematic ones)
             alpha_f, alpha_r = where(lag, lag_f, kin_f), where(lag, lag_r, kin_r)
-        roll_moment = p.roll_stiffness * phi + p.roll_damping * pr
+        # roll bump stop: an extra stiffness beyond +-stop_angle (0 without the effect)
+        stop = p.stop_stiffness * (where(phi > p.stop_angle, phi - p.stop_angle, 0.0)
+                                   + where(phi < -p.stop_angle, phi + p.stop_angle, 0.0))
+        roll_moment = p.roll_stiffness * phi + p.roll_damping * pr + stop
+        dz = p.long_transfer * ax  # longitudinal load transfer per wheel, front -> rear when accelerating
         ay_approx = vx * r
         dfz_f = (p.share_front * roll_moment + p.m_front * ay_approx * p.transfer_arm) / p.track
         dfz_r = ((1.0 - p.share_front) * roll_moment + p.m_rear * ay_approx * p.transfer_arm) / p.track
@@ -93,10 +101,10 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
             # (exact for linear tyres) with two fixed-point steps (contraction k_c dF/da << 1)
             a_f = where(lag, alpha_f, kin_f / (1.0 + p.compliance * p.cf))
             for _ in range(2):
-                fyf, _fyr = axle_forces(a_f, alpha_r, dfz_f, dfz_r, p)
+                fyf, _fyr = axle_forces(a_f, alpha_r, dfz_f, dfz_r, dz, p)
                 a_f = where(lag, a_f, kin_f - p.compliance * fyf)
             alpha_f = a_f
-        fyf, fyr = axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, p)
+        fyf, fyr = axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, dz, p)
         lag_rate_f = lag_rate_r = 0.0 * vx
         if relax:
             if compliant:
@@ -105,18 +113,18 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
         fyf_c = fyf * xp.cos(delta)
         f1 = fyf_c + fyr - p.mass * vx * r
         f2 = p.lf * fyf_c - p.lr * fyr
-        f3 = p.mh * vx * r + (p.roll_gravity - p.roll_stiffness) * phi - p.roll_damping * pr
+        f3 = p.mh * vx * r + (p.roll_gravity - p.roll_stiffness) * phi - p.roll_damping * pr - stop
         c, s = xp.cos(psi), xp.sin(psi)
         rates = (p.q00 * f1 + p.q01 * f2 + p.q02 * f3,
                  p.q01 * f1 + p.q11 * f2 + p.q12 * f3,
                  p.q02 * f1 + p.q12 * f2 + p.q22 * f3,
                  pr, r, vx * c - vy * s, vx * s + vy * c, lag_rate_f, lag_rate_r)
-        return rates, (alpha_f, alpha_r, fyf, fyr, kin_f, kin_r, dfz_f, dfz_r)
+        return rates, (alpha_f, alpha_r, fyf, fyr, kin_f, kin_r, dfz_f, dfz_r, dz)
 
     return rhs
 
 
-def wheel_loads(dfz_f, dfz_r, p) -> np.ndarray:
+def wheel_loads(dfz_f, dfz_r, p, dz=0.0) -> np.ndarray:
     """Wheel loads FL, FR, RL, RR from the per-axle load transfer, clipped at zero.
 
     Parameters
@@ -125,24 +133,28 @@ def wheel_loads(dfz_f, dfz_r, p) -> np.ndarray:
         Load moved to the right (outer in a left turn) wheel of each axle [N].
     p : PlantParams
         Uses ``wheel_fz0``.
+    dz : float or ndarray
+        Load moved from each front wheel to each rear wheel (longitudinal
+        transfer under acceleration) [N].
 
     Returns
     -------
     ndarray (..., 4)
-        Loads [N].
+        Loads [N] (outer = right in a left turn).
     """
-    """Wheel loads (..., 4) (FL, FR, RL, RR) [N], clipped at zero; outer = right in a left turn."""
-    dfz = np.empty(np.shape(dfz_f) + (4,))
-    dfz[..., 0], dfz[..., 1], dfz[..., 2], dfz[..., 3] = -dfz_f, dfz_f, -dfz_r, dfz_r
+    shape = np.broadcast_shapes(np.shape(dfz_f), np.shape(dz))
+    dfz = np.empty(shape + (4,))
+    # the same sums as the compiled kernel's (fz0 + (dz -+ dfz)): the same bits
+    dfz[..., 0], dfz[..., 1], dfz[..., 2], dfz[..., 3] = -(dz + dfz_f), dfz_f - dz, dz - dfz_r, dz + dfz_r
     return np.maximum(p.wheel_fz0 + dfz, 0.0)
 
 
-def _axle_forces_numpy(alpha_f, alpha_r, dfz_f, dfz_r, p):
+def _axle_forces_numpy(alpha_f, alpha_r, dfz_f, dfz_r, dz, p):
     """The four wheels in one tyre call along a last axis (numpy batches)."""
-    alpha = np.empty(np.shape(dfz_f) + (4,))
+    alpha = np.empty(np.broadcast_shapes(np.shape(dfz_f), np.shape(dz)) + (4,))
     alpha[..., 0] = alpha[..., 1] = alpha_f
     alpha[..., 2] = alpha[..., 3] = alpha_r
-    fy = wheel_force(alpha, wheel_loads(dfz_f, dfz_r, p), p.wheel_fz0, p.wheel_c, p.tyre.friction, p.tyre)
+    fy = wheel_force(alpha, wheel_loads(dfz_f, dfz_r, p, dz), p.wheel_fz0, p.wheel_c, p.tyre.friction, p.tyre)
     return fy[..., 0] + fy[..., 1], fy[..., 2] + fy[..., 3]
 
 

@@ -282,6 +282,15 @@ class VehicleParams:
     source : str
         Where the parameters come from (file path or ``where`` of
         :func:`vehicle_from_dict`), for error messages.
+    roll_stop_angle, roll_stop_stiffness : float
+        Roll bump stop of the nonlinear plant: beyond ``|phi| > roll_stop_angle``
+        [rad] the suspension adds ``roll_stop_stiffness (|phi| - roll_stop_angle)``
+        [N m/rad] of roll moment.  Set by the ``roll_bump_stop`` effect, not a
+        vehicle-file key (0: none).
+    pitch_transfer : float
+        Gain on the longitudinal load transfer ``M a_x h_cg / L`` of the
+        nonlinear plant [-].  Set by the ``longitudinal_load_transfer`` effect,
+        not a vehicle-file key (0: none).
     """
 
     name: str
@@ -310,6 +319,9 @@ class VehicleParams:
     sensors: Mapping[str, SensorSpec] = field(default_factory=default_sensors)
     effects: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     source: str = ""
+    roll_stop_angle: float = 0.0  # set by effects (roll_bump_stop), not a vehicle-file key
+    roll_stop_stiffness: float = 0.0
+    pitch_transfer: float = 0.0  # set by effects (longitudinal_load_transfer), not a vehicle-file key
 
     @property
     def wheelbase(self) -> float:

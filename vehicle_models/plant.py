@@ -32,6 +32,15 @@ would depend on the acceleration it causes); the two agree in steady state
 and the difference ``v_y'`` is small in normal driving.  Loads are clipped at
 zero (a lifted wheel carries no force).
 
+Roll bump stop (``roll_bump_stop``, zero by default): beyond ``|phi| >
+phi_0`` the suspension adds the roll moment ``K_b (|phi| - phi_0) sign(phi)``,
+in the roll equation and in the lateral load transfer like ``k_s phi``.
+Longitudinal load transfer (``longitudinal_load_transfer``, zero by default):
+the third input ``a_x`` moves ``dz = gain M a_x h_cg / (2 L)`` from each front
+wheel to each rear wheel (braking, ``a_x < 0``, loads the front), so the
+load-sensitive tyres change their stiffness and grip with it; the axle masses
+of the lateral transfer keep their static values.
+
 With linear tyres and small angles this is exactly the linear model: the
 Jacobian at straight running equals ``linear_matrices(v, v_x)`` (tested).
 
@@ -113,6 +122,13 @@ class PlantParams:
         Magic Formula ``C`` and ``E`` [-].
     stiffness_load_sensitivity, friction_load_sensitivity : ndarray
         Drop of cornering stiffness / friction per unit relative load change [-].
+    stop_angle, stop_stiffness : ndarray
+        Roll bump stop (``roll_bump_stop``): the extra roll moment
+        ``stop_stiffness (|phi| - stop_angle)`` beyond ``|phi| > stop_angle``
+        [rad, N m/rad]; 0 stiffness: none.
+    long_transfer : ndarray
+        Load moved from each front wheel to each rear wheel per unit ``a_x``
+        (``longitudinal_load_transfer``: ``gain M h_cg / (2 L)``) [N s^2/m]; 0: none.
     q00, q01, q02, q11, q12, q22 : ndarray
         Entries of the (symmetric) inverse of the 3x3 body block of
         :func:`~vehicle_models.linear.mass_matrix` (SI).
@@ -149,6 +165,9 @@ class PlantParams:
     curvature: np.ndarray
     stiffness_load_sensitivity: np.ndarray
     friction_load_sensitivity: np.ndarray
+    stop_angle: np.ndarray  # roll bump stop
+    stop_stiffness: np.ndarray
+    long_transfer: np.ndarray  # per-wheel load moved front -> rear per unit a_x
     q00: np.ndarray  # inverse of the 3x3 body block of the mass matrix
     q01: np.ndarray
     q02: np.ndarray
@@ -175,6 +194,8 @@ class PlantParams:
             m_front=2.0 * fz0f / G, m_rear=2.0 * fz0r / G, share_front=t.roll_stiffness_front_share,
             shape=t.shape, curvature=t.curvature, stiffness_load_sensitivity=t.stiffness_load_sensitivity,
             friction_load_sensitivity=t.friction_load_sensitivity,
+            stop_angle=v.roll_stop_angle, stop_stiffness=v.roll_stop_stiffness,
+            long_transfer=v.pitch_transfer * v.mass * v.cg_height / (2.0 * v.wheelbase),
             q00=pinv[0, 0], q01=pinv[0, 1], q02=pinv[0, 2], q11=pinv[1, 1], q12=pinv[1, 2], q22=pinv[2, 2],
             wheel_fz0=np.array([fz0f, fz0f, fz0r, fz0r]),
             wheel_c=np.array([v.cornering_stiffness_front] * 2 + [v.cornering_stiffness_rear] * 2),
@@ -239,6 +260,8 @@ class _PlantBase:
     state_names = STATES
     input_names = INPUTS
     n_states = len(STATES)
+    #: the plant reads a third input column, a_x [m/s^2] (:func:`~vehicle_models.integrate.run_plant` passes it)
+    accel_input = False
 
     def __init__(self, vehicles: VehicleParams | Sequence[VehicleParams]):
         self.vehicles, self.n = _vehicles(vehicles)
@@ -298,8 +321,10 @@ class _PlantBase:
             Time [s] (unused: the plant is time-invariant).
         x : array_like (n, n_states) or (n, T, n_states)
             State, order :attr:`state_names`, SI.
-        u : array_like (n, 2) or (n, T, 2)
-            Input ``[steer [rad], speed [m/s]]``, leading axes as ``x``.
+        u : array_like (n, 2 or 3) or (n, T, 2 or 3)
+            Input ``[steer [rad], speed [m/s]]``, leading axes as ``x``; a third
+            column is ``a_x`` [m/s^2] (the nonlinear plant's longitudinal load
+            transfer; 0 without it).
         params : PlantParams, optional
             Parameters to use instead of the plant's, shaped for ``x``.
 
@@ -366,6 +391,8 @@ class NonlinearPlant(_PlantBase):
         ``sigma <= MIN_RELAXATION`` (e.g. 0) means no lag for that run.
     """
 
+    accel_input = True
+
     def __init__(self, vehicles, relaxation_length=None):
         self.relaxation_length = None
         if relaxation_length is None:
@@ -417,10 +444,11 @@ class NonlinearPlant(_PlantBase):
         if relax:
             lag, rate = self._relaxation(x)
             lag_f, lag_r = x[..., 7], x[..., 8]
-        rates, (alpha_f, alpha_r, fyf, fyr, kin_f, kin_r, dfz_f, dfz_r) = nonlinear_rhs(
+        ax = u[..., 2] if u.shape[-1] > 2 else 0.0
+        rates, (alpha_f, alpha_r, fyf, fyr, kin_f, kin_r, dfz_f, dfz_r, dz) = nonlinear_rhs(
             x[..., 0], x[..., 1], x[..., 2], x[..., 3], x[..., 4], lag_f, lag_r, u[..., 0], u[..., 1],
-            p, lag, rate, relax, self.compliant)
-        fz = wheel_loads(dfz_f, dfz_r, p)
+            p, lag, rate, relax, self.compliant, ax)
+        fz = wheel_loads(dfz_f, dfz_r, p, dz)
         aux = {
             "slip_front": alpha_f, "slip_rear": alpha_r,
             "force_front": fyf, "force_rear": fyr,
