@@ -13,7 +13,10 @@ documented where it is defined::
     db.compare(v, m).fit_percent(); db.fit(v, m, ["izz"]); db.explain(v, m).verdict
 
 Names are imported on first use (PEP 562), so ``import diagbench.errors`` from
-the physics packages stays cheap and free of import cycles.
+the physics packages stays cheap and free of import cycles.  Every function
+here checks its arguments first: a wrong type or value raises
+:class:`~diagbench.errors.ArgumentError` naming the argument and what was
+expected.
 """
 from __future__ import annotations
 
@@ -50,9 +53,126 @@ _API = {
 __all__ = sorted(_API) + ["__version__"]
 
 
+# --------------------------------------------------------------------------- arguments checked at the boundary
+# simulate and load_scenario check their own arguments; the functions below live in modules that take any
+# object, so their arguments are checked here (an ArgumentError naming the argument, instead of an
+# AttributeError or a pathlib TypeError from deep inside).
+def _fail(argument: str, expected: str, value):
+    from .errors import ArgumentError
+    from .scenario import _shown
+
+    raise ArgumentError(argument, f"expected {expected}, got {_shown(value)}")
+
+
+def _is_path(value) -> bool:
+    import os
+
+    return isinstance(value, (str, os.PathLike)) and not isinstance(value, bytes) and bool(str(value).strip())
+
+
+def _vehicle_arg(args: dict, key: str, optional: bool = False) -> None:
+    from vehicle_models.params import VehicleParams
+
+    v = args.get(key)
+    if (v is None and optional) or isinstance(v, VehicleParams) or _is_path(v):
+        return
+    _fail(key, "a VehicleParams (diagbench.load_vehicle), a vehicle YAML file or a shipped vehicle name", v)
+
+
+def _measurement_arg(args: dict, key: str = "measurement") -> None:
+    from pathlib import Path
+
+    from .measurements import Measurement
+    from .validation.loop import ModelInputs
+
+    v = args.get(key)
+    items = list(v) if isinstance(v, (list, tuple)) else [v]
+    for item in items:
+        if not (isinstance(item, (Measurement, ModelInputs, str, Path)) and (not isinstance(item, str) or item.strip())):
+            _fail(key, "a Measurement (diagbench.load_measurement), a log file path or a list of them", item)
+
+
+def _names_arg(args: dict, key: str, optional: bool = False) -> None:
+    v = args.get(key)
+    if v is None and optional:
+        return
+    if isinstance(v, str):
+        _fail(key, f"a list of names, e.g. [{v!r}] (a str is not split)", v)
+    if not isinstance(v, (list, tuple)) or not all(isinstance(n, str) for n in v):
+        _fail(key, "a list of names (str)", v)
+
+
+def _check_load_vehicle(a):
+    if not _is_path(a.get("path_or_name")):
+        _fail("path_or_name", "a vehicle YAML file or a shipped vehicle name (a str or pathlib.Path)",
+              a.get("path_or_name"))
+    if a.get("base") is not None and not _is_path(a["base"]):
+        _fail("base", "a folder (a str or pathlib.Path) or None", a["base"])
+
+
+def _check_load_measurement(a):
+    from collections.abc import Mapping
+
+    if not _is_path(a.get("path")):
+        _fail("path", "the path of a measurement file (a str or pathlib.Path)", a.get("path"))
+    m = a.get("mapping")
+    if m is not None and not (_is_path(m) or isinstance(m, Mapping) or type(m).__name__ == "ColumnMapping"):
+        _fail("mapping", "a mapping file, a dict or a ColumnMapping", m)
+    _vehicle_arg(a, "vehicle", optional=True)
+
+
+def _check_compare(a):
+    _vehicle_arg(a, "vehicle")
+    _measurement_arg(a)
+    _vehicle_arg(a, "baseline", optional=True)
+
+
+def _check_fit(a):
+    _vehicle_arg(a, "vehicle")
+    _measurement_arg(a)
+    _names_arg(a, "params")
+
+
+def _check_explain(a):
+    from .errors import ArgumentError
+
+    _vehicle_arg(a, "vehicle")
+    _measurement_arg(a)
+    _names_arg(a, "candidates", optional=True)
+    _names_arg(a, "fit", optional=True)
+    steps = a.get("steps", 1)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ArgumentError("steps", f"expected an integer >= 1, got {steps!r:.60}")
+
+
+_CHECKS = {"load_vehicle": _check_load_vehicle, "load_measurement": _check_load_measurement,
+           "compare": _check_compare, "fit": _check_fit, "explain": _check_explain}
+
+
+def _checked(func, check):
+    """``func`` with its arguments checked by ``check(bound arguments)`` first (same name, doc, signature)."""
+    import functools
+    import inspect
+
+    sig = inspect.signature(func)
+
+    @functools.wraps(func)
+    def call(*args, **kwargs):
+        try:
+            bound = sig.bind(*args, **kwargs)
+        except TypeError:
+            return func(*args, **kwargs)  # Python's own message (a missing or unknown argument)
+        check(bound.arguments)
+        return func(*args, **kwargs)
+
+    return call
+
+
 def __getattr__(name: str):
     if name in _API:
         value = getattr(importlib.import_module(_API[name]), name)
+        if name in _CHECKS:
+            value = _checked(value, _CHECKS[name])
         globals()[name] = value
         return value
     raise AttributeError(f"module 'diagbench' has no attribute {name!r}")

@@ -187,7 +187,27 @@ class BatchResult:
         return pd.DataFrame(rows)
 
     def run_signals(self, i: int = 0) -> dict:
-        """All time series of run ``i`` as a flat mapping name -> (T,) (for CSV)."""
+        """All time series of run ``i`` as a flat mapping name -> (T,) (for CSV).
+
+        Parameters
+        ----------
+        i : int
+            The run, ``0 <= i < n_runs`` (negative counts from the end).
+
+        Returns
+        -------
+        dict
+
+        Raises
+        ------
+        ArgumentError
+            ``i`` is not an integer index of a run.
+        """
+        from .errors import ArgumentError
+
+        n = self.n_runs
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) or not -n <= i < n:
+            raise ArgumentError("i", f"expected the index of a run, 0 to {n - 1}, got {i!r:.60}")
         out = {"time": self.t, "steer": self.steer[i], "speed": self.speed[i]}
         for k in ("X", "Y", "yaw"):
             if k in self.position:
@@ -447,6 +467,25 @@ def noise_warnings(scenario, bank: ObserverBank, sigmas: float = 5.0) -> list:
     return out
 
 
+def _check_simulate(scenario, n_runs, with_linear) -> int:
+    """:func:`simulate`'s arguments checked at the boundary; returns ``n_runs`` as an int."""
+    import os
+
+    from .errors import ArgumentError
+    from .scenario import Scenario, _shown
+
+    if not isinstance(scenario, Scenario):
+        if isinstance(scenario, (str, os.PathLike)):
+            raise ArgumentError("scenario", f"expected a Scenario, got the path {str(scenario)!r}; load it first: "
+                                            f"simulate(load_scenario({str(scenario)!r}), n_runs)")
+        raise ArgumentError("scenario", f"expected a Scenario (from diagbench.load_scenario), got {_shown(scenario)}")
+    if isinstance(n_runs, (bool, np.bool_)) or not isinstance(n_runs, (int, np.integer)) or n_runs < 1:
+        raise ArgumentError("n_runs", f"expected an integer >= 1 (the number of runs), got {_shown(n_runs)}")
+    if not isinstance(with_linear, (bool, np.bool_)):
+        raise ArgumentError("with_linear", f"expected True or False, got {_shown(with_linear)}")
+    return int(n_runs)
+
+
 def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResult:
     """Run ``n_runs`` independent runs of ``scenario`` (seeded per run).
 
@@ -465,9 +504,14 @@ def simulate(scenario, n_runs: int = 1, with_linear: bool = False) -> BatchResul
 
     Raises
     ------
+    ArgumentError
+        ``scenario`` is not a :class:`~diagbench.scenario.Scenario` (a path is refused with a hint: load
+        it once with :func:`~diagbench.scenario.load_scenario`, then vary it), ``n_runs`` is not an
+        integer >= 1, ``with_linear`` not a bool.
     ConfigError, ObservabilityError
         If the scenario cannot be simulated (e.g. an observer unobservable at a speed it reaches).
     """
+    n_runs = _check_simulate(scenario, n_runs, with_linear)
     bank = preflight(scenario)  # refuse before simulating what the run would refuse after it
     ratio = int(round(scenario.plant_rate / scenario.diagnosis.ecu_rate))
     t, rec, steer_plant, speed_plant = simulate_plant(scenario, n_runs, ratio)

@@ -191,12 +191,22 @@ class Scenario:
         ------
         ConfigError
             As for a scenario file (unknown keys, bad units, values out of range).
+        ArgumentError
+            ``thresholds``, ``poles`` or ``maneuver`` not a mapping, ``faults`` not a list.
 
         Examples
         --------
         >>> sc = load_scenario("fault_scenarios/paper_dlc_85kmh.yaml")   # doctest: +SKIP
         >>> fast = sc.replace(speed="100 km/h", thresholds={"yaw_rate": "5 deg/s"})  # doctest: +SKIP
         """
+        from .errors import ArgumentError
+
+        _mapping_argument(thresholds, "thresholds", "sensor -> threshold, e.g. {'yaw_rate': '5 deg/s'}")
+        _mapping_argument(poles, "poles", "sensor -> observer poles")
+        _mapping_argument(maneuver, "maneuver", "maneuver keys, e.g. {'kind': 'step_steer'}")
+        if faults is not None and (isinstance(faults, (str, bytes)) or not isinstance(faults, (list, tuple))):
+            raise ArgumentError("faults", f"expected a list of faults (mappings as in the faults: list, or Fault "
+                                          f"objects; [] for none), got {_shown(faults)}")
         data = copy.deepcopy(self.raw)
         diag = data.setdefault("diagnosis", {}) or {}
         data["diagnosis"] = diag
@@ -348,6 +358,8 @@ def load_scenario(path: str | Path) -> Scenario:
         ``path`` is not a path (a str or :class:`os.PathLike`).
     """
     path = _path_argument(path, "path", "a scenario YAML file")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a folder; expected a scenario YAML file")
     data = load_yaml(path, "scenario file")
     if is_study_mapping(data):
         raise ConfigError(f"{path} is a study file (a base scenario plus axes), not a scenario: use `diagbench "
@@ -370,6 +382,12 @@ def is_study_mapping(data) -> bool:
     return isinstance(data, dict) and "scenario" in data and not {"vehicle", "maneuver"} & set(data)
 
 
+def _shown(value) -> str:
+    """A value as an argument message shows it: its type and a short repr."""
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
+
+
 def _path_argument(value, argument: str, what: str) -> Path:
     """``value`` as a Path, or :class:`~diagbench.errors.ArgumentError` naming ``argument``."""
     import os
@@ -377,8 +395,18 @@ def _path_argument(value, argument: str, what: str) -> Path:
     from .errors import ArgumentError
 
     if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)):
-        raise ArgumentError(argument, f"expected the path of {what} (a str or pathlib.Path), got "
-                                      f"{type(value).__name__} {value!r:.60}")
+        raise ArgumentError(argument, f"expected the path of {what} (a str or pathlib.Path), got {_shown(value)}")
     if not str(value).strip():
         raise ArgumentError(argument, f"expected the path of {what}, got an empty string")
     return Path(value)
+
+
+def _mapping_argument(value, argument: str, what: str):
+    """``value`` if it is None or a mapping, else :class:`~diagbench.errors.ArgumentError` naming ``argument``."""
+    from collections.abc import Mapping
+
+    from .errors import ArgumentError
+
+    if value is not None and not isinstance(value, Mapping):
+        raise ArgumentError(argument, f"expected a mapping of {what}, got {_shown(value)}")
+    return value
