@@ -142,3 +142,16 @@ def test_vehicle_file_round_trip():
     assert v.effects == {"longitudinal_load_transfer": {"gain": 1.2}}
     assert vehicle_from_dict(v.to_dict()).effects == v.effects
     assert dataclasses.replace(v).pitch_transfer == 0.0  # the effect acts through the chain, not the file
+
+
+@pytest.mark.parametrize("ax", [-5.0, 2.0])
+def test_observer_model_scheduled_on_ax_is_the_plant_linearisation(ax):
+    chain = EffectChain(effects_of({"longitudinal_load_transfer": {"gain": 1.3}}))
+    assert chain.ax_scheduled and not EffectChain([]).ax_scheduled
+    m = chain.observer_model(SEDAN, 25.0, pade=False, ax=ax)
+    plant = NonlinearPlant(chain.vehicle(SEDAN))
+    J = _jacobian(lambda xx, uu: plant.derivatives(0.0, xx, uu)[0, :4], np.zeros(7), np.array([[0.0, 25.0, ax]]))
+    np.testing.assert_allclose(J[:, :4], m.A, rtol=0, atol=1e-6 * np.abs(m.A).max())
+    np.testing.assert_allclose(J[:, 7], m.B[:, 0], rtol=1e-6)
+    # without ax: the static-load model (what the observers use)
+    np.testing.assert_allclose(chain.observer_model(SEDAN, 25.0, pade=False).A, linear_matrices(SEDAN, 25.0)[0])

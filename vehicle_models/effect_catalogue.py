@@ -501,6 +501,12 @@ class LongitudinalLoadTransfer(Effect):
     def vehicle(self, v):
         return dataclasses.replace(v, pitch_transfer=v.pitch_transfer + self.values["gain"])
 
+    def vehicle_at(self, v, ax):
+        sf, sr = axle_stiffness_scale(v, ax, self.values["gain"])
+        return dataclasses.replace(v, cornering_stiffness_front=v.cornering_stiffness_front * float(sf),
+                                   cornering_stiffness_rear=v.cornering_stiffness_rear * float(sr),
+                                   camber_thrust_front=v.camber_thrust_front * float(sf))
+
 
 def axle_stiffness_scale(v, ax, gain: float = 1.0):
     """Factors ``(s_f, s_r)`` on the axle cornering stiffnesses at longitudinal acceleration ``ax``.

@@ -194,6 +194,11 @@ class EffectChain:
         return v
 
     @property
+    def ax_scheduled(self) -> bool:
+        """True if an effect changes the linear model with the longitudinal acceleration (:meth:`Effect.vehicle_at`)."""
+        return any(type(e).vehicle_at is not Effect.vehicle_at for e in self.effects)
+
+    @property
     def nonlinear(self) -> bool:
         """True if an effect needs the nonlinear plant."""
         return any(e.nonlinear for e in self.effects)
@@ -316,7 +321,7 @@ class EffectChain:
         return out
 
     # -- the observer model
-    def observer_model(self, v, vx, pade: bool = True) -> AugmentedModel:
+    def observer_model(self, v, vx, pade: bool = True, ax: float | None = None) -> AugmentedModel:
         """The linear model with the linear effects, batched over speed(s) ``vx``.
 
         Parameters
@@ -329,12 +334,19 @@ class EffectChain:
             Represent a positive steering dead time by a first-order Padé state
             (observers; a negative one, a logging artefact, is dropped);
             otherwise the delay is returned in ``.delay`` for an exact shift.
+        ax : float, optional
+            Longitudinal acceleration [m/s^2] for the effects scheduled on it
+            (:meth:`Effect.vehicle_at`, ``longitudinal_load_transfer``); default
+            none (the model at constant speed, as the observers use it).
 
         Returns
         -------
         AugmentedModel
         """
         v = self.vehicle(v)
+        if ax is not None:
+            for e in self.effects:
+                v = e.vehicle_at(v, float(ax))
         vx = np.asarray(vx, float)
         A, B, states = body_matrices(v, vx, self.relaxation_length)
         C, D = output_rows(A, B, vx)

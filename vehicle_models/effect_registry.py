@@ -137,6 +137,27 @@ class Effect:
         """
         return v
 
+    def vehicle_at(self, v, ax: float):
+        """The vehicle's *linear-model* parameters at a longitudinal acceleration ``ax`` (scheduling on a_x).
+
+        Used by :meth:`EffectChain.observer_model` when it is given ``ax``
+        (a linear model scheduled on a_x as it is on the speed); the plant
+        gets a_x as an input instead.
+
+        Parameters
+        ----------
+        v : VehicleParams
+            The vehicle with the chain's :meth:`vehicle` changes (not modified).
+        ax : float
+            Longitudinal acceleration ``dv_x/dt`` [m/s^2].
+
+        Returns
+        -------
+        VehicleParams
+            ``v`` itself (default) or a changed copy.
+        """
+        return v
+
     def input_delay(self) -> float:
         """Pure dead time of the steer input [s].
 
