@@ -88,7 +88,8 @@ def _measurement_arg(args: dict, key: str = "measurement") -> None:
     v = args.get(key)
     items = list(v) if isinstance(v, (list, tuple)) else [v]
     for item in items:
-        if not (isinstance(item, (Measurement, ModelInputs, str, Path)) and (not isinstance(item, str) or item.strip())):
+        ok = isinstance(item, (Measurement, ModelInputs, str, Path)) and (not isinstance(item, str) or item.strip())
+        if not ok:
             _fail(key, "a Measurement (diagbench.load_measurement), a log file path or a list of them", item)
 
 

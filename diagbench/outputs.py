@@ -261,6 +261,28 @@ def check_output(out, inputs=(), force: bool = False, resumable: bool = False) -
 _HELD: dict = {}  # lock path -> [count, fd]
 
 
+def _prefix(out: Path, kind: str) -> str:
+    """Name prefix of :class:`atomic_output_dir`'s hidden folders beside ``out`` (``staging``, ``old``)."""
+    return f".{Path(out).name}.diagbench-{kind}-"
+
+
+def _recover(out: Path) -> None:
+    """Clean up after a writer of ``out`` that was killed (the caller holds the claim: none is alive).
+
+    Its staging folder is removed; an older ``out`` it had moved aside to replace it
+    (killed between the two renames) is put back if nothing took its place.
+    """
+    parent = Path(out).parent
+    if not parent.is_dir():
+        return
+    for p in sorted(parent.glob(_prefix(out, "old") + "*")):
+        if (p / "out").is_dir() and not Path(out).exists():
+            os.replace(p / "out", out)
+        shutil.rmtree(p, ignore_errors=True)
+    for p in parent.glob(_prefix(out, "staging") + "*"):
+        shutil.rmtree(p, ignore_errors=True)
+
+
 def _lock_path(out) -> Path:
     res = Path(out).resolve()
     return res.parent / f".{res.name}{LOCK_SUFFIX}"
@@ -313,8 +335,10 @@ class claim_output:
     pid and command and then linked into place, which fails if it exists: so
     exactly one process holds it.  A lock file that nobody holds any more
     (its process died: its ``flock`` is gone, or without ``flock`` its pid is
-    no longer alive on this host) is taken over.  Claims are counted within a
-    process (the CLI claims, then the writer claims again).
+    no longer alive on this host) is taken over, and what its writer left
+    beside ``out`` is cleaned up (a staging folder) or put back (an older
+    ``out`` moved aside).  Claims are counted within a process (the CLI
+    claims, then the writer claims again).
 
     Parameters
     ----------
@@ -362,6 +386,11 @@ class claim_output:
                               f"({err.filename or self.path})") from None
         _HELD[key] = [1, fd]
         self.held = True
+        try:
+            _recover(self.out)
+        except BaseException:
+            self.release()
+            raise
         return self
 
     def release(self) -> None:
@@ -455,12 +484,14 @@ class atomic_output_dir:
     """Context manager: write into a staging folder, put it in place of ``out`` on success only.
 
     ``with atomic_output_dir(out) as tmp:`` claims ``out`` (:class:`claim_output`)
-    and gives the staging folder, a new hidden folder next to ``out``.  On
-    success the marker (:data:`MARKER`) is added, every file and the folder
+    and gives the staging folder, a new hidden folder next to ``out``
+    (``.<name>.diagbench-staging-*``).  On success the marker (:data:`MARKER`) is added, every file and the folder
     are synced to disk, and the staging folder becomes ``out``: a new folder,
     or (``force``) the whole old folder is replaced, so no stale file of an
     older run stays beside the new ones.  On an exception (Ctrl-C included)
-    nothing in ``out`` changes.  The staging folder never outlives the call.
+    nothing in ``out`` changes.  The staging folder never outlives the call;
+    what a writer killed with SIGKILL left (its staging folder, an older
+    ``out`` it had moved aside) is cleaned up, or put back, by the next one.
 
     Parameters
     ----------
@@ -486,13 +517,16 @@ class atomic_output_dir:
         check_output(self.out, force=self.force)
         self.claim = claim_output(self.out).acquire()
         try:
-            check_output(self.out, force=self.force)  # as it is now that it is ours
             self.out.parent.mkdir(parents=True, exist_ok=True)
-            self.tmp = Path(tempfile.mkdtemp(prefix=".diagbench-", dir=self.out.parent))
+            check_output(self.out, force=self.force)  # as it is now that it is ours
+            self.tmp = Path(tempfile.mkdtemp(prefix=self._prefix("staging"), dir=self.out.parent))
         except BaseException:
             self.claim.release()
             raise
         return self.tmp
+
+    def _prefix(self, kind: str) -> str:
+        return _prefix(self.out, kind)
 
     def __exit__(self, exc_type, exc, tb):
         try:
@@ -511,7 +545,7 @@ class atomic_output_dir:
             os.chmod(self.tmp, 0o777 & ~_umask())  # a folder as mkdir would make it, not mkdtemp's 0700
             fsync_tree(self.tmp)
             if self.out.exists():
-                old = Path(tempfile.mkdtemp(prefix=".diagbench-old-", dir=self.out.parent))
+                old = Path(tempfile.mkdtemp(prefix=self._prefix("old"), dir=self.out.parent))
                 os.replace(self.out, old / "out")
             os.replace(self.tmp, self.out)
             _fsync_dir(self.out.parent)

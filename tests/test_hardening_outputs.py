@@ -144,6 +144,23 @@ def test_a_lock_file_left_by_a_dead_pid_is_taken_over(tmp_path, capsys, scenario
     assert not lock.exists()
 
 
+def test_what_a_killed_writer_left_is_put_back_or_cleaned_up_before_any_work(tmp_path, capsys, scenario, no_work):
+    """A writer killed between its two renames had moved the older ``out`` aside: it is put back, not lost."""
+    out = tmp_path / "o"
+    assert run(["run", scenario, "--out", out], capsys)[0] == 0
+    before = tree(out)
+    aside = tmp_path / ".o.diagbench-old-x1"
+    aside.mkdir()
+    os.replace(out, aside / "out")
+    (tmp_path / ".o.diagbench-staging-x2").mkdir()
+    (tmp_path / ".o.diagbench-staging-x2" / "summary.json").write_text("{}")
+    no_work.clear()
+    code, _, err = run(["run", scenario, "--out", out], capsys)
+    assert code == 2 and "--out exists and is not empty" in err, err  # the older results are back: kept
+    assert not no_work and tree(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "s.yaml"]
+
+
 # --------------------------------------------------------------------------- item 5: --force, --out ., marker
 def test_force_refuses_a_folder_diagbench_did_not_write(tmp_path, capsys, scenario, no_work):
     out = tmp_path / "mine"
@@ -155,8 +172,9 @@ def test_force_refuses_a_folder_diagbench_did_not_write(tmp_path, capsys, scenar
     study = study_file(tmp_path)
     for argv in (["run", scenario], ["sweep", study], ["tune", study]):
         code, _, err = run([*argv, "--out", out, "--force"], capsys)
-        assert code == 2 and err == (f"diagbench: error: {out} was not written by diagbench (no .diagbench-output); "
-                                     "refusing to replace it: move or delete it yourself, or choose another --out\n"), err
+        assert code == 2 and err == (f"diagbench: error: {out} was not written by diagbench (no "
+                                     ".diagbench-output); refusing to replace it: move or delete it yourself, "
+                                     "or choose another --out\n"), err
         assert tree(out) == before
     assert not no_work  # refused before any work
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "s.yaml", "study.yaml"]
@@ -198,8 +216,9 @@ def test_an_older_sweep_folder_without_the_marker_is_continued_and_marked(tmp_pa
     assert (out / ".diagbench-output").is_file()
 
 
-@pytest.mark.parametrize("where, what", [(".", "is the current folder"), ("..", "is your home folder"), ("../..", "holds the current folder"),
-                                         ("~", "is your home folder"), ("/", "is the root of the file system")])
+@pytest.mark.parametrize("where, what", [(".", "is the current folder"), ("..", "is your home folder"),
+                                         ("../..", "holds the current folder"), ("~", "is your home folder"),
+                                         ("/", "is the root of the file system")])
 @pytest.mark.parametrize("command", ["run", "sweep"])
 def test_out_dot_home_and_root_are_refused_before_any_work(tmp_path, capsys, monkeypatch, no_work, where, what,
                                                            command):
