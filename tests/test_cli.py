@@ -196,3 +196,13 @@ def test_tune_or_sweep_on_a_folder_that_is_not_a_sweep_is_refused_before_any_wor
         assert code == 2 and err == (f"diagbench: error: {out}: --out exists and is not empty and holds no sweep; "
                                      "choose a new folder, or --force to start again\n"), err
     assert [p.name for p in out.iterdir()] == ["n.txt"]
+
+
+def test_a_scenario_given_to_sweep_or_tune_is_named_as_one(tmp_path, capsys):
+    scen = SCEN / "paper_dlc_85kmh.yaml"
+    for cmd in ("sweep", "tune"):
+        code, _, err = run_cli([cmd, str(scen), "--out", str(tmp_path / "o")], capsys)
+        assert code == 2 and err == (f"diagbench: error: {scen} is a scenario file, not a study: use `diagbench run` / "
+                                     "`diagbench check`, or write a study file whose 'scenario:' names it (see "
+                                     "fault_scenarios/study_*.yaml)\n"), err
+    assert not (tmp_path / "o").exists()

@@ -121,9 +121,12 @@ def load_study(path, runs: int | None = None) -> Study:
     Raises
     ------
     ConfigError
-        For a missing file, bad YAML, unknown keys or bad values.
+        For a missing file, bad YAML, unknown keys or bad values, or a scenario file.
     """
     path = Path(path)
     data = load_yaml(path, "study file")
+    if isinstance(data, dict) and "scenario" not in data and {"vehicle", "maneuver"} & set(data):
+        raise ConfigError(f"{path} is a scenario file, not a study: use `diagbench run` / `diagbench check`, or "
+                          "write a study file whose 'scenario:' names it (see fault_scenarios/study_*.yaml)")
     study = study_from_dict(data, str(path), base_dir=path.parent)
     return study.with_runs(runs) if runs is not None else study
