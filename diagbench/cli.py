@@ -294,7 +294,8 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a scenario and write summary.json, report.md, figures and signals.csv")
     r.add_argument("scenario", help="scenario YAML file")
     r.add_argument("--out", required=True, help="output folder (written whole or not at all)")
-    r.add_argument("--force", action="store_true", help="replace an existing non-empty --out folder whole")
+    r.add_argument("--force", action="store_true",
+                   help="replace an existing --out folder whole (only one diagbench wrote: it holds .diagbench-output)")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("check", help="validate a scenario or study file without running it")
     c.add_argument("scenario", help="scenario YAML file, or a study file (checked as sweep and tune would)")
@@ -312,7 +313,8 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
         w.add_argument("--runs", type=int, default=None, help="number of runs (overrides the study's runs)")
         w.add_argument("--batch-size", type=int, default=None,
                        help="runs simulated at once (default the study's batch_size; results do not depend on it)")
-        w.add_argument("--force", action="store_true", help="start again in a folder that holds something else")
+        w.add_argument("--force", action="store_true",
+                       help="start again in a folder that holds something else (only one diagbench wrote)")
         w.add_argument("--workers", default=None, metavar="N",
                        help="local worker processes (default auto: one per core, one process for a small sweep; "
                             "1 = in this process; results do not depend on it)")
