@@ -155,3 +155,20 @@ def test_observer_model_scheduled_on_ax_is_the_plant_linearisation(ax):
     np.testing.assert_allclose(J[:, 7], m.B[:, 0], rtol=1e-6)
     # without ax: the static-load model (what the observers use)
     np.testing.assert_allclose(chain.observer_model(SEDAN, 25.0, pade=False).A, linear_matrices(SEDAN, 25.0)[0])
+
+
+@pytest.mark.parametrize("ax", [-5.0, 2.0])
+def test_linear_tyre_plant_is_the_scheduled_model(ax):
+    """The validation model's plant without tire_saturation (linear tyres) linearises to observer_model(ax=)."""
+    chain = EffectChain(effects_of({"longitudinal_load_transfer": {"gain": 1.0}}))
+    v = chain.model_vehicle(SEDAN)
+    assert v.linear_tyres
+    m = chain.observer_model(SEDAN, 25.0, pade=False, ax=ax)
+    plant = NonlinearPlant(v)
+    J = _jacobian(lambda xx, uu: plant.derivatives(0.0, xx, uu)[0, :4], np.zeros(7), np.array([[0.0, 25.0, ax]]))
+    np.testing.assert_allclose(J[:, :4], m.A, rtol=0, atol=1e-6 * np.abs(m.A).max())
+    np.testing.assert_allclose(J[:, 7], m.B[:, 0], rtol=1e-6)
+    # and the forces are linear in the slip at any size: F = C(a_x) alpha
+    out = plant.outputs(0.0, np.array([[0.0, 0.0, 0, 0, 0, 0, 0]]), np.array([[0.2, 25.0, ax]]))
+    sf, _ = axle_stiffness_scale(SEDAN, ax, 1.0)
+    assert out["force_front"][0] == pytest.approx(SEDAN.cornering_stiffness_front * sf * 0.2, rel=1e-12)

@@ -5,6 +5,7 @@ import pytest
 from vehicle_models.effect_catalogue import roll_stop_balance
 from vehicle_models.effects import EFFECTS, EffectChain, effects_of
 from vehicle_models.integrate import run_plant
+from vehicle_models.linear import linear_matrices
 from vehicle_models.params import load_vehicle, vehicle_from_dict
 from vehicle_models.plant import NonlinearPlant
 from vehicle_models.response import simulate_model
@@ -98,3 +99,24 @@ def test_vehicle_file_round_trip():
     assert v.effects["roll_bump_stop"] == {"angle": pytest.approx(np.deg2rad(3)), "stiffness": pytest.approx(2e5)}
     assert vehicle_from_dict(v.to_dict()).effects == v.effects
     assert "roll_stop_angle" not in v.to_dict()
+
+
+def test_validation_plant_keeps_linear_tyres_without_tire_saturation():
+    """A chain that needs the plant only for the stop keeps the linear tyres (no saturation for free)."""
+    assert EffectChain(effects_of(STOP)).model_vehicle(SEDAN).linear_tyres
+    assert not EffectChain(effects_of({**STOP, "tire_saturation": {"friction": 0.9}})).model_vehicle(SEDAN).linear_tyres
+    assert not EffectChain(effects_of(STOP)).vehicle(SEDAN).linear_tyres  # a scenario's car: Magic Formula tyres
+    v = EffectChain(effects_of(STOP)).model_vehicle(SEDAN)
+    plant = NonlinearPlant(v)
+    A, B, _, _ = linear_matrices(SEDAN, 25.0)
+    h = 1e-6
+    J = np.stack([(plant.derivatives(0.0, np.eye(7)[i][None] * h, np.array([[0.0, 25.0]]))[0, :4]
+                   - plant.derivatives(0.0, -np.eye(7)[i][None] * h, np.array([[0.0, 25.0]]))[0, :4]) / (2 * h)
+                  for i in range(4)], axis=1)
+    np.testing.assert_allclose(J, A, rtol=0, atol=1e-6 * np.abs(A).max())
+    # the tyres stay linear at the limit: a_y follows the steer instead of saturating near mu g
+    for kernel in ("numpy", "numba"):
+        lin = _steady(v, [0.1, 0.2], T=4.0, kernel=kernel)["ay"][:, -1]
+        assert lin[1] == pytest.approx(2 * lin[0], rel=0.05) and lin[1] > 12.0
+    mf = _steady(EffectChain(effects_of(STOP)).vehicle(SEDAN), [0.2], T=4.0)["ay"][0, -1]
+    assert mf < 10.5

@@ -88,6 +88,7 @@ class TireSaturation(Effect):
     observers = "not linear: the observers keep the linear tyres (their linearisation at straight running)"
     linear = False
     nonlinear = True
+    saturates_tyres = True
 
     def vehicle(self, v):
         return dataclasses.replace(v, friction=self.values["friction"])

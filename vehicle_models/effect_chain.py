@@ -8,6 +8,7 @@ catalogue (:mod:`vehicle_models.effect_catalogue`), so that
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -192,6 +193,28 @@ class EffectChain:
         for e in self.effects:
             v = e.vehicle(v)
         return v
+
+    def model_vehicle(self, v):
+        """The vehicle of the validation model's nonlinear plant: :meth:`vehicle`, with linear tyres unless an
+        effect saturates them (``tire_saturation``).
+
+        A chain that needs the plant for another reason (``roll_bump_stop``,
+        ``longitudinal_load_transfer``) keeps the linear model's tyres, so such a
+        candidate does not get the tyres' saturation for free.  (A scenario's
+        plant, :meth:`vehicle`, always has the Magic Formula tyres: the true car.)
+
+        Parameters
+        ----------
+        v : VehicleParams
+
+        Returns
+        -------
+        VehicleParams
+        """
+        v = self.vehicle(v)
+        if any(e.saturates_tyres for e in self.effects):
+            return v
+        return dataclasses.replace(v, linear_tyres=True)
 
     @property
     def ax_scheduled(self) -> bool:

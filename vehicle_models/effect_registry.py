@@ -99,6 +99,8 @@ class Effect:
     linear: ClassVar[bool] = True
     #: needs the nonlinear plant
     nonlinear: ClassVar[bool] = False
+    #: makes the tyres saturate (the Magic Formula) in the validation model's plant (``tire_saturation``)
+    saturates_tyres: ClassVar[bool] = False
     #: for a 'parameter' effect: the vehicle parameters to fit instead of adding the effect
     refit_params: ClassVar[tuple] = ()
     #: parameters ``explain`` holds at these values (what a log cannot tell apart from another effect)

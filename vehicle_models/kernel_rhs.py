@@ -93,18 +93,27 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
                                    + where(phi < -p.stop_angle, phi + p.stop_angle, 0.0))
         roll_moment = p.roll_stiffness * phi + p.roll_damping * pr + stop
         dz = p.long_transfer * ax  # longitudinal load transfer per wheel, front -> rear when accelerating
+        # linear tyres (``linear_tyres``: the validation model of a chain with a nonlinear effect but without
+        # tire_saturation): F = C(F_z) alpha per axle, the tyre law's stiffness at the axle load moved by dz
+        lin = p.linear_tyres > 0.5
+        d_f, d_r = -dz / p.fz0f, dz / p.fz0r
+        eps = p.stiffness_load_sensitivity
+        c_f = p.cf * where(d_f > -1.0, 1.0 + d_f, 0.0) * where(1.0 - eps * d_f > 0.0, 1.0 - eps * d_f, 0.0)
+        c_r = p.cr * where(d_r > -1.0, 1.0 + d_r, 0.0) * where(1.0 - eps * d_r > 0.0, 1.0 - eps * d_r, 0.0)
         ay_approx = vx * r
         dfz_f = (p.share_front * roll_moment + p.m_front * ay_approx * p.transfer_arm) / p.track
         dfz_r = ((1.0 - p.share_front) * roll_moment + p.m_rear * ay_approx * p.transfer_arm) / p.track
         if compliant:
             # the front tyre sees delta - k_c F_yf: solve a = kin - k_c F(a) from the linear solution
             # (exact for linear tyres) with two fixed-point steps (contraction k_c dF/da << 1)
-            a_f = where(lag, alpha_f, kin_f / (1.0 + p.compliance * p.cf))
+            a_f = where(lag, alpha_f, kin_f / (1.0 + p.compliance * where(lin, c_f, p.cf)))
             for _ in range(2):
                 fyf, _fyr = axle_forces(a_f, alpha_r, dfz_f, dfz_r, dz, p)
+                fyf = where(lin, c_f * a_f, fyf)
                 a_f = where(lag, a_f, kin_f - p.compliance * fyf)
             alpha_f = a_f
         fyf, fyr = axle_forces(alpha_f, alpha_r, dfz_f, dfz_r, dz, p)
+        fyf, fyr = where(lin, c_f * alpha_f, fyf), where(lin, c_r * alpha_r, fyr)
         lag_rate_f = lag_rate_r = 0.0 * vx
         if relax:
             if compliant:

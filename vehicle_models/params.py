@@ -291,6 +291,12 @@ class VehicleParams:
         Gain on the longitudinal load transfer ``M a_x h_cg / L`` of the
         nonlinear plant [-].  Set by the ``longitudinal_load_transfer`` effect,
         not a vehicle-file key (0: none).
+    linear_tyres : bool
+        The nonlinear plant uses linear tyres (``C alpha`` per axle, the
+        stiffness at the axle load): the validation model of a chain with a
+        nonlinear effect but without ``tire_saturation``
+        (:meth:`~vehicle_models.effect_chain.EffectChain.model_vehicle`).  Not a
+        vehicle-file key.
     """
 
     name: str
@@ -322,6 +328,7 @@ class VehicleParams:
     roll_stop_angle: float = 0.0  # set by effects (roll_bump_stop), not a vehicle-file key
     roll_stop_stiffness: float = 0.0
     pitch_transfer: float = 0.0  # set by effects (longitudinal_load_transfer), not a vehicle-file key
+    linear_tyres: bool = False  # the validation model's plant without tire_saturation, not a vehicle-file key
 
     @property
     def wheelbase(self) -> float:

@@ -40,6 +40,11 @@ the third input ``a_x`` moves ``dz = gain M a_x h_cg / (2 L)`` from each front
 wheel to each rear wheel (braking, ``a_x < 0``, loads the front), so the
 load-sensitive tyres change their stiffness and grip with it; the axle masses
 of the lateral transfer keep their static values.
+Linear tyres (``VehicleParams.linear_tyres``, off by default): each axle's
+force is ``C alpha`` with the tyre law's stiffness at the axle load
+(``C r (1 - eps_c (r - 1))``, ``r`` moved only by the longitudinal transfer),
+the validation model of a chain with a nonlinear effect but without
+``tire_saturation``.
 
 With linear tyres and small angles this is exactly the linear model: the
 Jacobian at straight running equals ``linear_matrices(v, v_x)`` (tested).
@@ -129,6 +134,9 @@ class PlantParams:
     long_transfer : ndarray
         Load moved from each front wheel to each rear wheel per unit ``a_x``
         (``longitudinal_load_transfer``: ``gain M h_cg / (2 L)``) [N s^2/m]; 0: none.
+    linear_tyres : ndarray
+        1: linear tyres ``C(F_z) alpha`` per axle instead of the Magic Formula
+        (:attr:`VehicleParams.linear_tyres`), 0: the Magic Formula.
     q00, q01, q02, q11, q12, q22 : ndarray
         Entries of the (symmetric) inverse of the 3x3 body block of
         :func:`~vehicle_models.linear.mass_matrix` (SI).
@@ -168,6 +176,7 @@ class PlantParams:
     stop_angle: np.ndarray  # roll bump stop
     stop_stiffness: np.ndarray
     long_transfer: np.ndarray  # per-wheel load moved front -> rear per unit a_x
+    linear_tyres: np.ndarray  # 1: linear tyres (validation model without tire_saturation)
     q00: np.ndarray  # inverse of the 3x3 body block of the mass matrix
     q01: np.ndarray
     q02: np.ndarray
@@ -196,6 +205,7 @@ class PlantParams:
             friction_load_sensitivity=t.friction_load_sensitivity,
             stop_angle=v.roll_stop_angle, stop_stiffness=v.roll_stop_stiffness,
             long_transfer=v.pitch_transfer * v.mass * v.cg_height / (2.0 * v.wheelbase),
+            linear_tyres=1.0 if v.linear_tyres else 0.0,
             q00=pinv[0, 0], q01=pinv[0, 1], q02=pinv[0, 2], q11=pinv[1, 1], q12=pinv[1, 2], q22=pinv[2, 2],
             wheel_fz0=np.array([fz0f, fz0f, fz0r, fz0r]),
             wheel_c=np.array([v.cornering_stiffness_front] * 2 + [v.cornering_stiffness_rear] * 2),
