@@ -48,10 +48,18 @@ def test_non_empty_out_is_kept_unless_force_and_force_replaces_it_whole(tmp_path
     code, _, err = run(["run", scenario, "--out", out], capsys)
     assert code == 2 and "not empty" in err and "--force" in err
     assert (out / "report.md").read_text() == "my own notes"
+    # a folder diagbench did not write is never replaced, even with --force
     code, _, err = run(["run", scenario, "--out", out, "--force"], capsys)
+    assert code == 2 and "not written by diagbench" in err, err
+    assert (out / "report.md").read_text() == "my own notes" and (out / "stale.png").exists()
+    # one diagbench wrote is replaced whole
+    mine = tmp_path / "mine"
+    assert run(["run", scenario, "--out", mine], capsys)[0] == 0
+    (mine / "stale.png").write_text("old")
+    code, _, err = run(["run", scenario, "--out", mine, "--force"], capsys)
     assert code == 0, err
-    assert not (out / "stale.png").exists()  # replaced whole: nothing of the older content stays
-    assert (out / "summary.json").exists() and "my own notes" not in (out / "report.md").read_text()
+    assert not (mine / "stale.png").exists()  # replaced whole: nothing of the older content stays
+    assert (mine / "summary.json").exists() and (mine / ".diagbench-output").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".diagbench")]
 
 

@@ -79,7 +79,7 @@ def test_run_writes_every_output_outside_pyplot(tmp_path):
     code = (f"from diagbench.cli import main\nassert main(['run', {str(sc)!r}, '--out', {str(out)!r}]) == 0")
     loaded = _loaded(code, "matplotlib.pyplot", "matplotlib.figure", "diagbench.validation", "diagbench.diagnose")
     assert loaded == {"matplotlib.figure"}, loaded
-    assert {p.name for p in out.iterdir()} == {"summary.json", "report.md", "signals.csv", *FIGURES}
+    assert {p.name for p in out.iterdir()} == {"summary.json", "report.md", "signals.csv", ".diagbench-output", *FIGURES}
     md = (out / "report.md").read_text()
     from PIL import Image
 
