@@ -219,7 +219,8 @@ def test_directory_given_as_a_log_says_so(tmp_path, capsys, lines):
     write(d / "run1.csv", lines)
     write(d / "run2.csv", lines)
     assert error_line(tmp_path, capsys, d) == (f"{d}: is a directory, not a measurement file; give a file in it "
-                                               "(it holds run1.csv, run2.csv)")
+                                               "(it holds run1.csv, run2.csv), or a folder of per-channel arrays "
+                                               "(NAME.npy with its time base NAME_t.npy)")
 
 
 def european(lines, header=HEADER):

@@ -1,4 +1,5 @@
-"""Measurement import: CSV, Racelogic VBOX ``.vbo``, MDF4, MAT -> canonical signals in SI.
+"""Measurement import: CSV, Racelogic VBOX ``.vbo``, MDF4, MAT, a folder of per-channel ``.npy`` arrays ->
+canonical signals in SI.
 
 Canonical signals (ISO 8855, SI): ``time`` [s], ``speed`` [m/s], ``steer`` [rad, front
 road-wheel angle], ``ay`` [m/s^2], ``yaw_rate`` [rad/s], ``roll_rate`` [rad/s]; optional
@@ -7,11 +8,11 @@ Header unit suffixes (``yaw_rate [deg/s]``, ``speed (km/h)``) are honoured.
 
 A mapping (YAML file or dict) lets real logs load without editing::
 
-    format: vbo                 # csv | vbo | mdf | mat; default from the file suffix
+    format: vbo                 # csv | vbo | mdf | mat | npy; default from the file suffix (npy: a folder)
     steering_ratio: 15.5        # optional; else the vehicle's steering.ratio
     check_units: true           # plausibility checks of units (default true)
     delimiter: ";"              # csv only (default: sniffed from the header line)
-    decimal: ","                # csv only (default ".")
+    decimal: ","                # csv only (default "."; "," read by itself in a ';' file of decimal commas)
     time: {column: time, unit: hhmmss}      # unit: any time unit or hhmmss (UTC HHMMSS.SS)
     columns:
       speed: {column: velocity, unit: km/h}
@@ -25,6 +26,10 @@ name.
 
 Logs as they come off a test track (:func:`load_measurement`, in this order):
 
+0. channels on their own time bases (a folder of ``NAME.npy`` + ``NAME_t.npy``, MDF4 channel
+   groups on different rasters) are put on one uniform grid (:mod:`.multirate`); exact duplicate
+   rows and repeated time stamps are dropped (the first row of each time stamp kept); a time
+   column without a unit that reads as milliseconds is refused;
 1. ``start``/``end`` cut the log (seconds since its first sample) before anything is judged;
 2. units are judged on the whole channel (99th percentile of ``|x|``, and kinematics):
    a wrong unit is an error that names the likely one (``is it deg?``);
@@ -39,8 +44,9 @@ Nothing is dropped silently: ``Measurement.findings`` says what was done, ``raw`
 whole file in SI, ``valid`` marks the bridged samples, ``segments``/``dropped`` say what was
 kept and what was left out, and ``quality`` describes the file as read (after the cut).
 
-Submodules: :mod:`.mapping` (mapping schema), :mod:`.readers` (file formats), :mod:`.quality`
-(quality report), :mod:`.loader` (the steps), :mod:`.segments`, :mod:`.held`, :mod:`.cleaning`,
+Submodules: :mod:`.mapping` (mapping schema), :mod:`.readers` (file formats), :mod:`.multirate`
+(channels on their own time bases), :mod:`.quality` (quality report), :mod:`.loader` (the steps),
+:mod:`.segments`, :mod:`.held`, :mod:`.cleaning`,
 :mod:`.plausibility` (unit checks), :mod:`.records` and :mod:`.measurement`; their public
 names are re-exported here.
 """

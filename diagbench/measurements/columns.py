@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import DataError, UnitError, closest
 from ..units import convert_to_si, parse_quantity
 from .mapping import CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, _as_mapping
-from .readers import READERS, RawTable, parse_hhmmss
+from .readers import READERS, RawTable, npy_channels, parse_hhmmss
 
 __all__ = ["SUFFIX_FORMATS", "read_table", "resolve_columns", "columns_to_si", "check_time"]
 
@@ -45,10 +45,17 @@ def read_table(path, mapping) -> tuple[Path, ColumnMapping, RawTable]:
     """
     path = Path(path)
     if path.is_dir():
-        raise DataError(f"{path}: is a directory, not a measurement file; give a file in it{_listing(path)}")
+        m = _as_mapping(mapping)
+        if m.format in (None, "npy") and npy_channels(path):
+            return path, m, READERS["npy"](path, m)
+        raise DataError(f"{path}: is a directory, not a measurement file; give a file in it{_listing(path)}, or a "
+                        "folder of per-channel arrays (NAME.npy with its time base NAME_t.npy)")
     if not path.is_file():
         raise DataError(f"{path}: measurement file not found")
     m = _as_mapping(mapping)
+    if m.format == "npy":
+        raise DataError(f"{path}: format npy is a folder of per-channel arrays (NAME.npy with NAME_t.npy); give "
+                        "the folder, not a file")
     fmt = m.format or SUFFIX_FORMATS.get(path.suffix.lower())
     if fmt is None:
         raise DataError(f"{path}: cannot tell the file format from '{path.suffix}'; set 'format:' "

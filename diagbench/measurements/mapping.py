@@ -30,7 +30,7 @@ CANONICAL: dict[str, tuple[str, str]] = {
 }
 REQUIRED = ("speed", "steer", "ay", "yaw_rate", "roll_rate")
 SIGNALS = tuple(k for k in CANONICAL if k != "time")
-FORMATS = ("csv", "vbo", "mdf", "mat")
+FORMATS = ("csv", "vbo", "mdf", "mat", "npy")
 
 
 @dataclass(frozen=True)

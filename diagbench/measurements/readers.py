@@ -13,7 +13,8 @@ from ..errors import DataError
 from .mapping import ColumnMapping
 
 __all__ = ["RawTable", "split_header", "check_text", "read_csv_table", "read_vbo_table", "read_mat_table",
-           "read_mdf_table", "READERS", "parse_hhmmss", "MAX_MEASUREMENT_BYTES", "check_size"]
+           "read_mdf_table", "read_npy_dir", "npy_channels", "READERS", "parse_hhmmss", "MAX_MEASUREMENT_BYTES",
+           "check_size"]
 
 #: largest measurement file read [bytes]; a text log is read whole into memory
 MAX_MEASUREMENT_BYTES = 2 << 30
@@ -405,9 +406,9 @@ def read_mat_table(path: Path, m: ColumnMapping) -> RawTable:
 def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
     """MDF4 via asammdf (optional: ``pip install diagbench[mdf]``).
 
-    Channels are loaded lazily; ``time`` is the master time of the first loaded
-    channel with the most samples, and channels on another time base are linearly
-    interpolated onto it (reported in ``quality.notes``).
+    Channels are loaded lazily; ``time`` is the master time of the channels used when they
+    share one raster; channel groups on different rasters are put on one uniform grid by
+    :func:`~.multirate.resample` (the span they all cover; said in ``quality.notes``).
 
     Parameters
     ----------
@@ -437,19 +438,23 @@ def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
     table = RawTable({n: None for n in names + (["time"] if "time" not in names else [])}, units)
 
     def loader(wanted):
+        from .multirate import resample
+
         sigs = {n: mdf.get(n) for n in wanted if n != "time" or "time" in names}
         if not sigs:
             raise DataError(f"{path}: no channel to read")
-        base = max(sigs.values(), key=lambda s: len(s.timestamps)).timestamps
-        out = {}
         for n, s in sigs.items():
             units[n] = str(getattr(s, "unit", "") or "") or None
-            ts, x = np.asarray(s.timestamps, float), np.asarray(s.samples, float)
-            if len(ts) != len(base) or not np.array_equal(ts, base):
-                table.notes.append(f"channel '{n}' ({len(ts)} samples) linearly interpolated onto the "
-                                   f"{len(base)}-sample time base")
-                x = np.interp(base, ts, x, left=np.nan, right=np.nan)
-            out[n] = x
+        chans = {n: (np.asarray(s.timestamps, float), np.asarray(s.samples, float)) for n, s in sigs.items()}
+        same = all(len(c[0]) == len(next(iter(chans.values()))[0]) and np.array_equal(c[0], next(iter(
+            chans.values()))[0]) for c in chans.values())
+        if same:  # one raster: read as recorded
+            base = next(iter(chans.values()))[0]
+            out = {n: c[1] for n, c in chans.items()}
+        else:  # channel groups on different rasters: one uniform grid, said in the notes
+            g = resample(chans, str(path))
+            table.notes.extend(g.notes)
+            base, out = g.time, dict(g.values)
         if "time" in wanted and "time" not in names:
             out["time"] = np.asarray(base, float)
             units["time"] = "s"
@@ -459,9 +464,114 @@ def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
     return table
 
 
+_AXES = "xyz"
+
+
+def npy_channels(path: Path) -> dict:
+    """The per-channel arrays of a folder: ``NAME.npy`` with its time base ``NAME_t.npy`` -> {NAME: (values, t)}.
+
+    Parameters
+    ----------
+    path : Path
+        A folder.
+
+    Returns
+    -------
+    dict
+        NAME -> (path of the values, path of the time base); empty when there is none.
+    """
+    files = {p.name: p for p in path.iterdir() if p.is_file() and p.suffix == ".npy"}
+    return {n[:-4]: (p, files[n[:-4] + "_t.npy"]) for n, p in sorted(files.items())
+            if not n.endswith("_t.npy") and n[:-4] + "_t.npy" in files}
+
+
+def read_npy_dir(path: Path, m: ColumnMapping) -> RawTable:
+    """A folder of per-channel NumPy arrays, each ``NAME.npy`` with its own time base ``NAME_t.npy``.
+
+    A 1-D array (or one column) is the column ``NAME``; a 2-D array of k columns gives ``NAME.0`` ...
+    ``NAME.k-1`` (also ``NAME.x``, ``NAME.y``, ``NAME.z`` for three).  The channels the mapping uses
+    are put on one uniform grid (:func:`~.multirate.resample`, said in ``notes``), which is the
+    ``time`` column; the time bases share one clock, in seconds unless the mapping's ``time.unit`` says.
+    Arrays are memory-mapped; only the channels used are read.
+
+    Parameters
+    ----------
+    path : Path
+        The folder.
+    m : ColumnMapping
+
+    Returns
+    -------
+    RawTable
+
+    Raises
+    ------
+    DataError
+        No ``NAME.npy`` + ``NAME_t.npy`` pair, an unreadable array, or what :func:`~.multirate.resample` refuses.
+    """
+    from .multirate import resample
+
+    pairs = npy_channels(path)
+    if not pairs:
+        raise DataError(f"{path}: no per-channel arrays (NAME.npy with its time base NAME_t.npy) in this folder")
+
+    def load(p: Path) -> np.ndarray:
+        check_size(p)
+        try:
+            a = np.load(p, mmap_mode="r", allow_pickle=False)
+        except Exception as err:  # numpy raises several types for a broken file
+            raise DataError(f"{p}: cannot read as a NumPy array ({type(err).__name__}: {err})") from None
+        if a.dtype.kind not in "biuf":
+            raise DataError(f"{p}: expected numbers, got an array of {a.dtype}")
+        return a
+
+    shapes = {}
+    for n, (p, _) in pairs.items():
+        a = load(p)
+        shapes[n] = a.shape
+    cols: dict = {"time": None}
+    aliases: dict = {}
+    owner: dict = {}
+    for n, shape in shapes.items():
+        k = shape[1] if len(shape) == 2 else 1
+        if len(shape) > 2:
+            continue
+        if len(shape) == 1 or k == 1:
+            cols[n], owner[n] = None, (n, None)
+        else:
+            for i in range(k):
+                cols[f"{n}.{i}"], owner[f"{n}.{i}"] = None, (n, i)
+                if k == 3:
+                    aliases[f"{n}.{_AXES[i]}"] = f"{n}.{i}"
+    table = RawTable(cols, {}, aliases)
+
+    def loader(wanted):
+        names = sorted({owner[w][0] for w in wanted if w != "time"})
+        if not names:
+            raise DataError(f"{path}: no channel to read")
+        chans = {n: (np.asarray(load(pairs[n][1]), dtype=float), np.asarray(load(pairs[n][0]), dtype=float))
+                 for n in names}
+        unit = (m.time.unit if m.time is not None and m.time.unit else None) or "s"
+        g = resample(chans, str(path), unit)
+        table.notes.extend(g.notes)
+        out = {}
+        for w in wanted:
+            if w == "time":
+                out[w] = g.time
+            else:
+                n, i = owner[w]
+                v = g.values[n]
+                out[w] = v if i is None else v[:, i]
+        return out
+
+    table.loader = loader
+    return table
+
+
 #: format name -> reader(path, mapping) -> RawTable
 READERS: dict[str, Callable[[Path, ColumnMapping], RawTable]] = {
     "csv": read_csv_table, "vbo": read_vbo_table, "mdf": read_mdf_table, "mat": read_mat_table,
+    "npy": read_npy_dir,
 }
 
 
