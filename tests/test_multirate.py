@@ -208,3 +208,20 @@ def test_comma2k19_example_loads_as_it_comes(tmp_path, capsys):
     assert np.corrcoef(r, v * lp(m["steer"]))[0, 1] > 0.8
     k = np.dot(ay - ay.mean(), v * r - np.mean(v * r)) / np.sum((v * r - np.mean(v * r)) ** 2)
     assert 0.8 < k < 1.3, k  # ay = k * speed * yaw_rate: the units are right
+
+
+@pytest.mark.skipif(not COMMA.is_dir(), reason="shared/data/comma2k19-example is not here")
+def test_comma2k19_to_csv_example_writes_the_canonical_log(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("comma2k19_to_csv", ROOT / "examples" / "comma2k19_to_csv.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main([str(COMMA), str(tmp_path / "c.csv")]) == 0
+    assert "wrote" in capsys.readouterr().out
+    back, m = load_measurement(tmp_path / "c.csv"), load_measurement(COMMA, MAPPING)
+    np.testing.assert_array_equal(back.time, m.time)
+    for k in ("speed", "steer", "ay", "yaw_rate", "roll_rate"):
+        np.testing.assert_array_equal(back[k], m[k])
+    assert mod.main([str(tmp_path / "nope"), str(tmp_path / "d.csv")]) == 2
+    assert "measurement file not found" in capsys.readouterr().err
