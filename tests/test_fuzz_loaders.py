@@ -10,7 +10,7 @@ repeated rows and repeated time stamps, time steps in unit-less milliseconds) go
 * ``diagbench.scenario.scenario_from_dict`` and ``diagbench.scenario.load_scenario``
 * ``vehicle_models.params.load_vehicle``
 * ``diagbench.measurements.mapping.mapping_from_dict`` and ``read_mapping_file``
-* ``diagbench.measurements.load_measurement``
+* ``diagbench.measurements.load_measurement`` (also on folders of per-channel ``.npy`` arrays)
 
 The property: a loader either returns, or raises one of the project's own
 :class:`~diagbench.errors.DiagbenchError` types whose message is one non-empty
@@ -548,6 +548,75 @@ def test_fuzz_unitless_ms_time_is_refused(work, fs, duration, seed, how):
         assert m.quality.median_dt == pytest.approx(1.0 / fs, rel=1e-3)
 
 
+@st.composite
+def npy_folders(draw):
+    """{name: (values, time base)} of arrays as a folder of per-channel .npy files holds them, then damage."""
+    import numpy as np
+
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    out = {}
+    for name in draw(st.lists(st.sampled_from(["speed", "swa", "imu", "gyro", "x"]), min_size=1, max_size=4,
+                              unique=True)):
+        n = draw(st.sampled_from([0, 1, 2, 5, 50, 400]))
+        rate = draw(st.sampled_from([10.0, 89.0, 104.0, 200.0, 1e-3, 1e6]))
+        t = draw(st.sampled_from([0.0, 46408.5, -5.0, 1e12])) + np.cumsum(
+            np.full(n, 1.0 / rate) * rng.uniform(0.7, 1.3, n))
+        shape = draw(st.sampled_from([(n,), (n, 1), (n, 3), (n, 2, 2), (n + 1,), (max(n - 1, 0), 3), ()]))
+        x = rng.normal(0, 10 ** rng.uniform(-3, 3), shape) if shape else np.float64(1.0)
+        op = draw(st.sampled_from(["none", "none", "nan_t", "nan_x", "back", "same", "int", "bool", "t2d", "gap"]))
+        if n and op == "nan_t":
+            t[draw(st.integers(0, n - 1))] = np.nan
+        elif op == "nan_x" and np.size(x) and np.ndim(x):
+            x.flat[draw(st.integers(0, x.size - 1))] = np.nan
+        elif n > 2 and op == "back":
+            t[n // 2] = t[0]
+        elif n > 2 and op == "same":
+            t[n // 2] = t[n // 2 - 1]
+        elif op == "int":
+            x = np.asarray(np.round(x), dtype=np.int16)
+        elif op == "bool":
+            x = np.asarray(x) > 0
+        elif op == "t2d":
+            t = t[:, None]
+        elif n > 4 and op == "gap":
+            t[n // 2:] += 50.0 / rate
+        out[name] = (x, t)
+    return out
+
+
+@settings(PROFILE, max_examples=max(PROFILE.max_examples // 3, 20))
+@given(folder=npy_folders(), mapping=st.none() | st.fixed_dictionaries({"columns": st.fixed_dictionaries({}, optional={
+    k: st.sampled_from(["speed", "swa", "imu.x", "imu.1", "gyro.z", "x", "nope"]) for k in
+    ("speed", "steering_wheel", "ay", "yaw_rate", "roll_rate")})}, optional={"steering_ratio": st.just(15)}))
+def test_fuzz_npy_folder(work, folder, mapping):
+    """A folder of per-channel arrays with any shapes, rates, NaN, time going back, gaps: loads or one line."""
+    import numpy as np
+
+    d = work / "npy"
+    if d.exists():
+        for p in d.iterdir():
+            p.unlink()
+    d.mkdir(exist_ok=True)
+    for name, (x, t) in folder.items():
+        np.save(d / f"{name}.npy", x)
+        np.save(d / f"{name}_t.npy", t)
+    where = mapping_from_dict.__defaults__[0]
+    check(lambda: load_measurement(d, mapping, vehicle="sedan"), str(d), where, counter="npy_folder")
+
+    def every_channel():  # the grid of all channels, whatever the mapping names
+        from diagbench.measurements.mapping import ColumnMapping
+        from diagbench.measurements.readers import read_npy_dir
+
+        table = read_npy_dir(d, ColumnMapping())
+        got = table.load(list(table.columns))
+        t = got["time"]
+        assert t.ndim == 1 and t.size >= 2 and np.all(np.diff(t) > 0), t
+        assert all(np.shape(v) == t.shape for v in got.values())
+        assert any(n.startswith("grid: ") for n in table.notes)
+
+    check(every_channel, str(d), counter="npy_folder")
+
+
 # ----------------------------------------------------------------------------- known issues, pinned
 def _base_scenario(**maneuver):
     d = copy.deepcopy(SCENARIO)
@@ -592,7 +661,7 @@ def test_fixed_k6_vehicle_path_control_character(work):
 def test_thorough_profile_ran_at_least_10000_cases():
     """In the thorough profile, the tests above ran at least 10,000 generated cases in all."""
     fuzzed = {k: n for k, n in COUNTS.items() if k != "known"}
-    if not THOROUGH or len(fuzzed) < 10:
+    if not THOROUGH or len(fuzzed) < 11:
         pytest.skip("counts cases only in a full run with HYPOTHESIS_PROFILE=thorough")
     print(fuzzed)
     assert sum(fuzzed.values()) >= 10_000, fuzzed

@@ -152,6 +152,8 @@ def resample(channels: dict, where: str, unit: str = "s") -> Grid:
     info = {}
     for name, (t, x) in channels.items():
         t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+        if t.ndim == 2 and t.shape[1] == 1:
+            t = t[:, 0]
         if x.ndim == 2 and x.shape[1] == 1:
             x = x[:, 0]
         if x.ndim not in (1, 2) or x.shape[0] != t.size:
@@ -180,10 +182,11 @@ def resample(channels: dict, where: str, unit: str = "s") -> Grid:
         for j in np.flatnonzero(gaps[n]):
             a, b = t[j], t[j + 1]
             hit = (grid > a) & (grid < b)
-            if hit.any() or (a < hi and b > lo):
+            if a < hi and b > lo:
                 inside |= hit
+                what = f"{int(hit.sum())} grid points there are left out" if hit.any() else "no grid point there"
                 gap_text.append(f"{n} has no sample for {b - a:.4g} {unit} (from {a:.6g} to {b:.6g} {unit}): "
-                                f"{int(hit.sum())} grid points there are left out (the log is split there)")
+                                f"{what} (the log is split there)")
     grid = grid[~inside]
     if grid.size < 2:
         raise DataError(f"{where}: fewer than 2 grid points are left where all channels have samples")
