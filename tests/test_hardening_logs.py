@@ -223,17 +223,18 @@ def test_directory_given_as_a_log_says_so(tmp_path, capsys, lines):
                                                "(NAME.npy with its time base NAME_t.npy)")
 
 
-def european(lines, header=HEADER):
-    return [";".join(header)] + [ln.replace(",", ";").replace(".", ",") for ln in lines]
+def european(lines, header=HEADER, sep=";"):
+    return [sep.join(header)] + [ln.replace(",", sep).replace(".", ",") for ln in lines]
 
 
-def test_european_excel_export_is_read_with_a_note(tmp_path, capsys, lines):
-    """';' separators and decimal commas: it failed with "cannot read '0,00' as a number" and no hint."""
+@pytest.mark.parametrize("sep, said", [(";", "';'"), ("\t", "tab")])
+def test_european_excel_export_is_read_with_a_note(tmp_path, capsys, lines, sep, said):
+    """';' (or tab) separators and decimal commas: it failed with "cannot read '0,00' as a number", no hint."""
     path = tmp_path / "eu.csv"
-    path.write_text("\n".join(european(lines)) + "\n")
+    path.write_text("\n".join(european(lines, sep=sep)) + "\n")
     doc, out = compare(tmp_path, capsys, path)
     assert doc["data"]["segments"][0]["samples"] == len(lines)
-    assert any("numbers with a decimal comma (like '0,00') in a ';'-separated file" in n
+    assert any(f"numbers with a decimal comma (like '0,00') in a {said}-separated file" in n
                and 'set decimal: "," in the mapping' in n for n in notes(out)), notes(out)
     ref, _ = compare(tmp_path, capsys, write(tmp_path / "us.csv", lines), out="ref")
     assert doc["overall_nrmse"] == ref["overall_nrmse"]

@@ -221,8 +221,9 @@ def read_csv_table(path: Path, m: ColumnMapping) -> RawTable:
         if len(r) != len(names):
             raise DataError(f"{path}: line {ln}: expected {len(names)} fields like the header, got {len(r)}")
     notes = []
-    if m.decimal is None and delim == ";" and _decimal_commas(rows):
-        notes.append(f"numbers with a decimal comma (like {_decimal_commas(rows)!r}) in a ';'-separated file (a "
+    if m.decimal is None and delim in (";", "\t") and _decimal_commas(rows):
+        sep = "';'" if delim == ";" else "tab"
+        notes.append(f"numbers with a decimal comma (like {_decimal_commas(rows)!r}) in a {sep}-separated file (a "
                      "European spreadsheet export): read with decimal ',' (set decimal: \",\" in the mapping to "
                      "say so)")
         rows = [[c.replace(",", ".") for c in r] for r in rows]
