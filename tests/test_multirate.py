@@ -70,6 +70,8 @@ def folder(chans, tmp_path_factory):
         np.save(d / f"{n}_t.npy", t)
     (d / "README.txt").write_text("not an array\n")
     np.save(d / "orphan.npy", np.zeros(3))  # no time base: not a channel
+    np.save(d / "image.npy", np.zeros((3, 2, 2)))  # 3-D: not a channel, said
+    np.save(d / "image_t.npy", np.arange(3.0))
     return d
 
 
@@ -102,6 +104,7 @@ def test_grid_and_values_are_np_interp_on_the_common_span(chans, folder):
     k = np.abs(grid[:, None] - tq[None, :]).argmin(axis=1)
     np.testing.assert_array_equal(got["swa"], xq[k])
     notes = table.notes
+    assert "not read (only 1-D and 2-D arrays are channels): image.npy (shape (3, 2, 2))" in notes
     assert any(n.startswith(f"channel 'speed': {ts.size} samples at 49.97 Hz") and "linearly interpolated" in n
                for n in notes)
     assert any(n.startswith("channel 'held'") and "sample-and-hold" in n and "rebuilt" in n for n in notes)

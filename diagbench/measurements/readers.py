@@ -533,9 +533,11 @@ def read_npy_dir(path: Path, m: ColumnMapping) -> RawTable:
     cols: dict = {"time": None}
     aliases: dict = {}
     owner: dict = {}
+    skipped = []
     for n, shape in shapes.items():
         k = shape[1] if len(shape) == 2 else 1
         if len(shape) > 2:
+            skipped.append(f"{n}.npy (shape {shape})")
             continue
         if len(shape) == 1 or k == 1:
             cols[n], owner[n] = None, (n, None)
@@ -545,6 +547,8 @@ def read_npy_dir(path: Path, m: ColumnMapping) -> RawTable:
                 if k == 3:
                     aliases[f"{n}.{_AXES[i]}"] = f"{n}.{i}"
     table = RawTable(cols, {}, aliases)
+    if skipped:
+        table.notes.append(f"not read (only 1-D and 2-D arrays are channels): {', '.join(skipped)}")
 
     def loader(wanted):
         names = sorted({owner[w][0] for w in wanted if w != "time"})
