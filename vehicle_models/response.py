@@ -146,6 +146,7 @@ def initial_state(vehicle, chain: EffectChain, steer0: float, speed0: float, y0)
     """
     m = chain.linear_part().observer_model(vehicle, float(speed0), pade=False)
     A, B, C, D = m.A, m.B[:, 0], m.C, m.D[:, 0]
+    steer0 = float(steer0) - float(getattr(m, "input_offset", 0.0))  # what the vehicle is driven with
     xs = _state_scale(m)
     d_scale = np.abs(A) @ xs + np.abs(B) * 0.02
     ok = np.isfinite(np.asarray(y0, float))
@@ -164,8 +165,12 @@ def _dt(t) -> float:
     return float(np.median(np.diff(t))) if t.size > 1 else 0.01
 
 
-def _linear_cg(cases, t, steer, speed, x0s, grid=None):
-    """CG signals (n, T, 6) of linear vehicle parts from states ``x0s`` (None: rest) on a speed ``grid``."""
+def _linear_cg(cases, t, steer, speed, x0s, grid=None, free=False):
+    """CG signals (n, T, 6) of linear vehicle parts from states ``x0s`` (None: rest) on a speed ``grid``.
+
+    ``free``: the free response (no input at all: the steer offset of a
+    ``steer_offset`` effect is not applied either).
+    """
     dt = _dt(t)
     grid = _speed_grid(speed) if grid is None else grid
     models = [chain.observer_model(v, grid, pade=False) for v, chain in cases]
@@ -179,7 +184,8 @@ def _linear_cg(cases, t, steer, speed, x0s, grid=None):
     D = np.stack([r[1] for r in rows])  # (n, G, 6)
     Ad, Bd = discretise(A, B, dt)
     Bd = Bd[..., 0]
-    u = np.stack([DeadTime.shift(steer, m.delay, dt) for m in models])  # (n, T)
+    u = np.stack([DeadTime.shift(steer - (0.0 if free else float(getattr(m, "input_offset", 0.0))), m.delay, dt)
+                  for m in models])  # (n, T): what the vehicle is driven with
     pos = np.clip(np.interp(speed, grid, np.arange(grid.size)), 0, grid.size - 1 - 1e-12)
     i0 = np.floor(pos).astype(int)
     w = pos - i0
@@ -278,7 +284,7 @@ def _free(cases, t, speed, grid, horizon: int):
         k = sub[0][1].observer_model(sub[0][0], float(speed[0]), pade=False).A.shape[-1]
         rep = [c for c in sub for _ in range(k)]
         eye = np.tile(np.eye(k), (len(sub), 1))
-        cg = _linear_cg(rep, t, np.zeros(t.size), speed, eye, grid)
+        cg = _linear_cg(rep, t, np.zeros(t.size), speed, eye, grid, free=True)
         return list(cg.reshape(len(sub), k, *cg.shape[1:]))
 
     keys = [_key(v, chain, "free", t, speed, np.array([horizon, grid[0], grid[-1], grid.size]))

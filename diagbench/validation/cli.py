@@ -231,7 +231,10 @@ def _cmd_fit(args) -> int:
     prog.say(f"fitting {', '.join(names)}")
     fr = fit(v, inp, names, initial=args.initial)
     prog.close()
-    doc = {**_files(args), **fr.to_dict(), "data": _data_doc(ms, inp)}
+    from .excitation import excitation
+
+    doc = {**_files(args), **fr.to_dict(), "data": _data_doc(ms, inp),
+           "excitation": excitation(inp.t, inp.steer, inp.speed, inp.y, inp.segments)}
     doc["warnings"] = checks(fr.vehicle_, inp, _outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
     vf = fr.vehicle_.replace(effects=fr.effects_)
     with atomic_output_dir(args.out, force=args.force) as tmp:

@@ -44,13 +44,18 @@ from vehicle_models.effects import EFFECTS
 from vehicle_models.response import OUT
 
 from .fit import fit_parameters
-from .scoring import Candidate, Problem, evidence, fit_candidate, judge
+from .excitation import excitation, parameter_spread
+from .scoring import Candidate, Problem, apply_values, evidence, fit_candidate, judge, signals_of
 
 __all__ = ["noise_floor", "explain_signals", "explain_steps", "ExplainResult", "DEFAULT_CANDIDATES", "TIE_SHARE"]
 
 DEFAULT_CANDIDATES = tuple(EFFECTS)
 #: candidates whose gain is within this share of the best one's count as a tie (fewer parameters win)
 TIE_SHARE = 0.1
+#: when no single candidate passes, pairs of the best this many are fitted jointly
+PAIR_POOL = 4
+#: the name of a pair verdict joins its two effects
+PAIR_SEP = "+"
 
 
 def noise_floor(y: np.ndarray) -> dict:
@@ -120,6 +125,13 @@ class ExplainResult:
         ``overall_nrmse``, ``at_bound``, ``vehicle``, ``effects``).
     refitted : dict
         For a parameter verdict: the re-fitted vehicle parameters.
+    excitation : dict
+        What the record holds (:func:`~diagbench.validation.excitation.excitation`):
+        |a_y| range, steer-rate spectrum, speed and a_x ranges.
+    hint : list
+        When nothing passes and the error is above noise: physical terms outside
+        the catalogue that explain a real share of what is left
+        (:func:`~diagbench.validation.hint.residual_hint`); a hint, never a verdict.
     """
 
     baseline: dict
@@ -137,6 +149,8 @@ class ExplainResult:
     steps: list = field(default_factory=list, repr=False)
     final: dict = field(default_factory=dict, repr=False)
     refitted: dict = field(default_factory=dict)
+    excitation: dict = field(default_factory=dict)
+    hint: list = field(default_factory=list)
 
     @property
     def best(self) -> dict | None:
@@ -190,7 +204,8 @@ class ExplainResult:
         """
         out = {k: getattr(self, k) for k in ("baseline", "noise_floor", "excess_over_noise", "folds", "scoring",
                                              "ranking", "verdict", "verdict_category", "verdict_params",
-                                             "verdict_all_params", "advice", "refitted")}
+                                             "verdict_all_params", "advice", "refitted", "excitation",
+                                             "hint")}
         if len(self.steps) > 1:
             out["steps"] = [{"verdict": s.verdict, "verdict_params": s.verdict_params, "baseline": s.baseline,
                              "advice": s.advice, "refitted": s.refitted, "ranking": s.ranking} for s in self.steps]
@@ -204,14 +219,34 @@ def _overall(d: dict) -> float:
     return float(np.mean([d[k] for k in OUT]))
 
 
-def _row(prob: Problem, name: str, cand: Candidate, base: Candidate, floor: float, rules) -> dict:
-    sc = judge(prob, base.cv, cand.cv, floor, *rules)
+def _members(name) -> tuple:
+    """The effects of a ranking entry: ``"a"`` -> ``("a",)``, a pair ``"a+b"`` -> ``("a", "b")``."""
+    return tuple(name) if isinstance(name, (tuple, list)) else tuple(str(name).split(PAIR_SEP))
+
+
+def category_of(name) -> str:
+    """The category of a verdict: an effect's own; a pair's ``physics`` if one member is, else ``sensor``."""
+    cats = [EFFECTS[n].category for n in _members(name)]
+    return cats[0] if len(cats) == 1 else ("physics" if "physics" in cats else "sensor")
+
+
+def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rules) -> dict:
+    members = _members(name)
+    label = PAIR_SEP.join(members)
+    sc = judge(prob, base.cv, cand.cv, floor, *rules, signals=signals_of(members))
     base_o = _overall({k: v for k, v in zip(OUT, _cv_nrmse(prob, base.cv))})
+    params = (cand.effects[members[0]].items() if len(members) == 1 else
+              [(f"{m}.{p}", x) for m in members for p, x in cand.effects[m].items()])
+    spread = _spread(prob, members, cand) if sc["significant"] else {}
+    weak = [n for n, d in spread.items() if not d["identifiable"]]
     return {
-        "effect": name,
-        "category": EFFECTS[name].category,
-        "n_params": len(EFFECTS[name].params),
-        "params": {k: round(float(v), 9) for k, v in cand.effects[name].items()},
+        "effect": label,
+        "effects": list(members),
+        "std": {n: None if d["std"] is None else round(d["std"], 9) for n, d in spread.items()} or None,
+        "not_identifiable": weak,
+        "category": category_of(members),
+        "n_params": sum(len(EFFECTS[m].params) for m in members),
+        "params": {k: round(float(v), 9) for k, v in params},
         "all_params": {k: {p: round(float(x), 9) for p, x in v.items()} for k, v in cand.effects.items()},
         "fitted_vehicle": {n: round(float(getattr(cand.vehicle, n)), 6) for n in prob.fit_names if "." not in n},
         "fold_params": cand.fold_params,
@@ -220,13 +255,32 @@ def _row(prob: Problem, name: str, cand: Candidate, base: Candidate, floor: floa
         "nrmse": sc["nrmse"],
         "error_reduction": round(1.0 - sc["overall_nrmse"] / base_o, 6) if base_o > 0 else 0.0,
         "share_of_excess_removed": sc["share_of_excess_removed"],
-        "significant": sc["significant"],
+        "scored_on": sc["scored_on"],
+        "by_signal": sc["by_signal"],
+        "gain": sc["gain"],
+        "significant": sc["significant"] and not weak,
         "blocks_improved": sc["blocks_improved"],
         "harm": sc["harm"],
         "flip_p": sc["flip_p"],
         "evidence": evidence(prob, base.cv, cand.cv),
         "regimes": None,
     }
+
+
+def _spread(prob: Problem, members, cand: Candidate) -> dict:
+    """Standard deviation and identifiability of a candidate's free parameters at its fitted values."""
+    specs = [(f"{m}.{p}", s) for m in members for p, s in EFFECTS[m].params.items()
+             if p not in EFFECTS[m].explain_fixed]
+    if not specs:
+        return {}
+    names = [n for n, _ in specs]
+    vals = [cand.effects[n.split(".", 1)[0]][n.split(".", 1)[1]] for n in names]
+
+    def sim(X):
+        return prob.simulate([apply_values(cand.vehicle, cand.effects, dict(zip(names, x))) for x in X])
+
+    return parameter_spread(sim, names, vals, [s.lower for _, s in specs], [s.upper for _, s in specs], prob.y,
+                            signals_of(members))
 
 
 def _cv_nrmse(prob: Problem, yhat) -> list:
@@ -308,13 +362,18 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
             raise DataError(f"signal '{k}' has no spread in the record: there is nothing to score the model on; use "
                             "a record with excitation")
     floor_o, base_o = _overall(floor), _overall(base_n)
+    exc = excitation(t, steer, speed, y, segments)
+    rules = (min_excess, min_share, max_harm)
     ranking = []
     for i, name in enumerate(names):
         cand = fit_candidate(prob, base_effs, name)
-        ranking.append(_row(prob, name, cand, base, floor_o, (min_excess, min_share, max_harm)))
+        ranking.append(_row(prob, name, cand, base, floor, rules))
         if progress:
             progress(i + 2, total, name)
     ranking.sort(key=lambda r: r["overall_nrmse"])
+    if not any(r["significant"] for r in ranking):
+        ranking += _pairs(prob, base_effs, base, floor, rules, ranking, progress)
+        ranking.sort(key=lambda r: r["overall_nrmse"])
     for r in ranking:
         r["regimes"] = r["evidence"]["regimes"]
     top = ranking[0] if ranking else None
@@ -328,18 +387,69 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
                   "fitted_vehicle": {n: float(getattr(base.vehicle, n)) for n in fit if "." not in n}},
         noise_floor={"signals": {k: round(v, 6) for k, v in floor.items()}, "overall_nrmse": round(floor_o, 6)},
         excess_over_noise=round(excess, 6), fit_fraction=None, ranking=ranking, verdict=verdict,
-        verdict_category=EFFECTS[verdict].category if verdict else None,
+        verdict_category=category_of(verdict) if verdict else None,
         verdict_params=chosen["params"] if verdict else None,
         verdict_all_params=chosen["all_params"] if verdict else None,
-        advice=_advice(chosen or top, verdict, excess, min_excess),
-        folds=prob.n_folds, scoring="logs" if np.unique(log_index).size > 1 else "interleaved blocks")
+        advice=_advice(chosen or top, verdict, excess, min_excess, ranking, exc),
+        folds=prob.n_folds, scoring="logs" if np.unique(log_index).size > 1 else "interleaved blocks",
+        excitation=exc)
+    if verdict is None and excess > min_excess:
+        from .hint import residual_hint
+
+        full = prob.simulate([(base.vehicle, base_effs)])[0]
+        res.hint = residual_hint(t, prob.steer, prob.speed, y, full, segments=segments)
+        if res.hint:
+            h = res.hint[0]
+            res.advice += (f"; outside the catalogue, {h['term']} ({h['meaning']}) explains "
+                           f"{h['share_explained']:.0%} of what is left of {h['signal']} (a hint, not a verdict)")
     res.steps = [res]
     return res
 
 
-def _advice(top, verdict, excess, min_excess) -> str:
+def _pairs(prob: Problem, base_effs: dict, base: Candidate, floor: dict, rules, singles: list, progress) -> list:
+    """Rows of the best pairs of single candidates fitted jointly (when no single one passes).
+
+    The pool is the :data:`PAIR_POOL` singles that remove the most error
+    (physics and sensor effects that lower the error at all).  A pair passes
+    only if it passes the significance rule on the signals of both *and* each
+    member adds a real share (``min_share / 2`` of the excess) to what the
+    other removes alone: a real effect with a fit to noise beside it is no pair.
+    """
+    pool = [r for r in singles if r["category"] != "parameter" and (r["gain"] or 0) > 0][:PAIR_POOL]
+    gain_of = {r["effect"]: r for r in singles}
+    rows = []
+    pairs = [(a["effect"], b["effect"]) for i, a in enumerate(pool) for b in pool[i + 1:]]
+    for j, pair in enumerate(pairs):
+        cand = fit_candidate(prob, base_effs, pair)
+        row = _row(prob, pair, cand, base, floor, rules)
+        row["pair"] = True
+        if row["significant"]:
+            sig = signals_of(pair)
+            ex = float(np.mean([row["by_signal"][k]["excess"] for k in sig]))
+
+            def alone(m):  # the member's gain on the pair's signals
+                return float(np.mean([gain_of[m]["by_signal"][k]["gain"] for k in sig]))
+
+            need = 0.5 * rules[1] * ex
+            row["significant"] = bool(row["gain"] - alone(pair[1]) > need and row["gain"] - alone(pair[0]) > need)
+        rows.append(row)
+        if progress:
+            progress(j + 1, len(pairs), f"pair {row['effect']}")
+    return rows
+
+
+def _advice(top, verdict, excess, min_excess, ranking=(), exc=None) -> str:
     if top is None:
         return "no candidate effects left to try"
+    weak = next((r for r in ranking if r.get("not_identifiable")), None)
+    if verdict is None and weak is not None:
+        e = exc or {}
+        return (f"not enough excitation for {weak['effect']}: it would remove "
+                f"{weak['share_of_excess_removed'] or 0:.0%} of the error above noise, but "
+                f"{', '.join(weak['not_identifiable'])} is not identifiable from this log (standard deviation over "
+                f"a tenth of its search range; the log holds |a_y| up to {e.get('abs_ay_max')} m/s², steer-rate "
+                f"power 90 % below {e.get('steer_rate_f90_hz')} Hz, speed {e.get('speed_range')} m/s): "
+                "record a manoeuvre that excites it")
     if verdict is None:
         if excess <= min_excess:
             return (f"the model is within {excess:.3f} NRMSE of the noise floor: nothing left to explain "
@@ -349,7 +459,7 @@ def _advice(top, verdict, excess, min_excess) -> str:
                 f"sample; the best, {top['effect']}, removes {share:.0%} of it (harm {top['harm']}). Check "
                 "parameters with `diagbench fit` (or `explain --fit`) or consider a missing effect outside the "
                 "catalogue")
-    cat = EFFECTS[verdict].category
+    cat = category_of(verdict)
     p = ", ".join(f"{k} = {v:g}" for k, v in top["params"].items()) or "no parameters"
     bound = (f" (NOTE: {', '.join(top['at_bound'])} ended on its search bound: the value is a limit of the search, "
              "not a fitted value; the true one may lie beyond, or another cause is at work)") if top["at_bound"] else ""
@@ -357,8 +467,11 @@ def _advice(top, verdict, excess, min_excess) -> str:
         fit = ",".join(EFFECTS[verdict].refit_params)
         return (f"{verdict} ({p}) explains the error best: this is a wrong parameter, not missing physics; the next "
                 f"step re-fits {fit} (`diagbench fit --params {fit}`){bound}")
-    msg = (f"add {verdict} ({p}): it removes {top['share_of_excess_removed']:.0%} of the error above noise out of "
-           f"sample{bound}")
+    what = " and ".join(_members(verdict)) + " together (fitted jointly: neither passes alone)" \
+        if len(_members(verdict)) > 1 else verdict
+    on = ", ".join(top.get("scored_on") or OUT)
+    msg = (f"add {what} ({p}): it removes {top['share_of_excess_removed']:.0%} of the error above noise on {on} out "
+           f"of sample{bound}")
     if verdict == "steering_dead_time" and top["params"].get("dead_time", 0) < 0:
         msg += ("; the dead time is negative: the logged steer lags the vehicle (logger or bus latency), which "
                 "is a property of the measurement, not of the car")

@@ -406,6 +406,7 @@ def startup_error(inp: ModelInputs, y: np.ndarray) -> dict:
 def _summary(vehicle, inp: ModelInputs, tolerance) -> tuple[dict, dict]:
     from vehicle_models.effects import effects_of
 
+    from .excitation import excitation
     from .metrics import compare_summary
 
     y = inp.simulate([(vehicle, effects_of(vehicle.effects))])[0]
@@ -413,6 +414,7 @@ def _summary(vehicle, inp: ModelInputs, tolerance) -> tuple[dict, dict]:
     s = compare_summary(inp.measured, sim, inp.t, {"steer": inp.steer, "speed": inp.speed}, tolerance,
                         min_duration=0.05, merge_gap=0.2)
     s["startup"] = startup_error(inp, y)
+    s["excitation"] = excitation(inp.t, inp.steer, inp.speed, inp.y, inp.segments)
     _intervals_to_log_time(s, inp)
     s["vehicle"] = vehicle.name
     s["effects"] = {k: dict(p) for k, p in vehicle.effects.items()}

@@ -47,7 +47,7 @@ def _ranking(rows) -> list[str]:
     out = []
     for r in rows:
         eff = r.get("effect", "?")
-        p = ", ".join(f"{k} = {_f(v, '.4g')}{_unit_suffix(param_unit(f'{eff}.{k}'))}"
+        p = ", ".join(f"{k} = {_f(v, '.4g')}{_unit_suffix(param_unit(k if '.' in k else f'{eff}.{k}'))}"
                       for k, v in (r.get("params") or {}).items()) or "-"
         ev = r.get("evidence") or {}
         evs = ev.get("signal", "-")
@@ -82,6 +82,39 @@ def _regimes(doc: dict) -> list[str]:
         ["|a_y| from [m/s²]", "|a_y| to [m/s²]", "NRMSE before [-]", "NRMSE after [-]", "samples [count]"],
         [(_f(g.get("abs_ay_from"), ".2f"), _f(g.get("abs_ay_to"), ".2f"), _f(g.get("nrmse_before")),
           _f(g.get("nrmse_after")), g.get("samples", "-")) for g in reg if isinstance(g, dict)])
+
+
+def _by_signal(doc: dict) -> list[str]:
+    """The excess over noise removed per signal by the verdict (else the top candidate)."""
+    rk = doc.get("ranking") or []
+    row = next((r for r in rk if r.get("effect") == doc.get("verdict")), None) if doc.get("verdict") else None
+    row = row or (rk[0] if rk else None)
+    by = (row or {}).get("by_signal")
+    if not by:
+        return []
+    role = "the verdict" if row.get("effect") == doc.get("verdict") else "the top candidate"
+    on = set(row.get("scored_on") or SENSORS)
+    rows = [(k, "yes" if k in on else "no", _f(d.get("excess")), _f(d.get("gain")),
+             _f(d.get("share_of_excess_removed"), ".0f", 100.0), _f(d.get("harm"), ".2f"))
+            for k, d in by.items() if isinstance(d, dict)]
+    return [f"### Evidence per signal: {row.get('effect')} ({role})", "",
+            "An effect is scored on the signals it acts on (a sensor effect on its sensor, the vehicle's physics "
+            "on all three); on no signal may it add more than a fixed share of the error it removes.", ""] + md_table(
+        ["signal", "scored on", "excess over noise [-]", "NRMSE removed [-]", "share of excess removed [%]",
+         "harm [-]"], rows) + [""]
+
+
+def _hint(doc: dict) -> list[str]:
+    """Terms outside the catalogue that explain what is left (a hint, never a verdict)."""
+    rows = [(h.get("signal"), h.get("term"), h.get("meaning"), _f(h.get("share_explained"), ".0f", 100.0),
+             _f(h.get("coefficient"), ".4g"), h.get("unit", "-")) for h in doc.get("hint") or []]
+    if not rows:
+        return []
+    return ["### Outside the catalogue (a hint, not a verdict)", "",
+            "No catalogue effect passes; these physically named terms explain a real share of the remaining "
+            "residual out of sample (sparse forward regression). Several terms stand for one another; the first "
+            "is a direction to look.", ""] + md_table(
+        ["signal", "term", "meaning", "share of the residual [%]", "coefficient [SI]", "unit"], rows) + [""]
 
 
 def _nrmse_cell(x) -> str:
@@ -122,8 +155,9 @@ def explain_sections(doc: dict) -> dict:
     -------
     dict
         ``ranking`` (table, candidates whose fit ended on a search bound marked),
-        ``regimes`` (evidence per |a_y| regime of the verdict, else of the top
+        ``regimes`` (evidence per signal and per |a_y| regime of the verdict, else of the top
         candidate), ``validation`` (per log) and ``history``, lists of lines.
     """
-    return {"ranking": _ranking(doc.get("ranking") or []), "regimes": _regimes(doc),
+    return {"ranking": _ranking(doc.get("ranking") or []),
+            "regimes": _by_signal(doc) + _regimes(doc) + _hint(doc),
             "validation": _validation(doc), "history": _history(doc)}

@@ -279,7 +279,31 @@ def common_sections(doc: dict) -> dict:
         of the model and the baseline) and ``data`` (:func:`data_section`), each a
         list of lines, empty when the key is absent.
     """
-    return {"warnings": _warnings(doc), "vehicle": _vehicle(doc), "data": data_section(doc)}
+    return {"warnings": _warnings(doc), "vehicle": _vehicle(doc), "data": data_section(doc) + excitation_section(doc)}
+
+
+def excitation_section(doc: dict) -> list[str]:
+    """What the log holds: the excitation every verdict rests on (lines; empty without ``excitation``).
+
+    Parameters
+    ----------
+    doc : dict
+        A compare, fit or explain document.
+
+    Returns
+    -------
+    list of str
+    """
+    e = doc.get("excitation")
+    if not isinstance(e, dict) or not e:
+        return []
+    ay, sp, ax = e.get("ay_range") or [None, None], e.get("speed_range") or [None, None], e.get("ax_range") or [None, None]
+    return ["### What the log holds (excitation)", "",
+            f"{_f(e.get('duration_s'), '.1f')} s; a_y {_f(ay[0], '.2f')} to {_f(ay[1], '.2f')} m/s² (1st-99th "
+            f"percentile, |a_y| up to {_f(e.get('abs_ay_max'), '.2f')}); speed {_f(sp[0], '.1f')}-{_f(sp[1], '.1f')} "
+            f"m/s; a_x {_f(ax[0], '.2f')} to {_f(ax[1], '.2f')} m/s²; steer-rate power half below "
+            f"{_f(e.get('steer_rate_f50_hz'), '.2f')} Hz, 90 % below {_f(e.get('steer_rate_f90_hz'), '.2f')} Hz. "
+            "A parameter the log does not excite is reported as not identifiable, not as fitted.", ""]
 
 
 # ------------------------------------------------------------------ compare

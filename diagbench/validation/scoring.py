@@ -40,8 +40,8 @@ from vehicle_models.response import OUT, simulate_models
 from .fit import fit_parameters, nrmse_per_signal
 from .metrics import estimate_lag
 
-__all__ = ["Problem", "Candidate", "fit_candidate", "judge", "evidence", "BLOCK_SECONDS", "MIN_BLOCKS",
-           "REGIME_EDGES"]
+__all__ = ["Problem", "Candidate", "fit_candidate", "judge", "evidence", "signals_of", "apply_values", "BLOCK_SECONDS",
+           "MIN_BLOCKS", "REGIME_EDGES"]
 
 #: target block length [s] and the least number of blocks
 BLOCK_SECONDS = 2.0
@@ -189,8 +189,22 @@ def _ls_fit(prob: Problem, effs: dict, names: list, vehicle) -> tuple:
     return out, sorted(bound)
 
 
-def _apply(vehicle, effs: dict, values: dict):
-    """The vehicle and effects with ``values`` (``name -> value``, vehicle keys or ``effect.param``)."""
+def apply_values(vehicle, effs: dict, values: dict):
+    """The vehicle and effects with ``values`` (``name -> value``, vehicle keys or ``effect.param``).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    effs : dict
+        Effect name -> parameters.
+    values : dict
+        ``name -> value``.
+
+    Returns
+    -------
+    (VehicleParams, dict)
+        New objects; the arguments are not changed.
+    """
     import dataclasses
 
     effs = {k: dict(p) for k, p in effs.items()}
@@ -204,7 +218,7 @@ def _apply(vehicle, effs: dict, values: dict):
     return (dataclasses.replace(vehicle, **changes) if changes else vehicle), effs
 
 
-def fit_candidate(prob: Problem, base_effects: dict, name: str | None) -> Candidate:
+def fit_candidate(prob: Problem, base_effects: dict, name) -> Candidate:
     """Fit a candidate effect (``None``: the baseline) per fold and predict every fold out of sample.
 
     Parameters
@@ -212,8 +226,9 @@ def fit_candidate(prob: Problem, base_effects: dict, name: str | None) -> Candid
     prob : Problem
     base_effects : dict
         The baseline model's effects.
-    name : str or None
-        Candidate effect name; ``None`` fits only ``prob.fit_names`` (or nothing).
+    name : str, tuple of str or None
+        Candidate effect name, or several fitted jointly (a pair); ``None``
+        fits only ``prob.fit_names`` (or nothing).
 
     Returns
     -------
@@ -222,15 +237,18 @@ def fit_candidate(prob: Problem, base_effects: dict, name: str | None) -> Candid
     effs = {k: dict(v) for k, v in base_effects.items()}
     names = list(prob.fit_names)
     free = []
-    if name is not None:
-        cls = EFFECTS[name]
-        effs[name] = {p: cls.explain_fixed.get(p, s.initial) for p, s in cls.params.items()}
-        free = [p for p in cls.params if p not in cls.explain_fixed]
-        names = [f"{name}.{p}" for p in free] + [n for n in names if not n.startswith(name + ".")]
+    group = () if name is None else ((name,) if isinstance(name, str) else tuple(name))
+    for n in group:
+        cls = EFFECTS[n]
+        effs[n] = {p: cls.explain_fixed.get(p, s.initial) for p, s in cls.params.items()}
+        own = [p for p in cls.params if p not in cls.explain_fixed]
+        free += own
+        names = [f"{n}.{p}" for p in own] + [x for x in names if not x.startswith(n + ".")]
+    name = group[0] if len(group) == 1 else (None if not group else group)
     if not names:
         y = prob.simulate([(prob.vehicle, effs)])[0]
         return Candidate(effs, prob.vehicle, y, [], [])
-    if name is not None and len(names) == 1 and len(free) == 1 and len(EFFECTS[name].params) == 1:
+    if isinstance(name, str) and len(names) == 1 and len(free) == 1 and len(EFFECTS[name].params) == 1:
         fold_params, bound = _grid_fit(prob, effs, name), []
         spec = next(iter(EFFECTS[name].params.values()))
         for fp in fold_params:
@@ -239,23 +257,46 @@ def fit_candidate(prob: Problem, base_effects: dict, name: str | None) -> Candid
                 bound = [names[0]]
     else:
         fold_params, bound = _ls_fit(prob, effs, names, prob.vehicle)
-    variants = [_apply(prob.vehicle, effs, fp) for fp in fold_params]
+    variants = [apply_values(prob.vehicle, effs, fp) for fp in fold_params]
     ys = prob.simulate(variants)
     cv = np.full(prob.y.shape, np.nan)
     for f in range(prob.n_folds):
         sel = prob.fold == f
         cv[sel] = ys[f][sel]
     mean = {n: float(np.mean([fp[n] for fp in fold_params])) for n in fold_params[0]}
-    v_all, e_all = _apply(prob.vehicle, effs, mean)
+    v_all, e_all = apply_values(prob.vehicle, effs, mean)
     return Candidate(e_all, v_all, cv, fold_params, bound)
 
 
 def _block_sse(prob: Problem, yhat) -> np.ndarray:
-    """Per block, the squared error summed over the signals, each normalised by its variance."""
+    """Per block and signal, the squared error normalised by the signal's variance: (n_blocks, 3)."""
     var = np.array([np.nanvar(prob.y[:, i]) for i in range(3)])
     var = np.where(var > 0, var, 1.0)
     e2 = np.nan_to_num((prob.y - yhat) ** 2 / var)
-    return np.array([e2[b].sum() for b in prob.blocks])
+    return np.array([e2[b].sum(axis=0) for b in prob.blocks])
+
+
+def signals_of(names) -> tuple:
+    """The signals candidate effects act on, in :data:`OUT` order (what they are scored on).
+
+    An effect's ``signals`` attribute names them (a sensor effect on its
+    sensor); effects without one (the vehicle's physics, a wrong parameter, an
+    input effect) act on all three.
+
+    Parameters
+    ----------
+    names : str or sequence of str
+        Effect name(s).
+
+    Returns
+    -------
+    tuple of str
+    """
+    names = (names,) if isinstance(names, str) else tuple(names)
+    acts = set()
+    for n in names:
+        acts |= set(getattr(EFFECTS[n], "signals", None) or OUT)
+    return tuple(k for k in OUT if k in acts)
 
 
 def _flip_p(g: np.ndarray, n_draws: int = 4000) -> float:
@@ -271,40 +312,63 @@ def _flip_p(g: np.ndarray, n_draws: int = 4000) -> float:
     return float(np.mean(signs @ np.abs(g) >= obs - 1e-12))
 
 
-def judge(prob: Problem, base_cv, cand_cv, floor: float, min_excess: float, min_share: float,
-          max_harm: float) -> dict:
-    """Scores and significance of a candidate against the baseline (both cross-validated).
+def judge(prob: Problem, base_cv, cand_cv, floor, min_excess: float, min_share: float,
+          max_harm: float, signals=OUT) -> dict:
+    """Scores and significance of a candidate against the baseline (both cross-validated), per signal.
+
+    The candidate is judged on the ``signals`` it acts on (:func:`signals_of`):
+    their mean excess over the noise floor must exceed ``min_excess``, the
+    candidate must remove ``min_share`` of it, and the error it adds in the
+    blocks where it does worse on those signals must stay below ``max_harm``
+    of the error it removes where it does better.  The harm rule also holds
+    on every other signal: on none may it add more than ``max_harm`` of the
+    error it removes on its own signals.
 
     Parameters
     ----------
     prob : Problem
     base_cv, cand_cv : (T, 3) arrays
         Out-of-sample predictions of the baseline and the candidate.
-    floor : float
-        Overall noise-floor NRMSE.
+    floor : dict or float
+        Noise-floor NRMSE per signal (a float: the same for all).
     min_excess, min_share, max_harm : float
-        The baseline must exceed the floor by ``min_excess``; the candidate must
-        remove ``min_share`` of the excess; its harm ratio must stay below ``max_harm``.
+        The significance rule.
+    signals : sequence of str
+        The signals the candidate is scored on.
 
     Returns
     -------
     dict
-        ``overall_nrmse, nrmse, gain, share_of_excess_removed, blocks_improved, harm, flip_p, significant``.
+        ``overall_nrmse, nrmse, gain, share_of_excess_removed, blocks_improved, harm, flip_p, significant``
+        (on the scored signals; ``overall_nrmse`` and ``nrmse`` over all three), ``scored_on``, and
+        ``by_signal``: per signal ``excess, gain, share_of_excess_removed, harm``.
     """
     allm = np.ones(prob.t.size, bool)
     base_n = nrmse_per_signal(prob.y, base_cv, allm)
     cand_n = nrmse_per_signal(prob.y, cand_cv, allm)
-    base_o, cand_o = float(np.mean(list(base_n.values()))), float(np.mean(list(cand_n.values())))
-    excess = base_o - floor
-    gain = base_o - cand_o
-    g = _block_sse(prob, base_cv) - _block_sse(prob, cand_cv)
-    pos, neg = float(g[g > 0].sum()), float(-g[g < 0].sum())
-    harm = neg / pos if pos > 0 else np.inf
-    sig = bool(excess > min_excess and gain > min_share * excess and harm <= max_harm)
+    fl = floor if isinstance(floor, dict) else {k: float(floor) for k in OUT}
+    S = [OUT.index(k) for k in signals]
+    cand_o = float(np.mean(list(cand_n.values())))
+    excess = float(np.mean([base_n[OUT[i]] - fl[OUT[i]] for i in S]))
+    gain = float(np.mean([base_n[OUT[i]] - cand_n[OUT[i]] for i in S]))
+    g = _block_sse(prob, base_cv) - _block_sse(prob, cand_cv)  # (blocks, 3)
+    gs = g[:, S].sum(axis=1)
+    pos_s, neg_s = np.clip(g, 0, None).sum(axis=0), np.clip(-g, 0, None).sum(axis=0)
+    pos = float(pos_s[S].sum())
+    harm = float(neg_s[S].sum()) / pos if pos > 0 else np.inf
+    worst_other = max([float(neg_s[i]) / pos if pos > 0 else np.inf for i in range(3) if i not in S], default=0.0)
+    sig = bool(excess > min_excess and gain > min_share * excess and harm <= max_harm and worst_other <= max_harm)
+    by = {}
+    for i, k in enumerate(OUT):
+        ex = base_n[k] - fl[k]
+        gk = base_n[k] - cand_n[k]
+        by[k] = {"excess": round(ex, 6), "gain": round(gk, 6),
+                 "share_of_excess_removed": round(gk / ex, 4) if ex > 0 else None,
+                 "harm": round(float(neg_s[i] / pos_s[i]), 4) if pos_s[i] > 0 else None}
     return {"overall_nrmse": round(cand_o, 6), "nrmse": {k: round(v, 6) for k, v in cand_n.items()},
             "gain": round(gain, 6), "share_of_excess_removed": round(gain / excess, 4) if excess > 0 else None,
-            "blocks_improved": f"{int(np.sum(g > 0))}/{g.size}", "harm": round(harm, 4) if np.isfinite(harm) else None,
-            "flip_p": round(_flip_p(g), 5), "significant": sig}
+            "blocks_improved": f"{int(np.sum(gs > 0))}/{gs.size}", "harm": round(harm, 4) if np.isfinite(harm) else None,
+            "flip_p": round(_flip_p(gs), 5), "significant": sig, "scored_on": list(signals), "by_signal": by}
 
 
 def evidence(prob: Problem, base_cv, cand_cv) -> dict:

@@ -34,6 +34,8 @@ CATALOGUE_CASES = {
     "accel_height": ({"z": 0.6}, {"peak_ay": 5.0}),
     "sensor_delay": ({"ay": 0.04, "yaw_rate": 0.0, "roll_rate": 0.0}, {}),
     "steering_compliance": ({"compliance": 4e-6}, {}),
+    "steer_offset": ({"offset": np.deg2rad(0.3)}, {}),
+    "imu_misalignment": ({"yaw": np.deg2rad(3.0), "pitch": np.deg2rad(4.0), "roll": np.deg2rad(2.0)}, {}),
 }
 
 #: white-noise standard deviations, SI (typical ESC-cluster sensors)
