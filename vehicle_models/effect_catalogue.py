@@ -573,7 +573,7 @@ class RollBumpStop(Effect):
 
     name = "roll_bump_stop"
     params = {
-        "angle": ParamSpec("angle", 0.06, 0.0087, 0.14, 0.06, "roll angle at which the bump stop engages [rad]"),
+        "angle": ParamSpec("angle", 0.05, 0.0087, 0.14, 0.02, "roll angle at which the bump stop engages [rad]"),
         "stiffness": ParamSpec("moment_per_angle", 2e5, 0.0, 2e6, 2e5,
                                "extra roll stiffness beyond the stop angle [N m/rad]"),
     }
