@@ -64,9 +64,6 @@ def test_steer_offset_on_the_nonlinear_path_is_the_clean_model():
     assert np.abs(blind["yaw_rate"] - clean["yaw_rate"]).max() > 0.02  # the offset is not small
 
 
-@pytest.mark.xfail(reason="the linear path of vehicle_models/response.py drives the model with the raw steer: it "
-                          "needs `steer - m.input_offset` (the change is in the report of issue 15 item 6)",
-                   strict=False)
 def test_steer_offset_on_the_linear_path_is_the_clean_model():
     t, steer, speed = _log()
     with_fx = simulate_model(SEDAN, t, steer + OFFSET, speed, effects_of({"steer_offset": {"offset": OFFSET}}))
