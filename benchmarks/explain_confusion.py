@@ -67,7 +67,9 @@ def hidden_case(effect: str, seed: int) -> tuple[dict, dict]:
         NONE: ({}, {}),
         "steering_dead_time": ({"dead_time": _draw(rng, 0.05, 0.10)}, {}),
         "steering_lag": ({"time_constant": _draw(rng, 0.05, 0.10)}, {}),
-        "tire_saturation": ({"friction": _draw(rng, 0.7, 0.85)}, {"ay_peak": 7.5}),
+        # at the limit but not beyond: braking through a sine with dwell spins the car at 7.5 m/s^2 (a log no
+        # single-track model can follow, and no real test keeps)
+        "tire_saturation": ({"friction": _draw(rng, 0.7, 0.85)}, {"ay_peak": 7.0}),
         "tire_relaxation": ({"relaxation_length": _draw(rng, 0.6, 1.0)}, {"speed": 12.0}),
         "accel_lever_arm": ({"x": _draw(rng, 0.5, 1.0, True)}, {}),
         "roll_gravity": ({}, {"ay_peak": 4.0}),
@@ -122,15 +124,19 @@ def cases(quick: bool, seeds: int, noises=("low", "high"), effects=None) -> list
     return out
 
 
-def _param_error(effect: str, truth: dict, got: dict | None) -> float | None:
-    """Largest parameter error: relative, or in shares of the search range where the truth is 0."""
+def _param_error(effect: str, truth: dict, got: dict | None, unidentified=()) -> float | None:
+    """Largest parameter error: relative, or in shares of the search range where the truth is 0.
+
+    Parameters explain reports as not identifiable from the log (``unidentified``) are not fitted values
+    and are left out (they are counted apart).
+    """
     from vehicle_models.effects import EFFECTS
 
     if not truth or not got or effect not in EFFECTS:
         return None
     errs = []
     for p, true in truth.items():
-        if p in EFFECTS[effect].explain_fixed:
+        if p in EFFECTS[effect].explain_fixed or f"{effect}.{p}" in unidentified:
             continue
         if p not in got:
             return None
@@ -167,7 +173,9 @@ def run_case(case: dict, car: str = "sedan", duration: float = 30.0) -> dict:
         truth = hidden.get(eff, {})
         out["truth"] = truth
         out["fitted"] = row["params"] if row else None
-        out["param_error"] = _param_error(eff, truth, row["params"] if row else None) if eff != NONE else None
+        out["not_identifiable"] = row.get("not_identifiable") if row else None
+        out["param_error"] = (_param_error(eff, truth, row["params"], row.get("not_identifiable") or ())
+                              if row and eff != NONE else None)
         out["top"] = r.ranking[0]["effect"] if r.ranking else None
         out["excess"] = r.excess_over_noise
         out["advice"] = r.advice

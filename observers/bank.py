@@ -161,6 +161,8 @@ class ObserverBank:
         self.grid_step = float(grid_step)
         self.grid = speed_grid(self.speed_range, self.grid_step)
         self.effects: list[Effect] = _effects(vehicle, effects)
+        #: known zero offset of the steer measurement (``steer_offset``), subtracted before the observers use it
+        self.steer_offset = float(sum(e.input_offset() for e in self.effects))
         # the model at the grid speeds and (for check_interpolated_stability) between them, in one pass
         model = tabulate_model(vehicle, self.grid, self.dt, self.effects,
                                extra=_midpoints(self.grid) if self.speed_range is not None else None)
@@ -331,7 +333,7 @@ class ObserverBank:
         if missing:
             raise DataError(f"observer bank: measurement '{missing[0]}' missing; expected keys {list(SENSORS)}")
         y = np.stack([self._vector(y_meas[s], f"measurement '{s}'") for s in SENSORS], axis=1)
-        return self._step(y, self._vector(steer, "steer"), self._vector(speed, "speed"))
+        return self._step(y, self._vector(steer, "steer") - self.steer_offset, self._vector(speed, "speed"))
 
     def _step(self, y: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         m = self.matrices(v)
@@ -377,7 +379,7 @@ class ObserverBank:
             A speed outside the scheduling grid.
         """
         y = np.asarray(y, dtype=float)
-        steer = np.asarray(steer, dtype=float)
+        steer = np.asarray(steer, dtype=float) - self.steer_offset
         speed = np.asarray(speed, dtype=float)
         if y.ndim != 3 or y.shape[2] != len(SENSORS) or steer.shape != y.shape[:2] or speed.shape != y.shape[:2]:
             raise DataError(f"observer bank: expected y (n, T, 3), steer and speed (n, T); got {y.shape}, "

@@ -228,7 +228,7 @@ class EKFBank:
                 raise DataError(f"EKF bank: {name} hold non-finite values; diagnose gap-free pieces only")
         if T and np.min(speed) < MIN_SPEED:
             raise DataError(f"EKF bank: speed {np.min(speed):.3g} m/s is below the model's minimum {MIN_SPEED:g} m/s")
-        if self.chain.steer_delay or self.chain.steer_lags:  # the steer path: what the tyres see
+        if self.chain.steer_delay or self.chain.steer_lags or self.chain.steer_offset:  # what the tyres see
             steer = np.stack([self.chain.steer_series(s, self.dt) for s in steer]) if T else steer
         # sensor latencies: filter i runs on inputs delayed by its sensor's latency, so its model time is the
         # time its sensor reports; its estimate of sensor j is then shifted by (latency_j - latency_i)

@@ -132,6 +132,8 @@ class AccelLeverArm(Effect):
     params = {"x": ParamSpec("length", 0.0, -3.0, 3.0, 0.1, "accelerometer position ahead of the CG [m]")}
     doc = "The accelerometer sits x metres ahead of the CG: a_y,meas = a_y + x * yaw acceleration."
     category = "sensor"
+    #: the sensors it acts on (explain scores it there)
+    signals = ("ay",)
     observers = "output row of a_y: C_ay += x * A[yaw_rate], D_ay += x * B[yaw_rate]"
 
     def output_terms(self, m):
@@ -156,6 +158,8 @@ class RollGravity(Effect):
     params = {}
     doc = "The accelerometer rolls with the body and also reads g sin(roll)."
     category = "sensor"
+    #: the sensors it acts on (explain scores it there)
+    signals = ("ay",)
     observers = "output row of a_y: C_ay[roll] += g (small-angle form of g sin(roll))"
 
     def output_terms(self, m):
@@ -184,6 +188,8 @@ class AccelHeight(Effect):
     doc = ("The accelerometer sits z metres above the roll axis: a_y,meas = a_y - z * roll acceleration "
            "(a point above the axis moves right when the body rolls right side down).")
     category = "sensor"
+    #: the sensors it acts on (explain scores it there)
+    signals = ("ay",)
     observers = "output row of a_y: C_ay -= z * A[roll_rate], D_ay -= z * B[roll_rate]"
 
     def output_terms(self, m):
@@ -248,6 +254,8 @@ class SensorDelay(Effect):
     doc = ("Per-sensor latency: a positive value means the sensor reports late (bus, filtering, logger). Only "
            "differences between the channels and the steer are visible in a log.")
     category = "sensor"
+    #: the sensors it acts on (explain scores it there)
+    signals = ("ay", "roll_rate")
     observers = ("a first-order Padé state on each late sensor's output row; the other observers leave it "
                  "unobserved at its own pole -2/T (a negative value, a logging artefact, is not passed on)")
     #: a latency common to all channels is a steering dead time in a log: explain fits them relative to the gyro

@@ -406,8 +406,18 @@ def _acts_on_input(e) -> bool:
     return type(e).input_offset is not Effect.input_offset
 
 
+#: a_x is the slope of the speed fitted over this window [s] (a logged speed is noisy and quantised)
+AX_WINDOW = 0.5
+
+
 def longitudinal_acceleration(speed, dt: float) -> np.ndarray:
-    """``a_x = d v_x / dt`` of a uniformly sampled speed series (central differences, one-sided at the ends).
+    """``a_x = d v_x / dt`` of a uniformly sampled speed series, smoothed over :data:`AX_WINDOW`.
+
+    The slope of a least-squares line (equivalently a quadratic: Savitzky-Golay,
+    first derivative) over ``2m + 1`` samples around each one, ``m`` from
+    :data:`AX_WINDOW`; the ends are extended by point reflection (which keeps
+    the slope).  A raw central difference of a logged speed at 100 Hz (0.02
+    m/s noise, 0.01 m/s steps) would give about 1.5 m/s^2 of noise.
 
     Parameters
     ----------
@@ -419,12 +429,23 @@ def longitudinal_acceleration(speed, dt: float) -> np.ndarray:
     Returns
     -------
     (..., T) array
-        [m/s^2]; zeros for fewer than two samples.
+        [m/s^2]; zeros for fewer than two samples, central differences for fewer than a window.
     """
     v = np.asarray(speed, dtype=float)
-    if v.shape[-1] < 2:
+    T = v.shape[-1]
+    if T < 2:
         return np.zeros_like(v)
-    return np.gradient(v, float(dt), axis=-1)
+    m = int(round(AX_WINDOW / (2.0 * float(dt))))
+    if m < 1 or T < 2 * m + 1:
+        return np.gradient(v, float(dt), axis=-1)
+    k = np.arange(-m, m + 1, dtype=float)
+    w = k / (float(dt) * float(k @ k))  # slope of the least-squares line over the window
+    head = 2.0 * v[..., :1] - v[..., 1:m + 1][..., ::-1]
+    tail = 2.0 * v[..., -1:] - v[..., -m - 1:-1][..., ::-1]
+    ext = np.concatenate([head, v, tail], axis=-1)
+    flat = ext.reshape(-1, ext.shape[-1])
+    out = np.stack([np.convolve(row, w[::-1], mode="valid") for row in flat])
+    return out.reshape(v.shape)
 
 
 def input_signals(steer, speed, dt: float | None) -> dict:

@@ -84,6 +84,8 @@ class Effect:
     explain_fixed : dict of str to float
         Parameters ``explain`` holds at these values (what a log cannot tell
         apart from another effect).
+    signals : tuple of str or None
+        The sensors the effect acts on (``explain`` scores it there); None: all three.
     values : dict of str to float
         This instance's parameter values [SI], one per key of :attr:`params`.
     """
@@ -105,6 +107,8 @@ class Effect:
     refit_params: ClassVar[tuple] = ()
     #: parameters ``explain`` holds at these values (what a log cannot tell apart from another effect)
     explain_fixed: ClassVar[dict] = {}
+    #: the sensors the effect acts on, where ``explain`` scores it (None: all three, as the vehicle's physics)
+    signals: ClassVar[tuple | None] = None
 
     def __init__(self, **values):
         self.values = {k: float(values.get(k, spec.default)) for k, spec in self.params.items()}

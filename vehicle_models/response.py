@@ -57,6 +57,7 @@ import numpy as np
 from diagbench.errors import ArgumentError, ConfigError
 from diagbench.signals import SENSORS
 
+from .effect_chain import input_signals, longitudinal_acceleration
 from .effects import EffectChain, effects_of
 from .integrate import run_plant
 from .lti import DeadTime, discretise
@@ -71,6 +72,8 @@ CG_SIGNALS = ("ay", "yaw_rate", "roll_rate", "roll", "yaw_acc", "roll_acc")
 MAX_SUBSTEP = 0.005
 #: speed grid step of the linear path [m/s]
 SPEED_STEP = 0.25
+#: a_x grid step of the linear path for models scheduled on a_x (longitudinal_load_transfer) [m/s^2]
+AX_STEP = 0.5
 #: samples averaged for the steady-state start (and the prior of the windowed estimate)
 INITIAL_SAMPLES = 5
 #: seconds at the start of each piece over which the initial state is estimated
@@ -173,6 +176,8 @@ def _linear_cg(cases, t, steer, speed, x0s, grid=None, free=False):
     """
     dt = _dt(t)
     grid = _speed_grid(speed) if grid is None else grid
+    if any(chain.ax_scheduled for _, chain in cases):
+        return _linear_cg_ax(cases, t, steer, speed, x0s, grid, free)
     models = [chain.observer_model(v, grid, pade=False) for v, chain in cases]
     k = models[0].A.shape[-1]
     if any(m.A.shape[-1] != k for m in models):
@@ -206,11 +211,54 @@ def _linear_cg(cases, t, steer, speed, x0s, grid=None, free=False):
     return np.einsum("ntij,ntj->nti", Ct, X) + Dt * u[..., None]
 
 
+def _linear_cg_ax(cases, t, steer, speed, x0s, grid, free):
+    """:func:`_linear_cg` of models scheduled on speed and a_x (``EffectChain.ax_scheduled``): bilinear in both."""
+    dt = _dt(t)
+    ax = longitudinal_acceleration(speed, dt)
+    lo, hi = float(np.min(ax)), float(np.max(ax))
+    ax_grid = np.linspace(lo, hi + 1e-9, max(2, int(np.ceil((hi - lo) / AX_STEP)) + 1))
+    G, Ga = grid.size, ax_grid.size
+    per = [[chain.observer_model(v, grid, pade=False, ax=a) for a in ax_grid] for v, chain in cases]
+    k = per[0][0].A.shape[-1]
+    if any(m.A.shape[-1] != k for ms in per for m in ms):
+        raise ConfigError("variants of one batch must have the same effect structure")
+    A = np.stack([np.concatenate([m.A for m in ms]) for ms in per])  # (n, Ga*G, k, k), index ia*G + is
+    B = np.stack([np.concatenate([m.B for m in ms]) for ms in per])
+    rows = [[_cg_rows(m) for m in ms] for ms in per]
+    C = np.stack([np.concatenate([r[0] for r in rs]) for rs in rows])  # (n, Ga*G, 6, k)
+    D = np.stack([np.concatenate([r[1] for r in rs]) for rs in rows])
+    Ad, Bd = discretise(A, B, dt)
+    Bd = Bd[..., 0]
+    models = [ms[0] for ms in per]
+    u = np.stack([DeadTime.shift(steer - (0.0 if free else float(m.input_offset)), m.delay, dt)
+                  for m in models])
+    ps = np.clip(np.interp(speed, grid, np.arange(G)), 0, G - 1 - 1e-12)
+    pa = np.clip(np.interp(ax, ax_grid, np.arange(Ga)), 0, Ga - 1 - 1e-12)
+    s0, a0 = np.floor(ps).astype(int), np.floor(pa).astype(int)
+    ws, wa = ps - s0, pa - a0
+    s1, a1 = np.minimum(s0 + 1, G - 1), np.minimum(a0 + 1, Ga - 1)
+    corners = [(a0 * G + s0, (1 - wa) * (1 - ws)), (a0 * G + s1, (1 - wa) * ws),
+               (a1 * G + s0, wa * (1 - ws)), (a1 * G + s1, wa * ws)]
+    T, n = t.size, len(models)
+    x = np.zeros((n, k)) if x0s is None else np.array(x0s, dtype=float)
+    X = np.empty((n, T, k))
+    for c0 in range(0, T, _CHUNK):
+        c1 = min(T, c0 + _CHUNK)
+        Adt = sum(Ad[:, q[c0:c1]] * w[c0:c1, None, None] for q, w in corners)
+        Bu = sum(Bd[:, q[c0:c1]] * w[c0:c1, None] for q, w in corners) * u[:, c0:c1, None]
+        for j in range(c1 - c0):
+            X[:, c0 + j] = x
+            x = np.einsum("nij,nj->ni", Adt[:, j], x) + Bu[:, j]
+    Ct = sum(C[:, q] * w[:, None, None] for q, w in corners)
+    Dt = sum(D[:, q] * w[:, None] for q, w in corners)
+    return np.einsum("ntij,ntj->nti", Ct, X) + Dt * u[..., None]
+
+
 def _nonlinear_cg(cases, t, steer, speed, x0s):
     from .plant import NonlinearPlant
 
     dt_data = _dt(t)
-    vehicles = [chain.vehicle(v) for v, chain in cases]
+    vehicles = [chain.model_vehicle(v) for v, chain in cases]  # linear tyres unless tire_saturation
     relax = [chain.relaxation_length for _, chain in cases]
     U = np.stack([chain.steer_series(steer, dt_data) for _, chain in cases])  # (n, T) at the tyres
     plant = NonlinearPlant(vehicles, relaxation_length=np.asarray(relax) if any(r > 0 for r in relax) else None)
@@ -226,8 +274,9 @@ def _nonlinear_cg(cases, t, steer, speed, x0s):
     fine = (t[:-1, None] + np.diff(t)[:, None] * (np.arange(sub) / sub)).ravel()
     t_fine = np.concatenate([fine, t[-1:]])
     hold = np.minimum(np.arange(t_fine.size) // sub, T - 1)  # each data sample held over its interval
+    ax = longitudinal_acceleration(speed, dt_data)  # a_x of the data, held like the speed
     _, sig = run_plant(plant, t_fine, speed[hold], U[:, hold], x0=x, record=np.arange(0, t_fine.size, sub),
-                       signals=CG_SIGNALS)
+                       signals=CG_SIGNALS, accel=ax[hold])
     return np.stack([sig[k] for k in CG_SIGNALS], axis=-1)
 
 
@@ -302,8 +351,7 @@ def _sensors(chain: EffectChain, cg: np.ndarray, dt: float, extra: dict) -> np.n
 
 def _inputs(steer, speed, dt) -> dict:
     """The measured inputs the measurement chain may use: ``steer``, ``speed`` and ``ax``."""
-    ax = np.gradient(speed, dt) if speed.size > 1 else np.zeros_like(speed)
-    return {"steer": steer, "speed": speed, "ax": ax}
+    return input_signals(steer, speed, dt)
 
 
 def _ls_rows(y_w, base_w, basis_w, scale):

@@ -235,10 +235,16 @@ def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rul
     label = PAIR_SEP.join(members)
     sc = judge(prob, base.cv, cand.cv, floor, *rules, signals=signals_of(members))
     base_o = _overall({k: v for k, v in zip(OUT, _cv_nrmse(prob, base.cv))})
-    params = (cand.effects[members[0]].items() if len(members) == 1 else
-              [(f"{m}.{p}", x) for m in members for p, x in cand.effects[m].items()])
     spread = _spread(prob, members, cand) if sc["significant"] else {}
     weak = [n for n, d in spread.items() if not d["identifiable"]]
+    # a candidate none of whose parameters the log pins is not named; one with some is, the others said so and
+    # held at their search start (a value the log does not determine is never reported as fitted)
+    none_pinned = bool(spread) and len(weak) == len(spread)
+    for n in weak:
+        e, p = n.split(".", 1)
+        cand.effects[e][p] = float(EFFECTS[e].params[p].initial)
+    params = (cand.effects[members[0]].items() if len(members) == 1 else
+              [(f"{m}.{p}", x) for m in members for p, x in cand.effects[m].items()])
     return {
         "effect": label,
         "effects": list(members),
@@ -258,7 +264,7 @@ def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rul
         "scored_on": sc["scored_on"],
         "by_signal": sc["by_signal"],
         "gain": sc["gain"],
-        "significant": sc["significant"] and not weak,
+        "significant": sc["significant"] and not none_pinned,
         "blocks_improved": sc["blocks_improved"],
         "harm": sc["harm"],
         "flip_p": sc["flip_p"],
@@ -441,7 +447,7 @@ def _pairs(prob: Problem, base_effs: dict, base: Candidate, floor: dict, rules, 
 def _advice(top, verdict, excess, min_excess, ranking=(), exc=None) -> str:
     if top is None:
         return "no candidate effects left to try"
-    weak = next((r for r in ranking if r.get("not_identifiable")), None)
+    weak = next((r for r in ranking if r.get("not_identifiable") and not r["significant"]), None)
     if verdict is None and weak is not None:
         e = exc or {}
         return (f"not enough excitation for {weak['effect']}: it would remove "
@@ -472,6 +478,9 @@ def _advice(top, verdict, excess, min_excess, ranking=(), exc=None) -> str:
     on = ", ".join(top.get("scored_on") or OUT)
     msg = (f"add {what} ({p}): it removes {top['share_of_excess_removed']:.0%} of the error above noise on {on} out "
            f"of sample{bound}")
+    if top.get("not_identifiable"):
+        msg += (f"; {', '.join(top['not_identifiable'])} is not identifiable from this log (not enough excitation): "
+                "it is held at its search start, not reported as fitted")
     if verdict == "steering_dead_time" and top["params"].get("dead_time", 0) < 0:
         msg += ("; the dead time is negative: the logged steer lags the vehicle (logger or bus latency), which "
                 "is a property of the measurement, not of the car")

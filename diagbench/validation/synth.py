@@ -35,7 +35,10 @@ CATALOGUE_CASES = {
     "sensor_delay": ({"ay": 0.04, "yaw_rate": 0.0, "roll_rate": 0.0}, {}),
     "steering_compliance": ({"compliance": 4e-6}, {}),
     "steer_offset": ({"offset": np.deg2rad(0.3)}, {}),
-    "imu_misalignment": ({"yaw": np.deg2rad(3.0), "pitch": np.deg2rad(4.0), "roll": np.deg2rad(2.0)}, {}),
+    "imu_misalignment": ({"yaw": np.deg2rad(3.0), "pitch": np.deg2rad(4.0), "roll": np.deg2rad(2.0)},
+                         {"speed": (10.0, 30.0)}),
+    "longitudinal_load_transfer": ({"gain": 1.5}, {"speed": (8.0, 30.0), "peak_ay": 3.0}),
+    "roll_bump_stop": ({"angle": 0.02, "stiffness": 4e5}, {"peak_ay": 4.0}),
 }
 
 #: white-noise standard deviations, SI (typical ESC-cluster sensors)
