@@ -80,6 +80,8 @@ INITIAL_SAMPLES = 5
 INITIAL_WINDOW = 2.0
 #: how a piece's initial state is chosen when measured outputs are given
 INITIAL_MODES = ("estimate", "steady", "zero")
+#: weight of the pull toward the steady-state match, per typical state size (one data sample weighs ~1)
+PRIOR_WEIGHT = 1e-3
 #: most Gauss-Newton steps refining a nonlinear model's initial state on the plant
 GN_ITERATIONS = 6
 #: a step that changes the window's weighted output by less than this share of its residual ends them
@@ -387,7 +389,7 @@ def _prior(vehicle, chain, steer, speed, y):
     ok = np.isfinite(head)
     y0 = np.where(ok.any(axis=0), np.where(ok, head, 0.0).sum(axis=0) / np.maximum(ok.sum(axis=0), 1), np.nan)
     m = chain.linear_part().observer_model(vehicle, float(speed[0]), pade=False)
-    return initial_state(vehicle, chain, steer[0], speed[0], y0), 1.0 / _state_scale(m)
+    return initial_state(vehicle, chain, steer[0], speed[0], y0), PRIOR_WEIGHT / _state_scale(m)
 
 
 def _linear_estimate(chain, forced_w, free_w, dt, extra_w, y_w, scale, prior):
