@@ -37,6 +37,8 @@ class SteeringDeadTime(Effect):
 
     name = "steering_dead_time"
     params = {"dead_time": ParamSpec("time", 0.05, -0.3, 0.3, 0.02, "pure delay of the steer input [s]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"dead_time": (0.0, 0.01)}
     doc = ("A pure delay between the measured steer and the tyres (actuator, compliance, or logger/bus latency). "
            "A negative value means the logged steer lags the vehicle (the logger's latency, not physics).")
     observers = ("first-order Padé state in series with the steer input (a negative value, a logging artefact, "
@@ -60,6 +62,8 @@ class SteeringLag(Effect):
 
     name = "steering_lag"
     params = {"time_constant": ParamSpec("time", 0.05, 0.001, 0.5, 0.03, "first-order lag of the steer input [s]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"time_constant": (0.0, 0.01)}
     doc = "First-order lag between steer and road-wheel angle (steering compliance, actuator bandwidth)."
     observers = "one filter state in series with the steer input"
 
@@ -109,6 +113,8 @@ class TireRelaxation(Effect):
 
     name = "tire_relaxation"
     params = {"relaxation_length": ParamSpec("length", 0.5, 0.01, 3.0, 0.3, "tyre relaxation length [m]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"relaxation_length": (0.0, 0.1)}
     doc = "Tyre lateral force builds up over a rolling distance: slip angles lag with time constant sigma / v_x."
     observers = "two lagged-slip states (front, rear) in the body model, scheduled with speed"
 
@@ -130,6 +136,8 @@ class AccelLeverArm(Effect):
 
     name = "accel_lever_arm"
     params = {"x": ParamSpec("length", 0.0, -3.0, 3.0, 0.1, "accelerometer position ahead of the CG [m]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"x": (0.0, 0.15)}
     doc = "The accelerometer sits x metres ahead of the CG: a_y,meas = a_y + x * yaw acceleration."
     category = "sensor"
     #: the sensors it acts on (explain scores it there)
@@ -185,6 +193,8 @@ class AccelHeight(Effect):
 
     name = "accel_height"
     params = {"z": ParamSpec("length", 0.0, -1.0, 1.5, 0.3, "accelerometer height above the roll axis [m]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"z": (0.0, 0.1)}
     doc = ("The accelerometer sits z metres above the roll axis: a_y,meas = a_y - z * roll acceleration "
            "(a point above the axis moves right when the body rolls right side down).")
     category = "sensor"
@@ -219,6 +229,8 @@ class SensorBias(Effect):
         "yaw_rate": ParamSpec("angular_rate", 0.0, -0.2, 0.2, 0.0, "yaw-rate sensor offset [rad/s]"),
         "roll_rate": ParamSpec("angular_rate", 0.0, -0.2, 0.2, 0.0, "roll-rate sensor offset [rad/s]"),
     }
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"ay": (0.0, 0.05), "yaw_rate": (0.0, 0.00175), "roll_rate": (0.0, 0.00175)}
     doc = "Constant offsets of the three sensors (measured = true + bias)."
     category = "sensor"
     observers = "known offsets, subtracted from the measurements before the observers use them"
@@ -251,6 +263,8 @@ class SensorDelay(Effect):
         "yaw_rate": ParamSpec("time", 0.0, -0.2, 0.2, 0.0, "yaw-rate sensor latency [s]"),
         "roll_rate": ParamSpec("time", 0.0, -0.2, 0.2, 0.0, "roll-rate sensor latency [s]"),
     }
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"ay": (0.0, 0.01), "yaw_rate": (0.0, 0.01), "roll_rate": (0.0, 0.01)}
     doc = ("Per-sensor latency: a positive value means the sensor reports late (bus, filtering, logger). Only "
            "differences between the channels and the steer are visible in a log.")
     category = "sensor"
@@ -282,6 +296,8 @@ class SteeringCompliance(Effect):
     name = "steering_compliance"
     params = {"compliance": ParamSpec("compliance", 2e-6, 0.0, 2e-5, 2e-6,
                                       "road-wheel angle lost per front lateral force [rad/N]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"compliance": (0.0, 3e-7)}
     doc = ("Steering-system elasticity: the road wheels lose compliance * F_yf of the steer angle, so a fitted front "
            "cornering stiffness comes out low (C_af / (1 + compliance * C_af)) on real cars.")
     observers = "the effective front stiffness C_af / (1 + compliance * C_af) in A and B"
@@ -307,6 +323,8 @@ class CorneringStiffnessScale(Effect):
 
     name = "cornering_stiffness_scale"
     params = {"scale": ParamSpec("dimensionless", 1.0, 0.3, 3.0, 1.0, "factor on both cornering stiffnesses")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"scale": (1.0, 0.03)}
     doc = ("Both cornering stiffnesses scaled by one factor: a wrong parameter rather than missing physics "
            "(use `diagbench fit` on the stiffnesses instead).")
     category = "parameter"
@@ -349,6 +367,8 @@ class SteerOffset(Effect):
     name = "steer_offset"
     params = {"offset": ParamSpec("angle", 0.0, -0.035, 0.035, 0.0,
                                   "zero error of the road-wheel angle sensor, measured - true [rad road wheel]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"offset": (0.0, 0.00087)}
     doc = ("Zero error of the steering sensor: the logged road-wheel angle reads delta_true + offset, so the model is "
            "driven by delta_meas - offset (a road-wheel angle: a steering-wheel offset divided by steering.ratio).")
     category = "sensor"
@@ -441,6 +461,8 @@ class ImuMisalignment(Effect):
         "pitch": ParamSpec("angle", 0.0, -0.1745, 0.1745, 0.0, "mounting pitch, nose down positive (second) [rad]"),
         "roll": ParamSpec("angle", 0.0, -0.1745, 0.1745, 0.0, "mounting roll, right side down positive (third) [rad]"),
     }
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"yaw": (0.0, 0.0087), "pitch": (0.0, 0.0087), "roll": (0.0, 0.0087)}
     doc = ("The sensor block is mounted turned by yaw, pitch, roll (ZYX) against the body: a_y reads "
            "-yaw a_x + roll g more (small angles), the yaw-rate gyro + pitch * roll rate, the roll-rate gyro "
            "- pitch * yaw rate.")
@@ -499,6 +521,8 @@ class LongitudinalLoadTransfer(Effect):
     name = "longitudinal_load_transfer"
     params = {"gain": ParamSpec("dimensionless", 1.0, 0.0, 3.0, 1.0,
                                 "factor on the rigid-body longitudinal load transfer M a_x h_cg / L [-]")}
+    #: smallest sizes that matter (explain names nothing smaller)
+    negligible = {"gain": (0.0, 0.2)}
     doc = ("Braking or accelerating moves load between the axles (dF_zf = -gain M a_x h_cg / L): with load-sensitive "
            "tyres the front cornering stiffness rises when braking and the rear's falls (the plant moves the wheel "
            "loads with a_x at every step).")

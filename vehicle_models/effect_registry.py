@@ -86,6 +86,12 @@ class Effect:
         apart from another effect).
     signals : tuple of str or None
         The sensors the effect acts on (``explain`` scores it there); None: all three.
+    negligible : dict of str to (float, float)
+        Per parameter, ``(null, size)``: the value at which the effect does
+        nothing and the smallest departure from it that matters (one sample of
+        a 100 Hz log for a latency, a sensor's noise for an offset, ...);
+        ``explain`` does not name an effect whose fitted parameters all lie
+        within ``size`` of ``null``.
     values : dict of str to float
         This instance's parameter values [SI], one per key of :attr:`params`.
     """
@@ -109,6 +115,8 @@ class Effect:
     explain_fixed: ClassVar[dict] = {}
     #: the sensors the effect acts on, where ``explain`` scores it (None: all three, as the vehicle's physics)
     signals: ClassVar[tuple | None] = None
+    #: per parameter (null, size): ``explain`` names no effect whose fitted values are all within size of null
+    negligible: ClassVar[dict] = {}
 
     def __init__(self, **values):
         self.values = {k: float(values.get(k, spec.default)) for k, spec in self.params.items()}

@@ -245,11 +245,13 @@ def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rul
         cand.effects[e][p] = float(EFFECTS[e].params[p].initial)
     params = (cand.effects[members[0]].items() if len(members) == 1 else
               [(f"{m}.{p}", x) for m in members for p, x in cand.effects[m].items()])
+    small = [m for m in members if _negligible(m, cand.effects[m], weak)]
     return {
         "effect": label,
         "effects": list(members),
         "std": {n: None if d["std"] is None else round(d["std"], 9) for n, d in spread.items()} or None,
         "not_identifiable": weak,
+        "negligible": small,
         "category": category_of(members),
         "n_params": sum(len(EFFECTS[m].params) for m in members),
         "params": {k: round(float(v), 9) for k, v in params},
@@ -264,13 +266,25 @@ def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rul
         "scored_on": sc["scored_on"],
         "by_signal": sc["by_signal"],
         "gain": sc["gain"],
-        "significant": sc["significant"] and not none_pinned,
+        "significant": sc["significant"] and not none_pinned and not small,
         "blocks_improved": sc["blocks_improved"],
         "harm": sc["harm"],
         "flip_p": sc["flip_p"],
         "evidence": evidence(prob, base.cv, cand.cv),
         "regimes": None,
     }
+
+
+def _negligible(name: str, values: dict, weak=()) -> bool:
+    """All fitted parameters of effect ``name`` lie within the size that matters of doing nothing.
+
+    (:attr:`~vehicle_models.effect_registry.Effect.negligible`; parameters held
+    by ``explain_fixed`` or not identifiable from the log do not count.)
+    """
+    cls = EFFECTS[name]
+    tiny = [abs(values[p] - null) <= size for p, (null, size) in cls.negligible.items()
+            if p not in cls.explain_fixed and f"{name}.{p}" not in weak and p in values]
+    return bool(tiny) and all(tiny)
 
 
 def _spread(prob: Problem, members, cand: Candidate) -> dict:
@@ -296,15 +310,20 @@ def _cv_nrmse(prob: Problem, yhat) -> list:
     return [d[k] for k in OUT]
 
 
-def _pick(ranking: list):
-    """The verdict row: the best significant candidate, fewer parameters winning a near tie."""
+def _pick(ranking: list, base_o: float):
+    """The verdict row: the best significant candidate, fewer parameters winning a near tie.
+
+    Candidates are compared by the error they remove from all three signals
+    (``base_o - overall_nrmse``): a sensor effect and a vehicle effect are scored
+    on different signals, so their shares of excess are not comparable.
+    """
     sig = [r for r in ranking if r["significant"]]
     if not sig:
         return None
     best = sig[0]
     for r in sig[1:]:
-        if r["n_params"] < best["n_params"] and (best["share_of_excess_removed"] or 0) - (
-                r["share_of_excess_removed"] or 0) <= TIE_SHARE * (best["share_of_excess_removed"] or 0):
+        gb, gr = base_o - best["overall_nrmse"], base_o - r["overall_nrmse"]
+        if r["n_params"] < best["n_params"] and gb - gr <= TIE_SHARE * gb:
             best = r
     return best
 
@@ -383,7 +402,7 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
     for r in ranking:
         r["regimes"] = r["evidence"]["regimes"]
     top = ranking[0] if ranking else None
-    chosen = _pick(ranking)
+    chosen = _pick(ranking, base_o)
     verdict = chosen["effect"] if chosen else None
     excess = base_o - floor_o
     res = ExplainResult(
@@ -447,6 +466,13 @@ def _pairs(prob: Problem, base_effs: dict, base: Candidate, floor: dict, rules, 
 def _advice(top, verdict, excess, min_excess, ranking=(), exc=None) -> str:
     if top is None:
         return "no candidate effects left to try"
+    small = next((r for r in ranking if r.get("negligible") and not r["significant"]), None)
+    if verdict is None and small is not None and small is ranking[0]:
+        p = ", ".join(f"{k} = {v:g}" for k, v in small["params"].items())
+        return (f"nothing that matters is missing: the best candidate, {small['effect']} ({p}), would remove "
+                f"{small['share_of_excess_removed'] or 0:.0%} of the {excess:.3f} NRMSE above noise, but its size is "
+                "below the smallest that matters (Effect.negligible: e.g. one sample of latency, 0.15 m of lever "
+                "arm); the rest is what any model leaves")
     weak = next((r for r in ranking if r.get("not_identifiable") and not r["significant"]), None)
     if verdict is None and weak is not None:
         e = exc or {}
