@@ -6,13 +6,45 @@ import numpy as np
 from .residuals import RESIDUALS, SUMS
 from .signals import SENSORS
 
-__all__ = ["limits_plot", "robust_lines"]
+__all__ = ["limits_plot", "robust_lines", "SETTLE"]
 
 _UNIT = {"ay": (1.0, "m/s²"), "yaw_rate": (180.0 / np.pi, "deg/s"), "roll_rate": (180.0 / np.pi, "deg/s")}
 
 
+#: the start-up transient of the filters: the y range of :func:`limits_plot` is set from the data after it
+SETTLE = 1.0  # [s]
+
+
+def _settled_top(t, curves, settle: float = SETTLE) -> tuple:
+    """The top of a y range that shows ``curves`` after the start-up (``t >= t[0] + settle``), and the peak before.
+
+    A run shorter than five times ``settle`` skips its first fifth instead.  Returns ``(top, startup_peak,
+    skip)``: ``top`` is 8 % above the largest value after the start-up (None: nothing to scale on);
+    ``startup_peak`` is the largest value before it when that is above ``top`` (the part the axes clip),
+    else None; ``skip`` the start-up's length [s].
+    """
+    t = np.asarray(t, dtype=float)
+    if t.size < 2:
+        return None, None, 0.0
+    skip = min(settle, 0.2 * (t[-1] - t[0]))
+    late = t >= t[0] + skip
+    data = np.vstack([np.asarray(c, dtype=float) for c in curves])
+    after = data[:, late]
+    after = after[np.isfinite(after)]
+    if not after.size or after.max() <= 0:
+        return None, None, skip
+    top = 1.08 * float(after.max())
+    early = data[:, ~late]
+    early = early[np.isfinite(early)]
+    peak = float(early.max()) if early.size else 0.0
+    return top, (peak if peak > top else None), skip
+
+
 def limits_plot(result, i: int = 0, axes=None):
     """Per sensor: its two residuals and their adaptive limits in the sensor's unit.
+
+    The y range is that of the curves after the filters' start-up (the first :data:`SETTLE` s):
+    a start-up transient above it is clipped, and the axes say so with its peak.
 
     Parameters
     ----------
@@ -34,10 +66,19 @@ def limits_plot(result, i: int = 0, axes=None):
     lim = result.residuals.limits
     for ax, sensor in zip(axes, SENSORS):
         scale, unit = _UNIT[sensor]
+        curves = []
         for name, color in zip(SUMS[sensor], ("C0", "C1")):
-            ax.plot(result.t, result.residuals.values[name][i] * scale, color=color, lw=1.0, label=name)
-            ax.plot(result.t, lim[name][i] * scale, color=color, lw=1.0, ls="--", label=f"{name} limit")
+            v, li = result.residuals.values[name][i] * scale, lim[name][i] * scale
+            ax.plot(result.t, v, color=color, lw=1.0, label=name)
+            ax.plot(result.t, li, color=color, lw=1.0, ls="--", label=f"{name} limit")
+            curves += [v, li]
         _shade_faults(ax, result)
+        top, peak, skip = _settled_top(result.t, curves)
+        if top is not None:
+            ax.set_ylim(-0.03 * top, top)
+        if peak is not None:
+            ax.text(0.01, 0.96, f"start-up transient (first {skip:.2g} s) clipped: peak {peak:.3g} {unit}",
+                    transform=ax.transAxes, ha="left", va="top", fontsize=7, bbox=dict(boxstyle="round", fc="white", ec="0.6", alpha=0.9))
         ax.set_ylabel(f"|residual| [{unit}]")
         ax.set_title(f"{sensor} residuals (measured - other observers' estimate) and their adaptive limits",
                      fontsize=9)

@@ -28,15 +28,47 @@ FIGURES = {"roc": "fig_roc.png", "delay": "fig_delay_vs_magnitude.png",
            "speed": "fig_false_alarms_vs_speed.png", "max_lateral_accel": "fig_false_alarms_vs_lateral_accel.png"}
 
 
-def _axes(axes, n):
+def _axes(axes, n, height: float = 3.6):
     if axes is not None:
         return None, list(np.atleast_1d(axes))
-    fig, ax = plt.subplots(1, n, figsize=(4.2 * n, 3.6), squeeze=False)
+    fig, ax = plt.subplots(1, n, figsize=(4.2 * n, height), squeeze=False)
     return fig, list(ax[0])
+
+
+def _floats(values) -> np.ndarray:
+    """A list that may hold None (a JSON null: an infinite rate) as floats, None as NaN."""
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+#: the ROC's y range: P = 0 and P = 1 stay clear of the frame
+ROC_YLIM = (-0.04, 1.07)
+
+
+def _rate_axis(ax, floor: float, top: float) -> None:
+    """The false-alarm-rate axis of the ROC: linear from 0 to ``floor`` (one false alarm in the study), log above.
+
+    Zero sits apart, left of the frame's edge; major ticks at 0 and every decade from ``floor`` to ``top``,
+    minor ticks at 2..9 of each decade.
+    """
+    from matplotlib.ticker import FixedLocator, FuncFormatter
+
+    ax.set_xscale("symlog", linthresh=floor, linscale=1.0)
+    lo_dec, hi_dec = int(np.ceil(np.log10(floor))), int(np.floor(np.log10(top)))
+    majors = [0.0] + [10.0 ** e for e in range(lo_dec, hi_dec + 1)]
+    minors = [m * 10.0 ** e for e in range(lo_dec - 1, hi_dec + 1) for m in range(2, 10)
+              if floor <= m * 10.0 ** e <= top]
+    ax.xaxis.set_major_locator(FixedLocator(majors))
+    ax.xaxis.set_minor_locator(FixedLocator(minors))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.set_xlim(-0.35 * floor, top * 10 ** 0.12)
 
 
 def roc_plot(result: dict, axes=None):
     """Detection probability within the deadline vs false-alarm rate, one panel per sensor.
+
+    The rate axis is linear up to one false alarm in the study and logarithmic above (zero drawn apart
+    from the frame); the y range leaves room above P = 1. The recommended threshold's points are open
+    circles, each labelled with its probability; the legend is below each panel.
 
     Parameters
     ----------
@@ -49,33 +81,37 @@ def roc_plot(result: dict, axes=None):
     matplotlib.figure.Figure or None
         The new figure (None when ``axes`` were given).
     """
-    fig, axs = _axes(axes, len(SENSORS))
+    fig, axs = _axes(axes, len(SENSORS), height=4.8)
     floor = 3600.0 / (result["fault_free_runs"] * result["run_time"])  # one false alarm in the study
     d = result["target"]["detect_within"]
     for ax, s in zip(axs, SENSORS):
         sen = result["sensors"][s]
-        x = np.asarray(sen["false_alarm_rate_per_hour"])
+        x = _floats(sen["false_alarm_rate_per_hour"])
         unit, scale = DISPLAY_UNITS[s]
         for e in sen["detection"]:
             ax.plot(x, e["probability_within"], lw=1.2, label=f"{e['kind']} {e['magnitude'] / scale:.3g} {unit}")
         thr = np.asarray(sen["thresholds"])
-        j = int(np.argmin(np.abs(thr - result["recommended"][s]["threshold"])))
-        if sen["detection"]:
-            ax.plot([x[j]] * len(sen["detection"]), [e["probability_within"][j] for e in sen["detection"]], "k.",
-                    ms=6, label="recommended")
+        rec = result["recommended"][s]
+        j = int(np.argmin(np.abs(thr - rec["threshold"])))
+        if sen["detection"] and np.isfinite(x[j]):
+            p = [e["probability_within"][j] for e in sen["detection"]]
+            ax.plot([x[j]] * len(p), p, "o", ms=6, mfc="white", mec="k", mew=1.3, zorder=5, clip_on=False,
+                    label=f"recommended: {rec['value']:g} {rec['unit']}")
+            for q in sorted({round(float(v), 2) for v in p}):
+                ax.annotate(f"{q:.2f}", (x[j], q), xytext=(5, 2), textcoords="offset points", fontsize=6,
+                            va="bottom", zorder=6)
         ax.axvline(result["target"]["false_alarm_rate_per_hour"], color="tab:red", ls="--", lw=0.8,
-                   label="target rate")
-        ax.set_xscale("symlog", linthresh=floor)
-        top = max(float(np.nanmax(x[np.isfinite(x)], initial=floor)), floor * 10)
-        ax.set_xlim(0, top)
-        ax.set_xticks([0.0] + [10.0 ** e for e in range(int(np.ceil(np.log10(floor))) + 1,
-                                                          int(np.floor(np.log10(top))) + 1)])
-        ax.set_ylim(-0.02, 1.02)
+                   label=f"target rate {result['target']['false_alarm_rate_per_hour']:g} /h")
+        finite = x[np.isfinite(x)]
+        _rate_axis(ax, floor, max(float(finite.max(initial=floor)), floor * 10))
+        ax.set_ylim(*ROC_YLIM)
+        ax.set_yticks(np.linspace(0.0, 1.0, 6))
         ax.set_xlabel("false alarms per hour (fault-free runs)")
         ax.set_ylabel(f"P(detected within {d * 1000:.0f} ms)")
         ax.set_title(f"{LABEL[s]} faults", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, loc="lower right")
+        ax.grid(which="minor", alpha=0.12)
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, borderaxespad=0.0)
     if fig is not None:
         fig.tight_layout()
     return fig
@@ -119,6 +155,10 @@ def delay_plot(result: dict, axes=None):
 def false_alarms_plot(result: dict, column: str, ax=None):
     """Share of fault-free runs with a false alarm vs a run input, at the base and the recommended thresholds.
 
+    The two series are drawn side by side (shifted a little along x) so neither hides the other; zero
+    sits above the frame's bottom edge.  A series without any false alarm is said so in the axes
+    ("no false alarm in N fault-free runs"), and the y range is then that of the confidence bounds.
+
     Parameters
     ----------
     result : dict
@@ -134,17 +174,34 @@ def false_alarms_plot(result: dict, column: str, ax=None):
     if ax is None:
         fig, ax = plt.subplots(figsize=(5.5, 3.6))
     scale, xlabel = (3.6, "entry speed [km/h]") if column == "speed" else (1.0, "peak |a_y| [m/s²]")
-    for key, style in (("baseline", "s-"), ("recommended", "o-")):
-        e = result["false_alarms_by"][column][key]
-        x = np.asarray(e["centers"]) * scale
-        p = np.asarray(e["probability"])
-        err = np.vstack([p - np.asarray(e["ci_low"]), np.asarray(e["ci_high"]) - p])
-        ax.errorbar(x, p, yerr=err, fmt=style, capsize=3, ms=4, label=f"{key} thresholds")
+    by = result["false_alarms_by"][column]
+    centers = [np.asarray(by[k]["centers"], dtype=float) * scale for k in ("baseline", "recommended")]
+    allx = np.concatenate(centers)
+    span = float(np.ptp(allx)) if allx.size > 1 and np.ptp(allx) > 0 else 1.0
+    top, none = 0.0, []
+    for (key, style), dx, x in zip((("baseline", "s"), ("recommended", "o")), (-0.012, 0.012), centers):
+        e = by[key]
+        p = np.asarray(e["probability"], dtype=float)
+        lo, hi = np.asarray(e["ci_low"], dtype=float), np.asarray(e["ci_high"], dtype=float)
+        ax.errorbar(x + dx * span, p, yerr=np.vstack([p - lo, hi - p]), fmt=style + "-", capsize=3, ms=4,
+                    label=f"{key} thresholds")
+        top = max(top, float(np.max(hi, initial=0.0)), float(np.max(p, initial=0.0)))
+        if sum(e.get("false_alarm_runs", [])) == 0:
+            none.append(key)
+    if none:
+        n = result["fault_free_runs"]
+        which = "at either threshold set" if len(none) == 2 else f"at the {none[0]} thresholds"
+        ax.text(0.5, 0.96, f"no false alarm in {n} fault-free runs {which}\n"
+                f"(error bars: {result['target']['confidence']:.0%} Clopper–Pearson)",
+                transform=ax.transAxes, ha="center", va="top", fontsize=8,
+                bbox=dict(boxstyle="round", fc="white", ec="0.6", alpha=0.9))
+    top = top if top > 0 else 1.0
+    ax.set_ylim(-0.04 * top, (1.4 if none else 1.12) * top)  # room for the text above the error bars
+    ax.set_xlim(allx.min() - 0.08 * span, allx.max() + 0.08 * span) if allx.size else None
     ax.set_xlabel(xlabel)
     ax.set_ylabel("fault-free runs with a false alarm")
-    ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.01), ncol=2, borderaxespad=0.0)
     if fig is not None:
         fig.tight_layout()
     return fig

@@ -14,7 +14,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["new_axes", "overlay_plot", "error_plot", "lag_seconds", "correlation_plot", "binned_error_plot"]
+__all__ = ["new_axes", "overlay_plot", "error_plot", "lag_seconds", "correlation_plot", "binned_error_plot",
+           "ranking_plot", "OUTSIDE"]
+
+#: a legend right of the axes, never over the data (the layout makes room for it)
+OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize="small")
 
 
 def new_axes(nrows: int = 1, figsize=(8.0, 3.0)):
@@ -43,7 +47,7 @@ def _none_to_nan(values) -> np.ndarray:
 
 
 def overlay_plot(t, meas, models: dict, ax=None, label: str = "measurement", ylabel: str = ""):
-    """Measurement and one or more model outputs over time.
+    """Measurement and one or more model outputs over time (legend right of the axes).
 
     Parameters
     ----------
@@ -71,7 +75,7 @@ def overlay_plot(t, meas, models: dict, ax=None, label: str = "measurement", yla
         ax.plot(t, y, lw=1.0, label=name)
     ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
-    ax.legend(loc="best", fontsize="small")
+    ax.legend(**OUTSIDE)  # right of the axes: the traces fill the window, a legend inside covers them
     ax.grid(True, alpha=0.3)
     return ax
 
@@ -245,4 +249,71 @@ def binned_error_plot(binned, ax=None, name: str | None = None, metric: str = "r
     ax.set_xlabel(xlabel or (name or "operating point"))
     ax.set_ylabel(ylabel or metric)
     ax.grid(True, axis="y", alpha=0.3)
+    return ax
+
+
+#: bar colours of :func:`ranking_plot`
+RANK_COLORS = {"significant": "tab:green", "not significant": "0.7"}
+
+
+def ranking_plot(rows, ax=None, verdict: str | None = None, title: str | None = None):
+    """Horizontal bars of each candidate's held-out error reduction, best on top, with a title and a legend.
+
+    Green bars are candidates significant out of sample, grey ones are not; a hatched bar (and
+    "negligible" after its value) is an effect below the size that matters (``negligible``); the
+    verdict's bar is outlined in black.  Each bar carries its value.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The ``ranking`` of the explain document (``effect``, ``error_reduction``, ``significant``,
+        optional ``negligible``), in rank order.
+    ax : matplotlib Axes, optional
+        Axes to draw on; ``None`` = :func:`new_axes`.
+    verdict : str, optional
+        The effect chosen (outlined and named in the title).
+    title : str, optional
+        The title; default: what is ranked and the verdict.
+
+    Returns
+    -------
+    matplotlib Axes
+        The axes drawn on.
+    """
+    from matplotlib.patches import Patch
+
+    ax = ax if ax is not None else new_axes(1, figsize=(8.0, 3.5))
+    rows = list(rows)[::-1]  # barh draws bottom-up: the best on top
+    names = [r["effect"] for r in rows]
+    val = np.array([100.0 * (r.get("error_reduction") or 0.0) for r in rows], dtype=float)
+    sig = [bool(r.get("significant")) for r in rows]
+    small = [bool(r.get("negligible")) for r in rows]
+    bars = ax.barh(names, val, color=[RANK_COLORS["significant" if g else "not significant"] for g in sig],
+                   edgecolor=["k" if n == verdict else "none" for n in names],
+                   linewidth=[1.5 if n == verdict else 0.0 for n in names])
+    for b, neg in zip(bars, small):
+        if neg:
+            b.set_hatch("///")
+            b.set_edgecolor("0.45")
+    span = max(float(np.abs(val).max(initial=0.0)), 1.0)
+    for y, (v, neg) in enumerate(zip(val, small)):
+        text = f"{(v if abs(v) >= 0.05 else 0.0):.1f} %" + (" (negligible)" if neg else "")
+        left = v < -0.15 * span  # a clearly negative bar: its value left of it, else right of zero
+        ax.text((v - 0.01 * span) if left else (max(v, 0.0) + 0.01 * span), y, text, va="center",
+                ha="right" if left else "left", fontsize="x-small")
+    lo = min(0.0, float(val.min(initial=0.0)))
+    ax.set_xlim(lo - (0.3 * span if lo < -0.15 * span else 0.02 * span), float(val.max(initial=0.0)) + 0.14 * span)
+    ax.axvline(0.0, color="0.3", lw=0.6)
+    ax.set_xlabel("error reduction on held-out data, 1 - NRMSE_with / NRMSE_baseline [%]")
+    ax.tick_params(axis="y", labelsize="small")
+    ax.grid(True, axis="x", alpha=0.3)
+    handles = [Patch(color=RANK_COLORS["significant"], label="significant out of sample"),
+               Patch(color=RANK_COLORS["not significant"], label="not significant")]
+    if any(small):
+        handles.append(Patch(facecolor="0.7", edgecolor="0.45", hatch="///", label="negligible effect size"))
+    if verdict in names:
+        handles.append(Patch(facecolor="white", edgecolor="k", linewidth=1.5, label=f"verdict: {verdict}"))
+    ax.legend(handles=handles, **OUTSIDE)
+    ax.set_title(title or "Candidate effects ranked by held-out error\n(each added alone to the baseline; "
+                 + (f"verdict: {verdict})" if verdict else "no verdict)"), fontsize="medium")
     return ax
