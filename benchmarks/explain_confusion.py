@@ -153,6 +153,8 @@ def run_case(case: dict, car: str = "sedan", duration: float = 30.0) -> dict:
     import diagbench as db
 
     hidden, opts = hidden_case(case["effect"], case["seed"])
+    if case["effect"] == "tire_saturation" and case["start"] == "braking":
+        opts = dict(opts, ay_peak=5.0)  # braking at 4 m/s^2 uses grip: at 6-7 m/s^2 the reference car spins
     log = make_log(CARS[car], excitation=case["excitation"], start=case["start"], hidden=hidden,
                    duration=duration, noise=case["noise"], seed=case["seed"], **opts)
     with tempfile.TemporaryDirectory() as tmp:
