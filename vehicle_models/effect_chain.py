@@ -410,7 +410,7 @@ def _acts_on_input(e) -> bool:
 AX_WINDOW = 0.5
 
 
-def longitudinal_acceleration(speed, dt: float) -> np.ndarray:
+def longitudinal_acceleration(speed, dt: float, window: float = AX_WINDOW) -> np.ndarray:
     """``a_x = d v_x / dt`` of a uniformly sampled speed series, smoothed over :data:`AX_WINDOW`.
 
     The slope of a least-squares line (equivalently a quadratic: Savitzky-Golay,
@@ -425,6 +425,8 @@ def longitudinal_acceleration(speed, dt: float) -> np.ndarray:
         Forward speed [m/s], time on the last axis.
     dt : float
         Sample step [s].
+    window : float
+        Length of the fitted line [s] (any series: 0.1 s gives a quantised steer's rate).
 
     Returns
     -------
@@ -435,7 +437,7 @@ def longitudinal_acceleration(speed, dt: float) -> np.ndarray:
     T = v.shape[-1]
     if T < 2:
         return np.zeros_like(v)
-    m = int(round(AX_WINDOW / (2.0 * float(dt))))
+    m = int(round(float(window) / (2.0 * float(dt))))
     if m < 1 or T < 2 * m + 1:
         return np.gradient(v, float(dt), axis=-1)
     k = np.arange(-m, m + 1, dtype=float)

@@ -20,12 +20,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from vehicle_models.effect_chain import longitudinal_acceleration
 from vehicle_models.response import OUT
 
 __all__ = ["excitation", "parameter_spread", "IDENTIFIABLE_SHARE"]
 
 #: a parameter whose standard deviation exceeds this share of its search range is not identifiable
 IDENTIFIABLE_SHARE = 0.1
+#: the steer rate is the slope of the steer over this window [s] (a CAN steer is quantised to 0.1 deg)
+STEER_RATE_WINDOW = 0.1
 
 
 def _spectrum_quantiles(x: np.ndarray, dt: float, segments) -> tuple:
@@ -78,9 +81,9 @@ def excitation(t, steer, speed, y, segments=None) -> dict:
     rate = np.full(t.size, np.nan)
     ax = np.full(t.size, np.nan)
     for a, b in segments:
-        if b - a > 2:
-            rate[a:b] = np.gradient(steer[a:b], dt)
-            ax[a:b] = np.gradient(speed[a:b], dt)
+        if b - a > 2:  # slopes over a window: a logged steer is quantised, a logged speed noisy
+            rate[a:b] = longitudinal_acceleration(steer[a:b], dt, window=STEER_RATE_WINDOW)
+            ax[a:b] = longitudinal_acceleration(speed[a:b], dt)
     ay = y[:, 0][np.isfinite(y[:, 0])]
     f50, f90 = _spectrum_quantiles(rate, dt, segments)
 

@@ -235,7 +235,8 @@ def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rul
     label = PAIR_SEP.join(members)
     sc = judge(prob, base.cv, cand.cv, floor, *rules, signals=signals_of(members))
     base_o = _overall({k: v for k, v in zip(OUT, _cv_nrmse(prob, base.cv))})
-    spread = _spread(prob, members, cand) if sc["significant"] else {}
+    spread = _spread(prob, members, cand) if sc["significant"] or sc["gain"] > 0.5 * rules[1] * max(
+        float(np.mean([sc["by_signal"][k]["excess"] for k in sc["scored_on"]])), 0.0) else {}
     weak = [n for n, d in spread.items() if not d["identifiable"]]
     # a candidate none of whose parameters the log pins is not named; one with some is, the others said so and
     # held at their search start (a value the log does not determine is never reported as fitted)
