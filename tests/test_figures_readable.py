@@ -126,17 +126,28 @@ def test_compare_zoom_legends_do_not_cover_the_data(tmp_path, monkeypatch):
     vreport._fig_overlay(tmp_path, doc, t, y, sims, (10.0, 16.0))
     assert len(kept) == 2  # the full record and the zoom
     for axes in kept:
-        r = _renderer(axes[0].figure)
+        fig = axes[0].figure
+        r = _renderer(fig)
+        legends = [ax.get_legend() for ax in axes if ax.get_legend() is not None]
+        assert len(legends) == 1  # one legend for the stacked panels: same measurement, same models
+        assert [t.get_text() for t in legends[0].get_texts()] == ["measurement", *(vreport.legend_label(doc, k)
+                                                                                   for k in sims)]
+        lb = legends[0].get_window_extent(r)
         for ax in axes:
-            leg = ax.get_legend()
-            assert leg is not None and len(leg.get_texts()) == 3
-            lb = leg.get_window_extent(r)
             for ln in ax.get_lines():
                 pts = ax.transData.transform(np.column_stack([ln.get_xdata(), ln.get_ydata()]))
                 inside = (pts[:, 0] >= lb.x0) & (pts[:, 0] <= lb.x1) & (pts[:, 1] >= lb.y0) & (pts[:, 1] <= lb.y1)
                 assert not inside.any(), ln.get_label()
             assert not _overlaps(lb, ax.get_window_extent(r))
-            assert lb.x1 <= axes[0].figure.bbox.x1 + 1  # and it fits in the figure
+        assert fig.bbox.x0 - 1 <= lb.x0 and lb.x1 <= fig.bbox.x1 + 1 and lb.y1 <= fig.bbox.y1 + 1  # in the figure
+
+
+def test_a_single_overlay_keeps_its_own_legend():
+    from diagbench.validation.plots import overlay_plot
+
+    t = np.linspace(0, 10, 200)
+    ax = overlay_plot(t, np.sin(t), {"linear": np.sin(t - 0.1)})
+    assert [x.get_text() for x in ax.get_legend().get_texts()] == ["measurement", "linear"]
 
 
 # ------------------------------------------------------------------ 3. the explain ranking

@@ -47,7 +47,9 @@ def _none_to_nan(values) -> np.ndarray:
 
 
 def overlay_plot(t, meas, models: dict, ax=None, label: str = "measurement", ylabel: str = ""):
-    """Measurement and one or more model outputs over time (legend right of the axes).
+    """Measurement and one or more model outputs over time (legend above the axes, outside the data).
+
+    Stacked panels of one figure with the same entries share the legend above the first panel.
 
     Parameters
     ----------
@@ -75,9 +77,25 @@ def overlay_plot(t, meas, models: dict, ax=None, label: str = "measurement", yla
         ax.plot(t, y, lw=1.0, label=name)
     ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
-    ax.legend(**OUTSIDE)  # right of the axes: the traces fill the window, a legend inside covers them
+    _legend_above(ax)
     ax.grid(True, alpha=0.3)
     return ax
+
+
+def _legend_above(ax) -> None:
+    """A legend above the axes, outside the data; none when another axes of the figure shows the same entries.
+
+    The traces of an overlay fill their window, so a legend inside covers them; stacked panels of the
+    same measurement and models share the legend above the first one.
+    """
+    handles, labels = ax.get_legend_handles_labels()
+    for other in ax.figure.axes:
+        leg = other.get_legend()
+        if other is not ax and leg is not None and [t.get_text() for t in leg.get_texts()] == labels:
+            return
+    ncol = len(labels) if sum(len(x) for x in labels) <= 100 else 1
+    ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=max(ncol, 1),
+              borderaxespad=0.0, fontsize="small", frameon=False)
 
 
 def error_plot(t, err, intervals=(), ax=None, tolerance=None, ylabel: str = "error (meas - model)"):
