@@ -302,7 +302,9 @@ def report_markdown(result: dict) -> str:
                        f"{e['probability']:.3f} ({e['ci'][0]:.3f}–{e['ci'][1]:.3f}) | {e['isolated_within']} | {delay} |")
         out.append("")
     out += ["## Figures", "", "ROC: detection within the deadline vs false-alarm rate, over the threshold "
-            "(dots: the recommended threshold).", "", f"![ROC]({FIGURES['roc']})", "",
+            "(open circles: the recommended threshold, each labelled with its probability; the rate axis is "
+            "linear from 0 to one false alarm in the study and logarithmic above).", "",
+            f"![ROC]({FIGURES['roc']})", "",
             "Detection delay vs fault magnitude at the recommended thresholds (runs detected within the "
             "study's horizon):", "", f"![delay vs magnitude]({FIGURES['delay']})", "",
             "False alarms of fault-free runs vs entry speed and peak lateral acceleration (error bars: "
