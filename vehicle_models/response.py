@@ -95,6 +95,8 @@ _Y_SCALE = np.array([0.1, 0.005, 0.005])
 #: typical state magnitudes [SI] for the steady-state weight (vy, r, p, phi; others 0.02)
 _X_SCALE = {"vy": 0.5, "yaw_rate": 0.1, "roll_rate": 0.05, "roll": 0.02}
 _CACHE: "OrderedDict[bytes, np.ndarray]" = OrderedDict()
+#: discretised linear models by vehicle part, speed grid and step (shared by forced and free responses)
+_MODELS: OrderedDict = OrderedDict()
 _CACHE_SIZE = 64
 #: steps whose interpolated matrices are built at once in the linear path (bounds the memory)
 _CHUNK = 1024
@@ -180,17 +182,15 @@ def _linear_cg(cases, t, steer, speed, x0s, grid=None, free=False):
     grid = _speed_grid(speed) if grid is None else grid
     if any(chain.ax_scheduled for _, chain in cases):
         return _linear_cg_ax(cases, t, steer, speed, x0s, grid, free)
-    models = [chain.observer_model(v, grid, pade=False) for v, chain in cases]
+    disc = [_discrete(v, chain, grid, dt) for v, chain in cases]  # each distinct model discretised once
+    models = [d[0] for d in disc]
     k = models[0].A.shape[-1]
     if any(m.A.shape[-1] != k for m in models):
         raise ConfigError("variants of one batch must have the same effect structure")
-    A = np.stack([m.A for m in models])  # (n, G, k, k)
-    B = np.stack([m.B for m in models])  # (n, G, k, 1)
-    rows = [_cg_rows(m) for m in models]
-    C = np.stack([r[0] for r in rows])  # (n, G, 6, k)
-    D = np.stack([r[1] for r in rows])  # (n, G, 6)
-    Ad, Bd = discretise(A, B, dt)
-    Bd = Bd[..., 0]
+    Ad = np.stack([d[1] for d in disc])  # (n, G, k, k)
+    Bd = np.stack([d[2] for d in disc])  # (n, G, k)
+    C = np.stack([d[3] for d in disc])  # (n, G, 6, k)
+    D = np.stack([d[4] for d in disc])  # (n, G, 6)
     u = np.stack([DeadTime.shift(steer - (0.0 if free else float(getattr(m, "input_offset", 0.0))), m.delay, dt)
                   for m in models])  # (n, T): what the vehicle is driven with
     pos = np.clip(np.interp(speed, grid, np.arange(grid.size)), 0, grid.size - 1 - 1e-12)
@@ -254,6 +254,22 @@ def _linear_cg_ax(cases, t, steer, speed, x0s, grid, free):
     Ct = sum(C[:, q] * w[:, None, None] for q, w in corners)
     Dt = sum(D[:, q] * w[:, None] for q, w in corners)
     return np.einsum("ntij,ntj->nti", Ct, X) + Dt * u[..., None]
+
+
+def _discrete(v, chain, grid, dt):
+    """``(model, Ad, Bd, C, D)`` of a linear vehicle part on a speed grid, exactly discretised; cached."""
+    key = _key(v, chain, "discrete", grid, np.array([dt]))
+    got = _MODELS.get(key)
+    if got is None:
+        m = chain.observer_model(v, grid, pade=False)
+        Ad, Bd = discretise(m.A, m.B, dt)
+        C, D = _cg_rows(m)
+        got = (m, Ad, Bd[..., 0], C, D)
+        _MODELS[key] = got
+        while len(_MODELS) > _CACHE_SIZE:
+            _MODELS.popitem(last=False)
+    _MODELS.move_to_end(key)
+    return got
 
 
 def _nonlinear_cg(cases, t, steer, speed, x0s):
