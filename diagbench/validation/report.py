@@ -15,7 +15,7 @@ import numpy as np
 
 from diagbench.signals import SENSORS
 
-from .plots import binned_error_plot, correlation_plot, error_plot, new_axes, overlay_plot
+from .plots import binned_error_plot, correlation_plot, error_plot, new_axes, overlay_plot, ranking_plot
 from .report_explain import explain_sections, fit_sections
 from .report_sections import SIGNAL_UNITS, common_sections, compare_sections, legend_label, vehicle_labels
 
@@ -175,11 +175,7 @@ def _fig_ranking(out: Path, doc: dict) -> list[str]:
     rk = doc.get("ranking") or []
     if not rk:
         return []
-    ax = new_axes(1, figsize=(8, 3.5))
-    ax.barh([r["effect"] for r in rk][::-1], [100.0 * (r.get("error_reduction") or 0.0) for r in rk][::-1],
-            color=["tab:green" if r.get("significant") else "0.7" for r in rk][::-1])
-    ax.set_xlabel("error reduction on held-out data, 1 - NRMSE_with / NRMSE_baseline [%]")
-    ax.grid(alpha=0.3)
+    ax = ranking_plot(rk, verdict=doc.get("verdict"))  # title, legend of the colours, values on the bars
     _save(ax, out / "fig_ranking.png")
     return ["![ranking](fig_ranking.png)", ""]
 
