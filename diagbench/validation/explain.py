@@ -289,19 +289,40 @@ def _negligible(name: str, values: dict, weak=()) -> bool:
 
 
 def _spread(prob: Problem, members, cand: Candidate) -> dict:
-    """Standard deviation and identifiability of a candidate's free parameters at its fitted values."""
+    """Standard deviation and identifiability of a candidate's free parameters.
+
+    Taken at the fitted values and, where the effect has a null value
+    (:attr:`~vehicle_models.effect_registry.Effect.negligible`), also at the
+    null, the larger counting: a parameter the data pin only through a
+    second-order term (a mounting yaw angle at constant speed acts only through
+    cos(yaw) on a_y, a 1 % gain that any gain error of the model can take) is
+    not identifiable.
+    """
     specs = [(f"{m}.{p}", s) for m in members for p, s in EFFECTS[m].params.items()
              if p not in EFFECTS[m].explain_fixed]
     if not specs:
         return {}
     names = [n for n, _ in specs]
-    vals = [cand.effects[n.split(".", 1)[0]][n.split(".", 1)[1]] for n in names]
+    split = [n.split(".", 1) for n in names]
+    vals = [cand.effects[e][p] for e, p in split]
+    nulls = [EFFECTS[e].negligible.get(p, (v,))[0] for (e, p), v in zip(split, vals)]
+    lo, hi = [s.lower for _, s in specs], [s.upper for _, s in specs]
 
     def sim(X):
         return prob.simulate([apply_values(cand.vehicle, cand.effects, dict(zip(names, x))) for x in X])
 
-    return parameter_spread(sim, names, vals, [s.lower for _, s in specs], [s.upper for _, s in specs], prob.y,
-                            signals_of(members))
+    at_fit = parameter_spread(sim, names, vals, lo, hi, prob.y, signals_of(members))
+    if np.allclose(nulls, vals):
+        return at_fit
+    at_null = parameter_spread(sim, names, nulls, lo, hi, prob.y, signals_of(members))
+    out = {}
+    for n in names:
+        a, b = at_fit[n], at_null[n]
+        sa = a["std"] if a["std"] is not None else np.inf
+        sb = b["std"] if b["std"] is not None else np.inf
+        out[n] = a if sa >= sb else b
+        out[n] = {"std": out[n]["std"], "identifiable": bool(a["identifiable"] and b["identifiable"])}
+    return out
 
 
 def _cv_nrmse(prob: Problem, yhat) -> list:
