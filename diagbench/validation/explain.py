@@ -293,7 +293,7 @@ def _spread(prob: Problem, members, cand: Candidate) -> dict:
 
     Taken at the fitted values and, where the effect has a null value
     (:attr:`~vehicle_models.effect_registry.Effect.negligible`), also at the
-    null, the larger counting: a parameter the data pin only through a
+    edge of the null (the smallest size that matters), the larger counting: a parameter the data pin only through a
     second-order term (a mounting yaw angle at constant speed acts only through
     cos(yaw) on a_y, a 1 % gain that any gain error of the model can take) is
     not identifiable.
@@ -305,7 +305,11 @@ def _spread(prob: Problem, members, cand: Candidate) -> dict:
     names = [n for n, _ in specs]
     split = [n.split(".", 1) for n in names]
     vals = [cand.effects[e][p] for e, p in split]
-    nulls = [EFFECTS[e].negligible.get(p, (v,))[0] for (e, p), v in zip(split, vals)]
+    # at the edge of the null: the null itself may change the model's structure (a lag of 0 has no state)
+    nulls = []
+    for (e, p), v in zip(split, vals):
+        null, size = EFFECTS[e].negligible.get(p, (v, 0.0))
+        nulls.append(v if size == 0.0 else null + (size if v >= null else -size))
     lo, hi = [s.lower for _, s in specs], [s.upper for _, s in specs]
 
     def sim(X):
