@@ -199,16 +199,21 @@ def summarise(results: list) -> dict:
         n = len(rows)
         if eff == NONE:
             right = sum(r["verdict"] is None for r in rows)
-        else:
-            right = sum(r["verdict"] == eff for r in rows)
+            paired = 0
+        else:  # named alone, or in a jointly fitted pair "a+b" with another effect the log also holds
+            right = sum(r["verdict"] is not None and eff in r["verdict"].split("+") for r in rows)
+            paired = sum(r["verdict"] is not None and r["verdict"] != eff and eff in r["verdict"].split("+")
+                         for r in rows)
         wrong = {}
         for r in rows:
             v = r["verdict"] if r["verdict"] is not None else NONE
-            if v != eff:
+            if v != eff and eff not in v.split("+"):
                 wrong[v] = wrong.get(v, 0) + 1
-        perr = [r["param_error"] for r in rows if r.get("param_error") is not None and r["verdict"] == eff]
+        perr = [r["param_error"] for r in rows if r.get("param_error") is not None and r["verdict"] is not None
+                and eff in r["verdict"].split("+")]
         within = sum(e <= TARGET_PARAM for e in perr)
-        out[eff] = {"logs": n, "right": right, "share_right": round(right / n, 4), "wrong_verdicts": wrong,
+        out[eff] = {"logs": n, "right": right, "in_a_pair": paired, "share_right": round(right / n, 4),
+                    "wrong_verdicts": wrong,
                     "param_error_median": round(float(np.median(perr)), 4) if perr else None,
                     "params_within_15pct": f"{within}/{len(perr)}" if perr else None,
                     "cpu_s_mean": round(float(np.mean([r["cpu_s"] for r in rows])), 2)}

@@ -11,7 +11,9 @@ excitation x noise x seeds) is the benchmark's; its figures are in the README.
 Targets (issue 15): "none" gets no verdict in >= 97 % of logs, each effect is
 named first in >= 90 %, parameters within 15 %.  On five logs per effect the
 named-first target can only be read as "all five" for "none" and "at least four
-of five" per effect with >= 90 % over all effects together; the parameter
+of five" per effect with >= 90 % over all effects together (named alone, or in a
+jointly fitted pair with an effect the reference car also has: braking at the
+limit moves load between the axles); the parameter
 target is asserted over all right verdicts together, with the two known
 shortfalls named below.
 """
@@ -59,8 +61,8 @@ def test_fitted_parameters_of_right_verdicts(results):
     1 % gain shortfall through cos(yaw), and the pitch comes out 30-50 % off (the gyro mixing p and r
     competes with the two models' different roll-yaw coupling).
     """
-    rows = [r for r in results if r["effect"] != ec.NONE and r["verdict"] == r["effect"]
-            and r.get("param_error") is not None]
+    rows = [r for r in results if r["effect"] != ec.NONE and r["verdict"] is not None
+            and r["effect"] in r["verdict"].split("+") and r.get("param_error") is not None]
     known = {"sensor_delay", "imu_misalignment"}
     rest = [r for r in rows if r["effect"] not in known]
     within = [r for r in rest if r["param_error"] <= ec.TARGET_PARAM]
