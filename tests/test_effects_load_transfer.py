@@ -132,7 +132,11 @@ def test_validation_model_uses_the_speed_series():
     a = simulate_model(SEDAN, t, steer, speed, effects_of({**sat, "longitudinal_load_transfer": {"gain": 1.0}}))
     b = simulate_model(SEDAN, t, steer, speed, effects_of(sat))
     assert np.all(a["yaw_rate"][t > 3.0] > b["yaw_rate"][t > 3.0])
-    np.testing.assert_allclose(a["yaw_rate"][t < 1.9], b["yaw_rate"][t < 1.9], rtol=0, atol=1e-12)
+    # a_x is the speed's slope over AX_WINDOW (0.5 s): it starts half a window before the braking does
+    from vehicle_models.effect_chain import AX_WINDOW
+
+    calm = t < 2.0 - AX_WINDOW / 2 - dt
+    np.testing.assert_allclose(a["yaw_rate"][calm], b["yaw_rate"][calm], rtol=0, atol=1e-12)
 
 
 def test_vehicle_file_round_trip():
