@@ -492,22 +492,24 @@ def _pairs(prob: Problem, base_effs: dict, base: Candidate, floor: dict, rules, 
 def _advice(top, verdict, excess, min_excess, ranking=(), exc=None) -> str:
     if top is None:
         return "no candidate effects left to try"
-    small = next((r for r in ranking if r.get("negligible") and not r["significant"]), None)
-    if verdict is None and small is not None and small is ranking[0]:
-        p = ", ".join(f"{k} = {v:g}" for k, v in small["params"].items())
-        return (f"nothing that matters is missing: the best candidate, {small['effect']} ({p}), would remove "
-                f"{small['share_of_excess_removed'] or 0:.0%} of the {excess:.3f} NRMSE above noise, but its size is "
-                "below the smallest that matters (Effect.negligible: e.g. one sample of latency, 0.15 m of lever "
-                "arm); the rest is what any model leaves")
-    weak = next((r for r in ranking if r.get("not_identifiable") and not r["significant"]), None)
-    if verdict is None and weak is not None:
-        e = exc or {}
-        return (f"not enough excitation for {weak['effect']}: it would remove "
-                f"{weak['share_of_excess_removed'] or 0:.0%} of the error above noise, but "
-                f"{', '.join(weak['not_identifiable'])} is not identifiable from this log (standard deviation over "
-                f"a tenth of its search range; the log holds |a_y| up to {e.get('abs_ay_max')} m/s², steer-rate "
-                f"power 90 % below {e.get('steer_rate_f90_hz')} Hz, speed {e.get('speed_range')} m/s): "
-                "record a manoeuvre that excites it")
+    if verdict is None and excess > min_excess:
+        weak = next((r for r in ranking if r.get("not_identifiable") and not r["significant"]), None)
+        small = next((r for r in ranking if r.get("negligible") and not r["significant"]), None)
+        if weak is not None:
+            e = exc or {}
+            return (f"not enough excitation for {weak['effect']}: it would remove "
+                    f"{weak['share_of_excess_removed'] or 0:.0%} of the {excess:.3f} NRMSE above noise, but "
+                    f"{', '.join(weak['not_identifiable'])} is not identifiable from this log (standard deviation "
+                    f"over a tenth of its search range; the log holds |a_y| up to {e.get('abs_ay_max')} m/s², "
+                    f"steer-rate power 90 % below {e.get('steer_rate_f90_hz')} Hz, speed {e.get('speed_range')} "
+                    "m/s): record a manoeuvre that excites it")
+        if small is not None and small is ranking[0]:
+            p = ", ".join(f"{k} = {v:g}" for k, v in small["params"].items())
+            return (f"no catalogue effect of a size that matters explains the {excess:.3f} NRMSE above noise: the "
+                    f"best, {small['effect']} ({p}), would remove {small['share_of_excess_removed'] or 0:.0%} of it, "
+                    "but its fitted size is below the smallest that matters (Effect.negligible: e.g. one sample of "
+                    "latency, 0.15 m of lever arm). Check parameters with `diagbench fit` (or `explain --fit`) or "
+                    "consider a missing effect outside the catalogue")
     if verdict is None:
         if excess <= min_excess:
             return (f"the model is within {excess:.3f} NRMSE of the noise floor: nothing left to explain "
