@@ -1,0 +1,54 @@
+"""What the data can say (issue 15, items 4 and 7): scoring per signal, identifiability, sizes that matter."""
+import numpy as np
+import pytest
+
+from diagbench.validation.explain import explain_signals
+from diagbench.validation.synth import make_measurement
+from vehicle_models.params import load_vehicle
+
+MOUNT = {"yaw": np.deg2rad(3.0), "pitch": np.deg2rad(4.0), "roll": np.deg2rad(2.0)}
+
+
+@pytest.fixture(scope="module")
+def sedan():
+    return load_vehicle("sedan")
+
+
+def test_mounting_yaw_needs_longitudinal_acceleration(sedan):
+    """a_y reads -yaw a_x: at constant speed the yaw angle is not identifiable, with a_x it is fitted."""
+    steady = make_measurement(sedan, {"imu_misalignment": MOUNT}, duration=25.0, seed=3, speed=(24.0, 24.0))
+    r = explain_signals(sedan, steady.t, steady.steer, steady.speed, steady.y, candidates=["imu_misalignment"])
+    row = r.best
+    assert r.verdict == "imu_misalignment"
+    assert row["not_identifiable"] == ["imu_misalignment.yaw"]
+    assert row["params"]["yaw"] == 0.0  # held at its start, not reported as fitted
+    assert row["params"]["roll"] == pytest.approx(MOUNT["roll"], rel=0.1)
+    assert "not identifiable" in r.advice
+    moving = make_measurement(sedan, {"imu_misalignment": MOUNT}, duration=25.0, seed=3, speed=(10.0, 30.0))
+    r = explain_signals(sedan, moving.t, moving.steer, moving.speed, moving.y, candidates=["imu_misalignment"])
+    assert r.best["not_identifiable"] == []
+    assert r.best["params"]["yaw"] == pytest.approx(MOUNT["yaw"], rel=0.15)
+    assert r.best["std"]["imu_misalignment.yaw"] < 0.1 * MOUNT["yaw"]
+
+
+def test_a_sensor_effect_is_scored_on_its_sensor(sedan):
+    """A lever arm acts on a_y only: its share of excess is taken there, and the other signals are untouched."""
+    d = make_measurement(sedan, {"accel_lever_arm": {"x": 0.8}}, duration=25.0, seed=3)
+    r = explain_signals(sedan, d.t, d.steer, d.speed, d.y, candidates=["accel_lever_arm", "steering_dead_time"])
+    row = next(x for x in r.ranking if x["effect"] == "accel_lever_arm")
+    assert row["scored_on"] == ["ay"]
+    by = row["by_signal"]
+    assert row["share_of_excess_removed"] == pytest.approx(by["ay"]["gain"] / by["ay"]["excess"], rel=1e-3)
+    assert abs(by["yaw_rate"]["gain"]) < 0.01 and abs(by["roll_rate"]["gain"]) < 0.01
+    assert r.verdict == "accel_lever_arm"
+
+
+def test_an_effect_below_the_size_that_matters_is_not_named(sedan):
+    """A 10 cm lever arm (under Effect.negligible's 0.15 m) is found but not named."""
+    d = make_measurement(sedan, {"accel_lever_arm": {"x": 0.1}}, duration=25.0, seed=3, peak_ay=4.0,
+                         noise={"ay": 0.01, "yaw_rate": 1e-4, "roll_rate": 1e-4})
+    r = explain_signals(sedan, d.t, d.steer, d.speed, d.y, candidates=["accel_lever_arm"])
+    row = r.ranking[0]
+    assert row["params"]["x"] == pytest.approx(0.1, abs=0.02)  # the fit sees it ...
+    assert row["negligible"] == ["accel_lever_arm"] and not row["significant"]  # ... and does not name it
+    assert r.verdict is None
