@@ -367,11 +367,6 @@ def _sensors(chain: EffectChain, cg: np.ndarray, dt: float, extra: dict) -> np.n
     return np.stack([out[k] for k in OUT], axis=-1)
 
 
-def _inputs(steer, speed, dt) -> dict:
-    """The measured inputs the measurement chain may use: ``steer``, ``speed`` and ``ax``."""
-    return input_signals(steer, speed, dt)
-
-
 def _ls_rows(y_w, base_w, basis_w, scale):
     """Weighted least-squares rows of ``y = base + basis x`` over finite samples: (M, k), (M,)."""
     r = (y_w - base_w) / scale  # (W, 3)
@@ -464,7 +459,7 @@ def _linear_estimates(cases, chains, forced, free, t, steer, speed, y):
     """Windowed initial states of linear variants from their forced and free responses (list of (k,))."""
     dt, W = _dt(t), _window(t)
     scale = _scale(y)
-    extra = _inputs(steer[:W], speed[:W], dt)
+    extra = input_signals(steer[:W], speed[:W], dt)
     return [_linear_estimate(chain, forced[i][:W], free[i][:, :W], dt, extra, y[:W], scale,
                              _prior(v, vpart, steer, speed, y))
             for i, ((v, vpart), chain) in enumerate(zip(cases, chains))]
@@ -478,7 +473,7 @@ def _nonlinear_estimates(cases, chains, t, steer, speed, y):
     grid = _speed_grid(vw)
     x0s = _linear_estimates(lin, chains, _forced(lin, tw, sw, vw, grid), _free(lin, tw, vw, grid, W),
                             tw, sw, vw, yw)
-    return _refine_nonlinear(cases, chains, tw, sw, vw, yw, _scale(y), x0s, _inputs(sw, vw, _dt(t)))
+    return _refine_nonlinear(cases, chains, tw, sw, vw, yw, _scale(y), x0s, input_signals(sw, vw, _dt(t)))
 
 
 def _refine_nonlinear(cases, chains, t, steer, speed, y, scale, x0s, extra):
@@ -553,7 +548,7 @@ def _piece(cases, chains, t, steer, speed, y, initial):
             cg = cg.copy()
             for i, x in enumerate(x0s):
                 cg[i, :H] += np.einsum("k,kts->ts", x, free[i])
-    extra = _inputs(steer, speed, dt)
+    extra = input_signals(steer, speed, dt)
     out = np.empty((len(cases), t.size, len(OUT)))
     for i, chain in enumerate(chains):
         out[i] = _sensors(chain, cg[i], dt, extra)
