@@ -73,7 +73,10 @@ def hidden_case(effect: str, seed: int) -> tuple[dict, dict]:
         "tire_relaxation": ({"relaxation_length": _draw(rng, 0.6, 1.0)}, {"speed": 12.0}),
         "accel_lever_arm": ({"x": _draw(rng, 0.5, 1.0, True)}, {}),
         "roll_gravity": ({}, {"ay_peak": 4.0}),
-        "accel_height": ({"z": _draw(rng, 0.4, 0.8)}, {"ay_peak": 5.0}),
+        # 4 m/s^2, not 5: at 5 m/s^2 the reference car's own tanh tyres (and lateral load transfer) are already
+        # nonlinear, so a log there holds two effects the linear-equivalent file lacks (measured: with nothing
+        # hidden, explain names tire_saturation in 5 of 5 such logs, removing 79-99 % of the excess)
+        "accel_height": ({"z": _draw(rng, 0.4, 0.8)}, {"ay_peak": 4.0}),
         "sensor_bias": ({"ay": _draw(rng, 0.1, 0.3, True), "yaw_rate": _draw(rng, d(0.3), d(0.6), True),
                          "roll_rate": _draw(rng, d(0.3), d(0.6), True)}, {}),
         "sensor_delay": ({"ay": _draw(rng, 0.03, 0.06), "yaw_rate": 0.0, "roll_rate": 0.0}, {}),

@@ -340,7 +340,8 @@ def replay_linear(scenario, steer_plant: np.ndarray, speed_plant: np.ndarray, re
     idx = np.arange(0, N, record_every)
     rec = {k: np.empty((n, idx.size)) for k in SENSORS}
     for i in range(n):
-        y = simulate_models([(scenario.vehicle, chain)], t, steer_plant[i], speed_plant)[0]
+        # the plant loop holds each step's input: so does the linear model beside it
+        y = simulate_models([(scenario.vehicle, chain)], t, steer_plant[i], speed_plant, intersample="zoh")[0]
         for j, k in enumerate(SENSORS):
             rec[k][i] = y[idx, j]
     return rec

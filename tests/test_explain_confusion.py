@@ -55,24 +55,20 @@ def test_each_hidden_effect_is_named_first(results):
 def test_fitted_parameters_of_right_verdicts(results):
     """Within 15 % (or 1 % of the search range where the truth is 0), over all right verdicts together.
 
-    Known shortfalls, measured and left in: ``sensor_delay`` comes out 4-10 ms long on a_y and -4 ms on the
-    roll rate against the gyro (the reference car's roll and yaw phase differ from the single-track model's
-    by about that); of ``imu_misalignment`` the yaw angle at constant speed takes up the reference tyres'
-    1 % gain shortfall through cos(yaw), and the pitch comes out 30-50 % off (the gyro mixing p and r
-    competes with the two models' different roll-yaw coupling).
+    With the inputs linear between samples (first-order hold) the sensor latencies and the mounting angles
+    are within it too: holding the samples lagged the model by half a sample, which came out as 4-10 ms of
+    spurious a_y latency and a 30-50 % pitch error (``tests/test_intersample.py``).
     """
     rows = [r for r in results if r["effect"] != ec.NONE and r["verdict"] is not None
             and r["effect"] in r["verdict"].split("+") and r.get("param_error") is not None]
-    known = {"sensor_delay", "imu_misalignment"}
-    rest = [r for r in rows if r["effect"] not in known]
-    within = [r for r in rest if r["param_error"] <= ec.TARGET_PARAM]
-    assert len(within) >= 0.85 * len(rest), sorted((r["effect"], r["start"], round(r["param_error"], 3))
-                                                   for r in rest if r["param_error"] > ec.TARGET_PARAM)
-    # the known ones are still close: the a_y latency within 1.5 samples of 10 ms, the mounting roll within
-    # 15 % and the pitch of the right sign
+    assert len(rows) >= 50
+    within = [r for r in rows if r["param_error"] <= ec.TARGET_PARAM]
+    assert len(within) >= 0.85 * len(rows), sorted((r["effect"], r["start"], round(r["param_error"], 3))
+                                                   for r in rows if r["param_error"] > ec.TARGET_PARAM)
+    # the a_y latency within half a sample, the mounting roll within 15 % and the pitch within 25 %
     for r in rows:
         if r["effect"] == "sensor_delay":
-            assert abs(r["fitted"]["ay"] - r["truth"]["ay"]) < 0.015, r
+            assert abs(r["fitted"]["ay"] - r["truth"]["ay"]) < 0.005, r
         if r["effect"] == "imu_misalignment":
             assert abs(r["fitted"]["roll"] - r["truth"]["roll"]) <= 0.15 * abs(r["truth"]["roll"]), r
-            assert r["fitted"]["pitch"] * r["truth"]["pitch"] > 0, r
+            assert abs(r["fitted"]["pitch"] - r["truth"]["pitch"]) <= 0.25 * abs(r["truth"]["pitch"]), r

@@ -108,7 +108,7 @@ def simulate(f: Callable, x0, t_grid, u) -> np.ndarray:
 
 
 def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel=None, actuator=None,
-              steer_path=None, every=1, actuator_angle=None, accel=None):
+              steer_path=None, every=1, actuator_angle=None, accel=None, output_inputs=None):
     """Step a vehicle plant with RK4 over a time grid; the one plant loop of diagbench.
 
     At step ``k`` the input ``u = [steer_k, speed_k]`` is held over
@@ -170,6 +170,12 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
         Longitudinal acceleration ``a_x`` [m/s^2] at each step (the same for all
         runs), for a plant with ``accel_input`` (its longitudinal load transfer);
         default the time derivative of ``speed`` (central differences on ``t``).
+    output_inputs : (n, N, nu) array, optional
+        The inputs at which the recorded outputs are evaluated, in place of
+        the held step inputs (``nu`` as for ``u``: steer, speed[, accel]).  A
+        caller that holds each step's *midpoint* input (a first-order hold of
+        a sampled signal) passes the samples' own inputs here, so the
+        feed-through of the outputs (``a_y``) is not shifted by half a step.
 
     Returns
     -------
@@ -228,6 +234,11 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
     else:
         buf = np.array(np.broadcast_to(steer_arr, (n, N)))
         advance(x, t, speed, buf, 0, N, slot, x_rec, u_rec)
+    if output_inputs is not None:
+        ui = np.asarray(output_inputs, dtype=float)
+        if ui.shape != (n, N, nu):
+            raise ConfigError(f"run_plant: output_inputs must have shape ({n}, {N}, {nu}), got {ui.shape}")
+        u_rec = np.ascontiguousarray(ui[:, rec_idx])
     return t[rec_idx], _recorded_outputs(plant, t[rec_idx], x_rec, u_rec, signals)
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from diagbench.errors import ConfigError
 from .kernel_steer import delay_step
 
-__all__ = ["discretise", "DeadTime", "FirstOrderLag", "pade_filter", "append_input_filter", "append_output_filter"]
+__all__ = ["discretise", "discretise_foh", "DeadTime", "FirstOrderLag", "pade_filter", "append_input_filter", "append_output_filter"]
 
 
 def discretise(A, B, dt: float):
@@ -67,6 +67,56 @@ def discretise(A, B, dt: float):
     aug[..., :n, n:] = B
     E = scipy.linalg.expm(aug * dt)
     return E[..., :n, :n].copy(), E[..., :n, n:].copy()
+
+
+def discretise_foh(A, B, dt: float):
+    """Exact first-order-hold (triangle-hold) discretisation, batched over leading axes.
+
+    The input is taken as varying linearly between samples (what a sampled
+    continuous signal such as a logged steering angle does), so::
+
+        x[k+1] = Ad x[k] + B0 u[k] + B1 u[k+1]
+
+    is exact for piecewise-linear ``u``.  With ``Gamma0 = int_0^dt e^{A s} ds B``
+    and ``Gamma1 = (1/dt) int_0^dt e^{A s} (dt - s) ds B`` (one matrix
+    exponential of ``[[A, B, 0], [0, 0, I/dt], [0, 0, 0]] dt``):
+    ``B0 = Gamma0 - Gamma1``, ``B1 = Gamma1``.  ``B0 + B1`` is the zero-order-hold
+    ``Bd`` of :func:`discretise`; scipy's ``cont2discrete(method="foh")`` and
+    ``lsim`` (linear interpolation) give the same responses (tested).
+
+    Parameters
+    ----------
+    A : (..., n, n) array
+    B : (..., n, m) array
+    dt : float
+        Sample time [s] (> 0).
+
+    Returns
+    -------
+    Ad : (..., n, n) array
+    B0, B1 : (..., n, m) arrays
+        Weights of the input at the start and at the end of each step.
+
+    Raises
+    ------
+    ConfigError
+        If ``dt`` is not a positive finite number.
+    """
+    if not (np.isfinite(dt) and dt > 0):
+        raise ConfigError(f"sample time dt must be > 0 s, got {dt!r}")
+    import scipy.linalg
+
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    n, m = A.shape[-1], B.shape[-1]
+    batch = np.broadcast_shapes(A.shape[:-2], B.shape[:-2])
+    aug = np.zeros(batch + (n + 2 * m, n + 2 * m))
+    aug[..., :n, :n] = A
+    aug[..., :n, n:n + m] = B
+    aug[..., n:n + m, n + m:] = np.eye(m) / dt
+    E = scipy.linalg.expm(aug * dt)
+    g0, g1 = E[..., :n, n:n + m], E[..., :n, n + m:]
+    return E[..., :n, :n].copy(), g0 - g1, g1.copy()
 
 
 class DeadTime:

@@ -60,10 +60,10 @@ from diagbench.signals import SENSORS
 from .effect_chain import input_signals, longitudinal_acceleration
 from .effects import EffectChain, effects_of
 from .integrate import run_plant
-from .lti import DeadTime, discretise
+from .lti import DeadTime, discretise, discretise_foh
 
 __all__ = ["simulate_models", "simulate_model", "initial_state", "estimate_initial_state", "OUT", "CG_SIGNALS",
-           "MAX_SUBSTEP", "INITIAL_WINDOW", "INITIAL_MODES"]
+           "MAX_SUBSTEP", "INITIAL_WINDOW", "INITIAL_MODES", "INTERSAMPLE"]
 
 OUT = SENSORS
 #: signals of the vehicle part the measurement chain works on
@@ -80,6 +80,8 @@ INITIAL_SAMPLES = 5
 INITIAL_WINDOW = 2.0
 #: how a piece's initial state is chosen when measured outputs are given
 INITIAL_MODES = ("estimate", "steady", "zero")
+#: how the inputs vary between samples: "foh" linearly (a sampled continuous signal: logs), "zoh" held
+INTERSAMPLE = ("foh", "zoh")
 #: weight of the pull toward the steady-state match, per typical state size (one data sample weighs ~1)
 PRIOR_WEIGHT = 1e-3
 #: most Gauss-Newton steps refining a nonlinear model's initial state on the plant
@@ -172,38 +174,67 @@ def _dt(t) -> float:
     return float(np.median(np.diff(t))) if t.size > 1 else 0.01
 
 
-def _linear_cg(cases, t, steer, speed, x0s, grid=None, free=False):
+def _step_speed(speed, intersample):
+    """Speed at which the state matrices of each step are taken: the step's start (zoh) or its middle (foh)."""
+    if intersample == "zoh" or speed.size < 2:
+        return speed
+    return np.concatenate([0.5 * (speed[:-1] + speed[1:]), speed[-1:]])
+
+
+def _input_terms(B0, B1, u, c0, c1):
+    """``B0 u[k] + B1 u[k+1]`` of the steps ``c0 .. c1-1`` (``B1`` None: zero-order hold); last input held."""
+    bu = B0 * u[:, c0:c1, None]
+    if B1 is not None:
+        nxt = u[:, np.minimum(np.arange(c0, c1) + 1, u.shape[1] - 1)]
+        bu = bu + B1 * nxt[..., None]
+    return bu
+
+
+def _linear_cg(cases, t, steer, speed, x0s, grid=None, free=False, intersample="foh"):
     """CG signals (n, T, 6) of linear vehicle parts from states ``x0s`` (None: rest) on a speed ``grid``.
 
     ``free``: the free response (no input at all: the steer offset of a
-    ``steer_offset`` effect is not applied either).
+    ``steer_offset`` effect is not applied either).  ``intersample``: the
+    steer varies linearly between samples ("foh", exact first-order-hold
+    discretisation, the state matrices at each step's middle speed) or is
+    held ("zoh").
     """
     dt = _dt(t)
     grid = _speed_grid(speed) if grid is None else grid
     if any(chain.ax_scheduled for _, chain in cases):
-        return _linear_cg_ax(cases, t, steer, speed, x0s, grid, free)
-    disc = [_discrete(v, chain, grid, dt) for v, chain in cases]  # each distinct model discretised once
+        return _linear_cg_ax(cases, t, steer, speed, x0s, grid, free, intersample)
+    foh = intersample == "foh"
+    disc = [_discrete(v, chain, grid, dt, intersample) for v, chain in cases]  # each model discretised once
     models = [d[0] for d in disc]
     k = models[0].A.shape[-1]
     if any(m.A.shape[-1] != k for m in models):
         raise ConfigError("variants of one batch must have the same effect structure")
     Ad = np.stack([d[1] for d in disc])  # (n, G, k, k)
-    Bd = np.stack([d[2] for d in disc])  # (n, G, k)
+    Bd = np.stack([d[2] for d in disc])  # (n, G, k): B0 (foh) or Bd (zoh)
+    B1 = np.stack([d[5] for d in disc]) if foh else None
     C = np.stack([d[3] for d in disc])  # (n, G, 6, k)
     D = np.stack([d[4] for d in disc])  # (n, G, 6)
     u = np.stack([DeadTime.shift(steer - (0.0 if free else float(getattr(m, "input_offset", 0.0))), m.delay, dt)
                   for m in models])  # (n, T): what the vehicle is driven with
-    pos = np.clip(np.interp(speed, grid, np.arange(grid.size)), 0, grid.size - 1 - 1e-12)
-    i0 = np.floor(pos).astype(int)
-    w = pos - i0
+
+    def position(sp):
+        p = np.clip(np.interp(sp, grid, np.arange(grid.size)), 0, grid.size - 1 - 1e-12)
+        lo = np.floor(p).astype(int)
+        return lo, p - lo
+
+    i0, w = position(speed)  # output rows: at each sample's speed
+    s0, sw = position(_step_speed(speed, intersample))  # state matrices: at each step's speed
     T, n = t.size, len(models)
     x = np.zeros((n, k)) if x0s is None else np.array(x0s, dtype=float)
     X = np.empty((n, T, k))
     for c0 in range(0, T, _CHUNK):  # the speed-interpolated matrices of a chunk of steps at once
         c1 = min(T, c0 + _CHUNK)
-        a, ww = i0[c0:c1], w[c0:c1, None, None]
-        Adt = Ad[:, a] * (1 - ww) + Ad[:, np.minimum(a + 1, grid.size - 1)] * ww  # (n, c, k, k)
-        Bu = (Bd[:, a] * (1 - ww[..., 0]) + Bd[:, np.minimum(a + 1, grid.size - 1)] * ww[..., 0]) * u[:, c0:c1, None]
+        a, ww = s0[c0:c1], sw[c0:c1, None, None]
+        b = np.minimum(a + 1, grid.size - 1)
+        Adt = Ad[:, a] * (1 - ww) + Ad[:, b] * ww  # (n, c, k, k)
+        w2 = ww[..., 0]
+        Bu = _input_terms(Bd[:, a] * (1 - w2) + Bd[:, b] * w2,
+                          None if B1 is None else B1[:, a] * (1 - w2) + B1[:, b] * w2, u, c0, c1)
         for j in range(c1 - c0):
             X[:, c0 + j] = x
             x = np.einsum("nij,nj->ni", Adt[:, j], x) + Bu[:, j]
@@ -213,7 +244,7 @@ def _linear_cg(cases, t, steer, speed, x0s, grid=None, free=False):
     return np.einsum("ntij,ntj->nti", Ct, X) + Dt * u[..., None]
 
 
-def _linear_cg_ax(cases, t, steer, speed, x0s, grid, free):
+def _linear_cg_ax(cases, t, steer, speed, x0s, grid, free, intersample="foh"):
     """:func:`_linear_cg` of models scheduled on speed and a_x (``EffectChain.ax_scheduled``): bilinear in both."""
     dt = _dt(t)
     ax = longitudinal_acceleration(speed, dt)
@@ -229,25 +260,36 @@ def _linear_cg_ax(cases, t, steer, speed, x0s, grid, free):
     rows = [[_cg_rows(m) for m in ms] for ms in per]
     C = np.stack([np.concatenate([r[0] for r in rs]) for rs in rows])  # (n, Ga*G, 6, k)
     D = np.stack([np.concatenate([r[1] for r in rs]) for rs in rows])
-    Ad, Bd = discretise(A, B, dt)
+    if intersample == "foh":
+        Ad, Bd, B1 = discretise_foh(A, B, dt)
+        B1 = B1[..., 0]
+    else:
+        (Ad, Bd), B1 = discretise(A, B, dt), None
     Bd = Bd[..., 0]
     models = [ms[0] for ms in per]
     u = np.stack([DeadTime.shift(steer - (0.0 if free else float(m.input_offset)), m.delay, dt)
                   for m in models])
-    ps = np.clip(np.interp(speed, grid, np.arange(G)), 0, G - 1 - 1e-12)
-    pa = np.clip(np.interp(ax, ax_grid, np.arange(Ga)), 0, Ga - 1 - 1e-12)
-    s0, a0 = np.floor(ps).astype(int), np.floor(pa).astype(int)
-    ws, wa = ps - s0, pa - a0
-    s1, a1 = np.minimum(s0 + 1, G - 1), np.minimum(a0 + 1, Ga - 1)
-    corners = [(a0 * G + s0, (1 - wa) * (1 - ws)), (a0 * G + s1, (1 - wa) * ws),
-               (a1 * G + s0, wa * (1 - ws)), (a1 * G + s1, wa * ws)]
+
+    def corners_of(sp, acc):
+        ps = np.clip(np.interp(sp, grid, np.arange(G)), 0, G - 1 - 1e-12)
+        pa = np.clip(np.interp(acc, ax_grid, np.arange(Ga)), 0, Ga - 1 - 1e-12)
+        s0, a0 = np.floor(ps).astype(int), np.floor(pa).astype(int)
+        ws, wa = ps - s0, pa - a0
+        s1, a1 = np.minimum(s0 + 1, G - 1), np.minimum(a0 + 1, Ga - 1)
+        return [(a0 * G + s0, (1 - wa) * (1 - ws)), (a0 * G + s1, (1 - wa) * ws),
+                (a1 * G + s0, wa * (1 - ws)), (a1 * G + s1, wa * ws)]
+
+    corners = corners_of(speed, ax)  # output rows: at each sample
+    steps = corners_of(_step_speed(speed, intersample), _step_speed(ax, intersample))  # state matrices: each step
     T, n = t.size, len(models)
     x = np.zeros((n, k)) if x0s is None else np.array(x0s, dtype=float)
     X = np.empty((n, T, k))
     for c0 in range(0, T, _CHUNK):
         c1 = min(T, c0 + _CHUNK)
-        Adt = sum(Ad[:, q[c0:c1]] * w[c0:c1, None, None] for q, w in corners)
-        Bu = sum(Bd[:, q[c0:c1]] * w[c0:c1, None] for q, w in corners) * u[:, c0:c1, None]
+        Adt = sum(Ad[:, q[c0:c1]] * w[c0:c1, None, None] for q, w in steps)
+        Bu = _input_terms(sum(Bd[:, q[c0:c1]] * w[c0:c1, None] for q, w in steps),
+                          None if B1 is None else sum(B1[:, q[c0:c1]] * w[c0:c1, None] for q, w in steps),
+                          u, c0, c1)
         for j in range(c1 - c0):
             X[:, c0 + j] = x
             x = np.einsum("nij,nj->ni", Adt[:, j], x) + Bu[:, j]
@@ -256,15 +298,22 @@ def _linear_cg_ax(cases, t, steer, speed, x0s, grid, free):
     return np.einsum("ntij,ntj->nti", Ct, X) + Dt * u[..., None]
 
 
-def _discrete(v, chain, grid, dt):
-    """``(model, Ad, Bd, C, D)`` of a linear vehicle part on a speed grid, exactly discretised; cached."""
-    key = _key(v, chain, "discrete", grid, np.array([dt]))
+def _discrete(v, chain, grid, dt, intersample="foh"):
+    """``(model, Ad, B0, C, D, B1)`` of a linear vehicle part on a speed grid, exactly discretised; cached.
+
+    ``B1`` is None for a zero-order hold (``B0`` is then ``Bd``).
+    """
+    key = _key(v, chain, "discrete", intersample, grid, np.array([dt]))
     got = _MODELS.get(key)
     if got is None:
         m = chain.observer_model(v, grid, pade=False)
-        Ad, Bd = discretise(m.A, m.B, dt)
         C, D = _cg_rows(m)
-        got = (m, Ad, Bd[..., 0], C, D)
+        if intersample == "foh":
+            Ad, B0, B1 = discretise_foh(m.A, m.B, dt)
+            got = (m, Ad, B0[..., 0], C, D, B1[..., 0])
+        else:
+            Ad, Bd = discretise(m.A, m.B, dt)
+            got = (m, Ad, Bd[..., 0], C, D, None)
         _MODELS[key] = got
         while len(_MODELS) > _CACHE_SIZE:
             _MODELS.popitem(last=False)
@@ -272,7 +321,7 @@ def _discrete(v, chain, grid, dt):
     return got
 
 
-def _nonlinear_cg(cases, t, steer, speed, x0s):
+def _nonlinear_cg(cases, t, steer, speed, x0s, intersample="foh"):
     from .plant import NonlinearPlant
 
     dt_data = _dt(t)
@@ -291,10 +340,20 @@ def _nonlinear_cg(cases, t, steer, speed, x0s):
     T = t.size
     fine = (t[:-1, None] + np.diff(t)[:, None] * (np.arange(sub) / sub)).ravel()
     t_fine = np.concatenate([fine, t[-1:]])
-    hold = np.minimum(np.arange(t_fine.size) // sub, T - 1)  # each data sample held over its interval
-    ax = longitudinal_acceleration(speed, dt_data)  # a_x of the data, held like the speed
-    _, sig = run_plant(plant, t_fine, speed[hold], U[:, hold], x0=x, record=np.arange(0, t_fine.size, sub),
-                       signals=CG_SIGNALS, accel=ax[hold])
+    ax = longitudinal_acceleration(speed, dt_data)  # a_x of the data
+    record = np.arange(0, t_fine.size, sub)
+    if intersample == "zoh":
+        hold = np.minimum(np.arange(t_fine.size) // sub, T - 1)  # each data sample held over its interval
+        _, sig = run_plant(plant, t_fine, speed[hold], U[:, hold], x0=x, record=record, signals=CG_SIGNALS,
+                           accel=ax[hold])
+    else:  # inputs linear between samples: each sub-step holds its midpoint value (second order, no lag) ...
+        mid = np.concatenate([0.5 * (t_fine[:-1] + t_fine[1:]), t_fine[-1:]])
+        Um = np.stack([np.interp(mid, t, u) for u in U])
+        # ... and the outputs at the samples take the samples' own inputs (no half-step shift of a_y)
+        at = np.zeros((len(cases), t_fine.size, 3))
+        at[:, record] = np.stack([U, np.broadcast_to(speed, U.shape), np.broadcast_to(ax, U.shape)], axis=-1)
+        _, sig = run_plant(plant, t_fine, np.interp(mid, t, speed), Um, x0=x, record=record, signals=CG_SIGNALS,
+                           accel=np.interp(mid, t, ax), output_inputs=at)
     return np.stack([sig[k] for k in CG_SIGNALS], axis=-1)
 
 
@@ -332,13 +391,14 @@ def _cached(keys, compute):
     return [got[k] for k in keys]
 
 
-def _forced(cases, t, steer, speed, grid):
+def _forced(cases, t, steer, speed, grid, intersample="foh"):
     """Stage 1 from rest (linear: the forced response), (n, T, 6), cached."""
-    keys = [_key(v, chain, "forced", t, steer, speed) for v, chain in cases]
-    return np.stack(_cached(keys, lambda idx: _linear_cg([cases[i] for i in idx], t, steer, speed, None, grid)))
+    keys = [_key(v, chain, "forced", intersample, t, steer, speed) for v, chain in cases]
+    return np.stack(_cached(keys, lambda idx: _linear_cg([cases[i] for i in idx], t, steer, speed, None, grid,
+                                                         intersample=intersample)))
 
 
-def _free(cases, t, speed, grid, horizon: int):
+def _free(cases, t, speed, grid, horizon: int, intersample="foh"):
     """Free responses of the linear vehicle parts from each unit state, (n, k, H, 6), cached.
 
     ``H = horizon`` samples: the free response of a stable model has decayed
@@ -351,10 +411,10 @@ def _free(cases, t, speed, grid, horizon: int):
         k = sub[0][1].observer_model(sub[0][0], float(speed[0]), pade=False).A.shape[-1]
         rep = [c for c in sub for _ in range(k)]
         eye = np.tile(np.eye(k), (len(sub), 1))
-        cg = _linear_cg(rep, t, np.zeros(t.size), speed, eye, grid, free=True)
+        cg = _linear_cg(rep, t, np.zeros(t.size), speed, eye, grid, free=True, intersample=intersample)
         return list(cg.reshape(len(sub), k, *cg.shape[1:]))
 
-    keys = [_key(v, chain, "free", t, speed, np.array([horizon, grid[0], grid[-1], grid.size]))
+    keys = [_key(v, chain, "free", intersample, t, speed, np.array([horizon, grid[0], grid[-1], grid.size]))
             for v, chain in cases]
     return _cached(keys, compute)
 
@@ -414,7 +474,7 @@ def _linear_estimate(chain, forced_w, free_w, dt, extra_w, y_w, scale, prior):
     return _solve(M, rhs, *prior)
 
 
-def estimate_initial_state(vehicle, effects, t, steer, speed, y) -> np.ndarray:
+def estimate_initial_state(vehicle, effects, t, steer, speed, y, intersample: str = "foh") -> np.ndarray:
     """Initial state of one piece by least squares over its first :data:`INITIAL_WINDOW` seconds.
 
     The model's output over the window is its forced response (from rest,
@@ -437,6 +497,8 @@ def estimate_initial_state(vehicle, effects, t, steer, speed, y) -> np.ndarray:
         One piece: time [s] (uniform), road-wheel angle [rad], speed [m/s].
     y : (T, 3) array
         Measured ``ay, yaw_rate, roll_rate`` (NaN: not used).
+    intersample : {"foh", "zoh"}
+        As in :func:`simulate_models`.
 
     Returns
     -------
@@ -447,11 +509,11 @@ def estimate_initial_state(vehicle, effects, t, steer, speed, y) -> np.ndarray:
     t, steer, speed, y = (np.asarray(a, float) for a in (t, steer, speed, y))
     cases = [(vehicle, chain.vehicle_part())]
     if chain.nonlinear:
-        return _nonlinear_estimates(cases, [chain], t, steer, speed, y)[0]
+        return _nonlinear_estimates(cases, [chain], t, steer, speed, y, intersample)[0]
     grid = _speed_grid(speed)
     W = _window(t)
-    forced = _forced(cases, t, steer, speed, grid)
-    free = _free(cases, t, speed, grid, W)
+    forced = _forced(cases, t, steer, speed, grid, intersample)
+    free = _free(cases, t, speed, grid, W, intersample)
     return _linear_estimates(cases, [chain], forced, free, t, steer, speed, y)[0]
 
 
@@ -465,18 +527,19 @@ def _linear_estimates(cases, chains, forced, free, t, steer, speed, y):
             for i, ((v, vpart), chain) in enumerate(zip(cases, chains))]
 
 
-def _nonlinear_estimates(cases, chains, t, steer, speed, y):
+def _nonlinear_estimates(cases, chains, t, steer, speed, y, intersample="foh"):
     """Initial states of nonlinear variants: the linear parts' estimate, then Gauss-Newton on the plant."""
     W = _window(t)
     tw, sw, vw, yw = t[:W], steer[:W], speed[:W], y[:W]
     lin = [(v, c.linear_part()) for v, c in cases]
     grid = _speed_grid(vw)
-    x0s = _linear_estimates(lin, chains, _forced(lin, tw, sw, vw, grid), _free(lin, tw, vw, grid, W),
-                            tw, sw, vw, yw)
-    return _refine_nonlinear(cases, chains, tw, sw, vw, yw, _scale(y), x0s, input_signals(sw, vw, _dt(t)))
+    x0s = _linear_estimates(lin, chains, _forced(lin, tw, sw, vw, grid, intersample),
+                            _free(lin, tw, vw, grid, W, intersample), tw, sw, vw, yw)
+    return _refine_nonlinear(cases, chains, tw, sw, vw, yw, _scale(y), x0s, input_signals(sw, vw, _dt(t)),
+                             intersample)
 
 
-def _refine_nonlinear(cases, chains, t, steer, speed, y, scale, x0s, extra):
+def _refine_nonlinear(cases, chains, t, steer, speed, y, scale, x0s, extra, intersample="foh"):
     """Gauss-Newton steps of the initial states on the nonlinear plant over the window.
 
     All variants step together (one batched plant run per iteration); a
@@ -497,7 +560,7 @@ def _refine_nonlinear(cases, chains, t, steer, speed, y, scale, x0s, extra):
             rep += [cases[i]] * (x.size + 1)
             starts += [x] + [x + _GN_STEP * np.eye(x.size)[j] for j in range(x.size)]
         with np.errstate(over="ignore", invalid="ignore"):
-            cg = _nonlinear_cg(rep, t, steer, speed, starts)
+            cg = _nonlinear_cg(rep, t, steer, speed, starts, intersample)
         pos, still = 0, []
         for i in active:
             x, k = x0s[i], x0s[i].size
@@ -520,7 +583,7 @@ def _refine_nonlinear(cases, chains, t, steer, speed, y, scale, x0s, extra):
     return x0s
 
 
-def _piece(cases, chains, t, steer, speed, y, initial):
+def _piece(cases, chains, t, steer, speed, y, initial, intersample="foh"):
     """Outputs (n, T, 3) of every variant on one piece from its initial state."""
     dt = _dt(t)
     nonlinear = [c.nonlinear for _, c in cases]
@@ -532,17 +595,18 @@ def _piece(cases, chains, t, steer, speed, y, initial):
         x0s = [_prior(v, vpart, steer, speed, y)[0] for v, vpart in cases]
     if all(nonlinear):
         if estimate:
-            x0s = _nonlinear_estimates(cases, chains, t, steer, speed, y)
-        keys = [_key(v, c, "nonlinear", t, steer, speed, [] if x0s is None else x0s[i])
+            x0s = _nonlinear_estimates(cases, chains, t, steer, speed, y, intersample)
+        keys = [_key(v, c, "nonlinear", intersample, t, steer, speed, [] if x0s is None else x0s[i])
                 for i, (v, c) in enumerate(cases)]
         cg = np.stack(_cached(keys, lambda idx: _nonlinear_cg(
-            [cases[i] for i in idx], t, steer, speed, None if x0s is None else [x0s[i] for i in idx])))
+            [cases[i] for i in idx], t, steer, speed, None if x0s is None else [x0s[i] for i in idx],
+            intersample)))
     else:
         grid = _speed_grid(speed)
-        cg = _forced(cases, t, steer, speed, grid)
+        cg = _forced(cases, t, steer, speed, grid, intersample)
         if x0s is not None or estimate:
             H = min(t.size, _window(t) + int(round(FREE_HORIZON / dt)))
-            free = _free(cases, t, speed, grid, H)
+            free = _free(cases, t, speed, grid, H, intersample)
             if estimate:
                 x0s = _linear_estimates(cases, chains, cg, free, t, steer, speed, y)
             cg = cg.copy()
@@ -564,7 +628,8 @@ def _segments(T: int, segments):
     return out
 
 
-def simulate_models(variants, t, steer, speed, segments=None, y=None, initial: str = "estimate") -> np.ndarray:
+def simulate_models(variants, t, steer, speed, segments=None, y=None, initial: str = "estimate",
+                    intersample: str = "foh") -> np.ndarray:
     """Simulate model variants on given inputs.
 
     Parameters
@@ -589,6 +654,16 @@ def simulate_models(variants, t, steer, speed, segments=None, y=None, initial: s
         (:func:`estimate_initial_state`), ``steady`` matches the first
         samples nearest to steady state (:func:`initial_state`), ``zero``
         starts from rest.
+    intersample : {"foh", "zoh"}
+        How the steer and speed vary between samples (MATLAB's
+        ``InterSample``): ``foh`` (default) linearly, as a sampled
+        continuous signal does (a logged steering angle): the linear path is
+        discretised with a first-order hold, the nonlinear path holds each RK4
+        sub-step's midpoint input; ``zoh`` holds each sample until the next
+        (what a plant loop driven step by step does, e.g. a scenario's
+        plant).  Holding a sampled continuous input lags the model's states
+        by half a sample against the data (2-5 % NRMSE at 100 Hz on a
+        reference log, and a spurious sensor latency of a few ms).
 
     Returns
     -------
@@ -600,10 +675,12 @@ def simulate_models(variants, t, steer, speed, segments=None, y=None, initial: s
     ConfigError
         For mixed linear and nonlinear variants, bad segments or a speed below 1 m/s.
     ArgumentError
-        For an unknown ``initial``.
+        For an unknown ``initial`` or ``intersample``.
     """
     if initial not in INITIAL_MODES:
         raise ArgumentError("initial", f"expected one of {', '.join(INITIAL_MODES)}, got {initial!r}")
+    if intersample not in INTERSAMPLE:
+        raise ArgumentError("intersample", f"expected one of {', '.join(INTERSAMPLE)}, got {intersample!r}")
     t = np.asarray(t, float)
     steer = np.asarray(steer, float)
     speed = np.asarray(speed, float)
@@ -612,11 +689,12 @@ def simulate_models(variants, t, steer, speed, segments=None, y=None, initial: s
     out = np.full((len(variants), t.size, len(OUT)), np.nan)
     for a, b in _segments(t.size, segments):
         yy = None if y is None else np.asarray(y, float)[a:b]
-        out[:, a:b] = _piece(cases, chains, t[a:b], steer[a:b], speed[a:b], yy, initial)
+        out[:, a:b] = _piece(cases, chains, t[a:b], steer[a:b], speed[a:b], yy, initial, intersample)
     return out
 
 
-def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None, initial: str = "estimate") -> dict:
+def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None, initial: str = "estimate",
+                   intersample: str = "foh") -> dict:
     """One model (the vehicle's own ``effects`` unless given) -> dict of output arrays.
 
     Parameters
@@ -626,7 +704,7 @@ def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None
         As in :func:`simulate_models`.
     effects : sequence of Effect, optional
         Default: the vehicle's own effects.
-    segments, y, initial : optional
+    segments, y, initial, intersample : optional
         As in :func:`simulate_models`.
 
     Returns
@@ -635,5 +713,6 @@ def simulate_model(vehicle, t, steer, speed, effects=None, segments=None, y=None
         ``ay, yaw_rate, roll_rate`` -> (T,) arrays.
     """
     effs = effects_of(vehicle.effects) if effects is None else list(effects)
-    out = simulate_models([(vehicle, effs)], t, steer, speed, segments=segments, y=y, initial=initial)[0]
+    out = simulate_models([(vehicle, effs)], t, steer, speed, segments=segments, y=y, initial=initial,
+                          intersample=intersample)[0]
     return {k: out[:, i] for i, k in enumerate(OUT)}

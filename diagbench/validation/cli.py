@@ -182,8 +182,10 @@ def _files(args) -> dict:
 
 def _load(args, stage: str):
     prog = Progress(stage)
+    from dataclasses import replace
+
     v, ms, inp = load_inputs(args.vehicle, args.data, args.mapping, args.start, args.end, args.keep_held, prog)
-    return v, ms, inp, prog
+    return v, ms, replace(inp, intersample=args.intersample), prog
 
 
 # ------------------------------------------------------------------ compare
@@ -197,7 +199,7 @@ def _cmd_compare(args) -> int:
     tol = _parse_tolerance(args.tolerance)
     v, ms, _, prog = _load(args, "compare")
     prog.say("simulating")
-    res = compare(v, ms, tolerance=tol, baseline=args.baseline, initial=args.initial)
+    res = compare(v, ms, tolerance=tol, baseline=args.baseline, initial=args.initial, intersample=args.intersample)
     inp = res.inputs
     prog.close()
     main = res.summary
@@ -229,7 +231,7 @@ def _cmd_fit(args) -> int:
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     v, ms, inp, prog = _load(args, "fit")
     prog.say(f"fitting {', '.join(names)}")
-    fr = fit(v, inp, names, initial=args.initial)
+    fr = fit(v, inp, names, initial=args.initial, intersample=args.intersample)
     prog.close()
     from .excitation import excitation
 
@@ -266,7 +268,7 @@ def _cmd_explain(args) -> int:
     v, ms, inp, prog = _load(args, "explain")
     warnings = checks(v, inp, _outputs(inp, v, v.effects), ms)
     res = explain(v, inp, candidates=_names(args.candidates) or None, steps=args.steps, fit=_names(args.fit),
-                  progress=prog, initial=args.initial)
+                  progress=prog, initial=args.initial, intersample=args.intersample)
     prog.close()
     doc = {**_files(args), **res.to_dict(), "data": _data_doc(ms, inp), "warnings": warnings,
            "vehicle_info": vehicle_info(v)}
@@ -320,6 +322,9 @@ def add_commands(sub) -> None:
         p.add_argument("--initial", choices=("estimate", "steady", "zero"), default="estimate",
                        help="each piece's initial state: fitted to its first seconds (default), matched to its "
                             "first samples near steady state, or rest")
+        p.add_argument("--intersample", choices=("foh", "zoh"), default="foh",
+                       help="the logged steer and speed vary linearly between samples (default: a sampled "
+                            "continuous signal) or are held until the next one (a stepped command)")
 
     c = sub.add_parser("compare", help="compare the model with a measurement: where it fails")
     add(c)

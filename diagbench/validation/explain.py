@@ -45,13 +45,16 @@ from vehicle_models.response import OUT
 
 from .fit import fit_parameters
 from .excitation import excitation, parameter_spread
-from .scoring import Candidate, Problem, apply_values, evidence, fit_candidate, judge, signals_of
+from .scoring import Candidate, Problem, apply_values, block_errors, evidence, fit_candidate, judge, signals_of
 
 __all__ = ["noise_floor", "explain_signals", "explain_steps", "ExplainResult", "DEFAULT_CANDIDATES", "TIE_SHARE"]
 
 DEFAULT_CANDIDATES = tuple(EFFECTS)
 #: candidates whose gain is within this share of the best one's count as a tie (fewer parameters win)
 TIE_SHARE = 0.1
+#: ... and so do those whose block-wise out-of-sample error is within this many standard errors of the
+#: best one's (the one-standard-error rule of cross-validation, on paired block differences)
+TIE_SE = 1.0
 #: when no single candidate passes, pairs of the best this many are fitted jointly
 PAIR_POOL = 4
 #: the name of a pair verdict joins its two effects
@@ -273,6 +276,7 @@ def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rul
         "flip_p": sc["flip_p"],
         "evidence": evidence(prob, base.cv, cand.cv),
         "regimes": None,
+        "block_error": [round(float(x), 6) for x in block_errors(prob, cand.cv)],
     }
 
 
@@ -336,27 +340,44 @@ def _cv_nrmse(prob: Problem, yhat) -> list:
     return [d[k] for k in OUT]
 
 
+def _tied(r: dict, best: dict, base_o: float) -> bool:
+    """Whether ``r`` removes as much error as ``best`` as far as the data can tell.
+
+    Within :data:`TIE_SHARE` of its gain, or its block-wise out-of-sample error
+    no more than :data:`TIE_SE` standard errors above the best one's (paired
+    differences over the blocks: the one-standard-error rule).
+    """
+    gb, gr = base_o - best["overall_nrmse"], base_o - r["overall_nrmse"]
+    if gb - gr <= TIE_SHARE * gb:
+        return True
+    a, b = np.asarray(r.get("block_error") or []), np.asarray(best.get("block_error") or [])
+    if a.size < 3 or a.size != b.size:
+        return False
+    d = a - b
+    return bool(d.sum() <= TIE_SE * np.sqrt(d.size) * np.std(d, ddof=1))
+
+
 def _pick(ranking: list, base_o: float):
-    """The verdict row: the best significant candidate, fewer parameters winning a near tie.
+    """The verdict row: the best significant candidate, the one with the fewest parameters winning a tie.
 
     Candidates are compared by the error they remove from all three signals
     (``base_o - overall_nrmse``): a sensor effect and a vehicle effect are scored
-    on different signals, so their shares of excess are not comparable.
+    on different signals, so their shares of excess are not comparable.  Every
+    significant candidate :func:`_tied` with the best is eligible; of those the
+    one with the fewest parameters wins (the lower error among equals).
     """
     sig = [r for r in ranking if r["significant"]]
     if not sig:
         return None
     best = sig[0]
-    for r in sig[1:]:
-        gb, gr = base_o - best["overall_nrmse"], base_o - r["overall_nrmse"]
-        if r["n_params"] < best["n_params"] and gb - gr <= TIE_SHARE * gb:
-            best = r
-    return best
+    eligible = [best] + [r for r in sig[1:] if r["n_params"] < best["n_params"] and _tied(r, best, base_o)]
+    return min(eligible, key=lambda r: r["n_params"])
 
 
 def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: float = 0.01,
                     min_share: float = 0.2, max_harm: float = 0.3, refit=(), fit=(), segments=None,
-                    log_index=None, progress=None, initial: str = "estimate") -> ExplainResult:
+                    log_index=None, progress=None, initial: str = "estimate",
+                    intersample: str = "foh") -> ExplainResult:
     """Rank the candidate effects for one record (arrays; :func:`diagbench.explain` takes measurements).
 
     Parameters
@@ -384,6 +405,8 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
     initial : {"estimate", "steady", "zero"}
         How each piece's initial state is chosen; ``estimate`` re-fits it for
         every candidate and every fitted variant, so no effect wins by repairing the start.
+    intersample : {"foh", "zoh"}
+        How the inputs vary between samples (:func:`vehicle_models.response.simulate_models`).
 
     Returns
     -------
@@ -399,7 +422,7 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
     segments = tuple(segments) if segments else ((0, t.size),)
     log_index = np.zeros(t.size, int) if log_index is None else np.asarray(log_index)
     prob = Problem(vehicle, t, np.asarray(steer, float), np.asarray(speed, float), y, segments, log_index,
-                   tuple(refit) + tuple(fit), initial)
+                   tuple(refit) + tuple(fit), initial, intersample)
     base_effs = {k: dict(v) for k, v in vehicle.effects.items()}
     names = [c for c in (candidates or DEFAULT_CANDIDATES) if c not in base_effs]
     total = len(names) + 1
@@ -542,7 +565,7 @@ def _advice(top, verdict, excess, min_excess, ranking=(), exc=None) -> str:
 
 
 def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=None, initial: str = "estimate",
-                  **kw) -> ExplainResult:
+                  intersample: str = "foh", **kw) -> ExplainResult:
     """Repeat :func:`explain_signals`, adding each verdict to the model; re-fit all additions jointly at the end.
 
     A physics or sensor verdict is added as an effect with its fitted
@@ -567,6 +590,8 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
         ``progress(done, total, label)``.
     initial : {"estimate", "steady", "zero"}
         How each piece's initial state is chosen (as in :func:`explain_signals`).
+    intersample : {"foh", "zoh"}
+        How the inputs vary between samples (as in :func:`explain_signals`).
     **kw
         Passed to :func:`explain_signals` (``candidates``, ``segments``, ``log_index``, rules).
 
@@ -581,14 +606,16 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
             if progress:
                 progress(done, total, f"step {_s + 1}: {label}")
 
-        r = explain_signals(v, t, steer, speed, y, fit=fit, progress=prog, initial=initial, **kw)
+        r = explain_signals(v, t, steer, speed, y, fit=fit, progress=prog, initial=initial, intersample=intersample,
+                            **kw)
         results.append(r)
         if r.verdict is None:
             break
         row = r.best
         if r.verdict_category == "parameter":
             names = list(EFFECTS[r.verdict].refit_params)
-            fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=kw.get("segments"), initial=initial)
+            fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=kw.get("segments"), initial=initial,
+                                intersample=intersample)
             r.refitted = dict(zip(names, map(float, fr.values_)))
             v = dataclasses.replace(fr.vehicle_, effects=dict(v.effects))
         else:
@@ -596,18 +623,19 @@ def explain_steps(vehicle, t, steer, speed, y, steps: int = 1, fit=(), progress=
             v = dataclasses.replace(v, effects={k: dict(p) for k, p in r.verdict_all_params.items()}, **changes)
     first = results[0]
     first.steps = results
-    first.final = _final_fit(vehicle, v, t, steer, speed, y, fit, kw.get("segments"), initial)
+    first.final = _final_fit(vehicle, v, t, steer, speed, y, fit, kw.get("segments"), initial, intersample)
     return first
 
 
-def _final_fit(original, v, t, steer, speed, y, fit, segments, initial="estimate") -> dict:
+def _final_fit(original, v, t, steer, speed, y, fit, segments, initial="estimate", intersample="foh") -> dict:
     """Joint re-fit of every added effect parameter (and ``fit``) on the whole record."""
     names = [f"{e}.{p}" for e in v.effects if e not in original.effects for p in EFFECTS[e].params]
     names += [n for n in fit if n not in names]
     out = {"vehicle": v, "effects": dict(v.effects), "names": names}
     if not names:
         return out
-    fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=segments, max_nfev=40, initial=initial)
+    fr = fit_parameters(v, v.effects, names, t, steer, speed, y, segments=segments, max_nfev=40, initial=initial,
+                        intersample=intersample)
     out.update(vehicle=dataclasses.replace(fr.vehicle_, effects=fr.effects_), effects=fr.effects_,
                values={n: float(x) for n, x in zip(names, fr.values_)}, nrmse=fr.nrmse_after,
                overall_nrmse=float(np.mean(list(fr.nrmse_after.values()))), at_bound=list(fr.at_bound),

@@ -288,8 +288,10 @@ def nrmse_per_signal(y, yhat, mask=None) -> dict:
 
 
 class _Objective:
-    def __init__(self, par: Parameterisation, t, steer, speed, y, mask, segments=None, initial="estimate"):
+    def __init__(self, par: Parameterisation, t, steer, speed, y, mask, segments=None, initial="estimate",
+                 intersample="foh"):
         self.par, self.t, self.steer, self.speed, self.initial = par, t, steer, speed, initial
+        self.intersample = intersample
         self.segments, self.y_meas = segments, y
         self.mask = np.ones(t.size, bool) if mask is None else mask
         ok = np.isfinite(y) & self.mask[:, None]
@@ -304,7 +306,7 @@ class _Objective:
         variants = [self.par.variant(x)[:2] for x in X]
         self.n_eval += len(X)
         return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y_meas,
-                               initial=self.initial)
+                               initial=self.initial, intersample=self.intersample)
 
     def resid_of(self, yhat):
         r = np.nan_to_num(self.y - yhat) * self.w
@@ -364,7 +366,7 @@ def _covariance(r: np.ndarray, J: np.ndarray, ok: np.ndarray, p: int):
 
 
 def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None, max_nfev: int = 60,
-                   x0=None, segments=None, initial: str = "estimate") -> FitResult:
+                   x0=None, segments=None, initial: str = "estimate", intersample: str = "foh") -> FitResult:
     """Estimate ``names`` by simulation-error minimisation.
 
     Parameters
@@ -391,6 +393,8 @@ def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None,
     initial : {"estimate", "steady", "zero"}
         How each piece's initial state is chosen (re-estimated for every
         variant the search tries; :func:`vehicle_models.response.simulate_models`).
+    intersample : {"foh", "zoh"}
+        How the inputs vary between samples (:func:`vehicle_models.response.simulate_models`).
 
     Returns
     -------
@@ -405,7 +409,7 @@ def fit_parameters(vehicle, effects: dict, names, t, steer, speed, y, mask=None,
     start = par.x0 if x0 is None else np.clip(np.asarray(x0, float), par.lower, par.upper)
     start = np.clip(start, par.lower + 1e-12, par.upper - 1e-12)
     obj = _Objective(par, np.asarray(t, float), np.asarray(steer, float), np.asarray(speed, float),
-                     np.asarray(y, float), mask, segments, initial)
+                     np.asarray(y, float), mask, segments, initial, intersample)
     y0 = obj.sim([start])[0]
     before = nrmse_per_signal(obj.y_meas, y0, obj.mask)
     res = least_squares(obj.fun, start / par.scale, jac=obj.jac,

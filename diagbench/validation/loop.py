@@ -71,6 +71,9 @@ class ModelInputs:
     initial : {"estimate", "steady", "zero"}
         How each piece's initial state is chosen
         (:func:`vehicle_models.response.simulate_models`).
+    intersample : {"foh", "zoh"}
+        How the logged inputs vary between samples: linearly (default) or held
+        (:func:`vehicle_models.response.simulate_models`).
     """
 
     t: np.ndarray
@@ -85,6 +88,7 @@ class ModelInputs:
     findings: tuple = ()
     dt: float = 0.0
     initial: str = "estimate"
+    intersample: str = "foh"
 
     def __post_init__(self):
         T = self.t.size
@@ -118,7 +122,7 @@ class ModelInputs:
         from vehicle_models.response import simulate_models
 
         return simulate_models(variants, self.t, self.steer, self.speed, segments=self.segments, y=self.y,
-                               initial=self.initial)
+                               initial=self.initial, intersample=self.intersample)
 
     def startup_mask(self, seconds: float | None = None) -> np.ndarray:
         """True on the first ``seconds`` (default the initial-state window) of every piece.
@@ -390,7 +394,7 @@ def startup_error(inp: ModelInputs, y: np.ndarray) -> dict:
     from vehicle_models.response import INITIAL_WINDOW
 
     m = inp.startup_mask()
-    out = {"initial": inp.initial, "window_s": INITIAL_WINDOW, "signals": {}}
+    out = {"initial": inp.initial, "intersample": inp.intersample, "window_s": INITIAL_WINDOW, "signals": {}}
     for i, k in enumerate(SENSORS):
         a, b = inp.y[:, i], y[:, i]
         ok = np.isfinite(a) & np.isfinite(b)
@@ -458,17 +462,20 @@ def checks(vehicle, inp: ModelInputs, simulated: dict, measurements=()) -> list:
     return out
 
 
-def _initial(inp: ModelInputs, initial: str) -> ModelInputs:
+def _initial(inp: ModelInputs, initial: str, intersample: str = "foh") -> ModelInputs:
     from dataclasses import replace
 
-    from vehicle_models.response import INITIAL_MODES
+    from vehicle_models.response import INITIAL_MODES, INTERSAMPLE
 
     if initial not in INITIAL_MODES:
         raise ArgumentError("initial", f"expected one of {', '.join(INITIAL_MODES)}, got {initial!r}")
-    return replace(inp, initial=initial)
+    if intersample not in INTERSAMPLE:
+        raise ArgumentError("intersample", f"expected one of {', '.join(INTERSAMPLE)}, got {intersample!r}")
+    return replace(inp, initial=initial, intersample=intersample)
 
 
-def compare(vehicle, measurement, tolerance=None, baseline=None, initial: str = "estimate") -> CompareResult:
+def compare(vehicle, measurement, tolerance=None, baseline=None, initial: str = "estimate",
+            intersample: str = "foh") -> CompareResult:
     """Compare the model with a measurement: fit per signal, where and how it fails.
 
     Parameters
@@ -484,6 +491,11 @@ def compare(vehicle, measurement, tolerance=None, baseline=None, initial: str = 
     initial : {"estimate", "steady", "zero"}
         Each piece's initial state: fitted to its first seconds (default),
         matched to its first samples near steady state, or rest.
+    intersample : {"foh", "zoh"}
+        The logged steer and speed vary linearly between samples (default: a
+        sampled continuous signal) or are held until the next sample (an input
+        that really is stepped, e.g. a steer-by-wire command logged at its task
+        rate); MATLAB's ``InterSample``.
 
     Returns
     -------
@@ -507,7 +519,7 @@ def compare(vehicle, measurement, tolerance=None, baseline=None, initial: str = 
         tol[k] = float(val)
     v = _vehicle(vehicle)
     inp, ms = _inputs(measurement, v)
-    inp = _initial(inp, initial)
+    inp = _initial(inp, initial, intersample)
     summary, sim = _summary(v, inp, tol)
     out = CompareResult(summary, sim, inp, measurement=ms[0] if len(ms) == 1 else ms,
                         warnings=checks(v, inp, sim, ms))
@@ -516,7 +528,7 @@ def compare(vehicle, measurement, tolerance=None, baseline=None, initial: str = 
     return out
 
 
-def fit(vehicle, measurement, params, max_nfev: int = 60, initial: str = "estimate"):
+def fit(vehicle, measurement, params, max_nfev: int = 60, initial: str = "estimate", intersample: str = "foh"):
     """Estimate vehicle (or effect) parameters by simulation-error minimisation.
 
     Parameters
@@ -531,6 +543,8 @@ def fit(vehicle, measurement, params, max_nfev: int = 60, initial: str = "estima
         Most function evaluations of the least-squares search.
     initial : {"estimate", "steady", "zero"}
         Each piece's initial state (as in :func:`compare`), re-estimated for every variant tried.
+    intersample : {"foh", "zoh"}
+        As in :func:`compare`.
 
     Returns
     -------
@@ -546,12 +560,13 @@ def fit(vehicle, measurement, params, max_nfev: int = 60, initial: str = "estima
 
     v = _vehicle(vehicle)
     inp, _ = _inputs(measurement, v)
-    inp = _initial(inp, initial)
+    inp = _initial(inp, initial, intersample)
     return fit_parameters(v, v.effects, list(params), inp.t, inp.steer, inp.speed, inp.y, max_nfev=max_nfev,
-                          segments=inp.segments, initial=inp.initial)
+                          segments=inp.segments, initial=inp.initial, intersample=inp.intersample)
 
 
-def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progress=None, initial: str = "estimate"):
+def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progress=None, initial: str = "estimate",
+            intersample: str = "foh"):
     """Rank the catalogue effects the model lacks and name the ones the data need.
 
     Parameters
@@ -570,6 +585,8 @@ def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progr
         ``progress(done, total, label)`` after each candidate.
     initial : {"estimate", "steady", "zero"}
         Each piece's initial state (as in :func:`compare`), re-estimated for every candidate and fit.
+    intersample : {"foh", "zoh"}
+        As in :func:`compare`.
 
     Returns
     -------
@@ -600,6 +617,7 @@ def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progr
         except ArgumentError as err:
             raise ArgumentError("fit", err.detail) from None
     inp, _ = _inputs(measurement, v)
-    inp = _initial(inp, initial)
+    inp = _initial(inp, initial, intersample)
     return explain_steps(v, inp.t, inp.steer, inp.speed, inp.y, steps=steps, candidates=candidates, fit=tuple(fit),
-                         segments=inp.segments, log_index=inp.log_index, progress=progress, initial=inp.initial)
+                         segments=inp.segments, log_index=inp.log_index, progress=progress, initial=inp.initial,
+                         intersample=inp.intersample)

@@ -335,7 +335,9 @@ def _startup(doc: dict) -> list[str]:
     rows = [(k, _f(r.get("nrmse_start")), _f(r.get("nrmse_rest"))) for k, r in s["signals"].items()]
     return ["## Start-up", "", f"Initial state: {how} (`--initial {s.get('initial')}`). The error of the first "
             f"{s['window_s']:g} s of each piece apart from the rest (both over the signal's spread of the whole "
-            "record): a start-up error far above the rest means the model starts in the wrong state.", "",
+            "record): a start-up error far above the rest means the model starts in the wrong state. Inputs "
+            + ("held between samples (`--intersample zoh`)." if s.get("intersample") == "zoh" else
+               "linear between samples (`--intersample foh`)."), "",
             *md_table(["signal", f"NRMSE first {s['window_s']:g} s", "NRMSE rest"], rows), ""]
 
 

@@ -70,6 +70,8 @@ class Problem:
         Vehicle or effect parameters fitted jointly with every candidate (and the baseline).
     initial : str
         How each piece's initial state is chosen (``estimate``: fitted for every variant).
+    intersample : str
+        How the inputs vary between samples (``foh``: linearly).
     """
 
     vehicle: object
@@ -81,6 +83,7 @@ class Problem:
     log_index: np.ndarray
     fit_names: tuple = ()
     initial: str = "estimate"
+    intersample: str = "foh"
     blocks: list = field(init=False)
     fold: np.ndarray = field(init=False)
 
@@ -109,7 +112,8 @@ class Problem:
     def simulate(self, variants) -> np.ndarray:
         """Outputs (n, T, 3) of ``(vehicle, effects mapping)`` variants."""
         return simulate_models([(v, effects_of(e)) for v, e in variants], self.t, self.steer, self.speed,
-                               segments=self.segments, y=self.y, initial=self.initial)
+                               segments=self.segments, y=self.y, initial=self.initial,
+                               intersample=self.intersample)
 
     def cost(self, yhat, mask) -> float:
         """Mean NRMSE over the three signals on ``mask``."""
@@ -182,7 +186,8 @@ def _ls_fit(prob: Problem, effs: dict, names: list, vehicle) -> tuple:
     x0 = None
     for f in range(prob.n_folds):
         fr = fit_parameters(vehicle, effs, names, prob.t, prob.steer, prob.speed, prob.y, mask=prob.fold != f,
-                            max_nfev=20, x0=x0, segments=prob.segments, initial=prob.initial)
+                            max_nfev=20, x0=x0, segments=prob.segments, initial=prob.initial,
+                            intersample=prob.intersample)
         out.append(dict(zip(names, map(float, fr.values_))))
         bound |= set(fr.at_bound)
         x0 = fr.values_  # a warm start for the next fold
@@ -266,6 +271,25 @@ def fit_candidate(prob: Problem, base_effects: dict, name) -> Candidate:
     mean = {n: float(np.mean([fp[n] for fp in fold_params])) for n in fold_params[0]}
     v_all, e_all = apply_values(prob.vehicle, effs, mean)
     return Candidate(e_all, v_all, cv, fold_params, bound)
+
+
+def block_errors(prob: Problem, yhat) -> np.ndarray:
+    """Per block, the out-of-sample squared error summed over the three signals (each over its variance): (n_blocks,).
+
+    What the one-standard-error rule of ``explain`` compares candidates on
+    (:func:`diagbench.validation.explain.explain_signals`).
+
+    Parameters
+    ----------
+    prob : Problem
+    yhat : (T, 3) array
+        Out-of-sample predictions.
+
+    Returns
+    -------
+    (n_blocks,) array
+    """
+    return _block_sse(prob, yhat).sum(axis=1)
 
 
 def _block_sse(prob: Problem, yhat) -> np.ndarray:
