@@ -156,7 +156,13 @@ def _sweep(args):
                             workers=workers, scheduler=args.scheduler)
     except KeyboardInterrupt:
         bar.close()
-        print(f"diagbench: interrupted after {bar.done} of {study.runs} runs (kept in {args.out}); run the same "
+        from .studies import load_sweep
+
+        try:  # what is on disk: a batch may have finished after the bar counted
+            done = len(load_sweep(args.out).rows)
+        except (DiagbenchError, OSError, ValueError, KeyError):
+            done = bar.done
+        print(f"diagbench: interrupted after {done} of {study.runs} runs (kept in {args.out}); run the same "
               "command again to continue", file=sys.stderr)
         return None
     bar.close()
