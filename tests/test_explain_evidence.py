@@ -52,3 +52,32 @@ def test_an_effect_below_the_size_that_matters_is_not_named(sedan):
     assert row["params"]["x"] == pytest.approx(0.1, abs=0.02)  # the fit sees it ...
     assert row["negligible"] == ["accel_lever_arm"] and not row["significant"]  # ... and does not name it
     assert r.verdict is None
+
+
+def _cand(effect, n_params, overall, blocks):
+    return {"effect": effect, "n_params": n_params, "overall_nrmse": overall, "significant": True,
+            "block_error": list(blocks)}
+
+
+def test_ties_go_to_fewer_parameters_by_the_one_standard_error_rule():
+    """A simpler candidate wins when the best one's advantage is within one standard error of the paired block
+    differences (computed here by hand), and not when it is consistently beyond it."""
+    from diagbench.validation.explain import TIE_SE, _pick
+
+    rng = np.random.default_rng(0)
+    base = 1.0 + 0.1 * rng.random(12)
+    best = _cand("sensor_delay", 3, 0.50, base)
+    # the simple one is worse by 0.02 per block on average with a block-to-block scatter of 0.1: within 1 SE
+    noisy = base + 0.02 + 0.1 * (rng.random(12) - 0.5) * np.sqrt(12)
+    d = noisy - base
+    assert d.sum() <= TIE_SE * np.sqrt(d.size) * d.std(ddof=1)  # the hand computation of the rule
+    simple = _cand("roll_gravity", 0, 0.56, noisy)  # 12 % less gain of 0.5: outside the 10 % share rule
+    assert _pick([best, simple], base_o=1.0)["effect"] == "roll_gravity"
+    # consistently worse in every block by more than the scatter: the best one stays
+    worse = _cand("roll_gravity", 0, 0.56, base + 0.05 + 0.001 * rng.random(12))
+    assert _pick([best, worse], base_o=1.0)["effect"] == "sensor_delay"
+    # equal parameter counts are never a tie-break: the lower error wins
+    same = _cand("accel_height", 3, 0.56, noisy)
+    assert _pick([best, same], base_o=1.0)["effect"] == "sensor_delay"
+    # not significant: never picked
+    assert _pick([dict(simple, significant=False)], base_o=1.0) is None
