@@ -151,6 +151,18 @@ def _param_error(effect: str, truth: dict, got: dict | None, unidentified=()) ->
     return max(errs) if errs else None
 
 
+#: a reference car whose sideslip passes this [rad] has spun: the log is made again with less steer
+SPIN_SIDESLIP = math.radians(12.0)
+SPIN_FACTOR = 0.9
+SPIN_RETRIES = 6
+
+
+def _spun(log: dict) -> bool:
+    """Whether the reference car left the road in this log (sideslip beyond :data:`SPIN_SIDESLIP`)."""
+    beta = np.arctan2(np.asarray(log["true_vy"]), np.asarray(log["true_speed"]))
+    return bool(np.max(np.abs(beta)) > SPIN_SIDESLIP)
+
+
 def run_case(case: dict, car: str = "sedan", duration: float = 30.0) -> dict:
     """Make one log, explain it (one step) and say what was found."""
     import diagbench as db
@@ -160,6 +172,12 @@ def run_case(case: dict, car: str = "sedan", duration: float = 30.0) -> dict:
         opts = dict(opts, ay_peak=5.0)  # braking at 4 m/s^2 uses grip: at 6-7 m/s^2 the reference car spins
     log = make_log(CARS[car], excitation=case["excitation"], start=case["start"], hidden=hidden,
                    duration=duration, noise=case["noise"], seed=case["seed"], **opts)
+    lowered = 0
+    while _spun(log) and lowered < SPIN_RETRIES:  # a log of a spinning car is no test log: ask for less
+        opts = dict(opts, ay_peak=SPIN_FACTOR * opts.get("ay_peak", 3.0))
+        lowered += 1
+        log = make_log(CARS[car], excitation=case["excitation"], start=case["start"], hidden=hidden,
+                       duration=duration, noise=case["noise"], seed=case["seed"], **opts)
     with tempfile.TemporaryDirectory() as tmp:
         veh = Path(tmp) / "car.yaml"
         veh.write_text(linear_equivalent_yaml(CARS[car]), encoding="utf-8")
@@ -172,6 +190,8 @@ def run_case(case: dict, car: str = "sedan", duration: float = 30.0) -> dict:
             verdict, err, r = "error", f"{type(exc).__name__}: {exc}", None
         cpu = time.process_time() - t0
     out = dict(case, verdict=verdict, cpu_s=round(cpu, 2), error=err)
+    if lowered:
+        out["ay_peak_lowered_to"] = round(opts["ay_peak"], 3)
     eff = case["effect"]
     if r is not None:
         row = next((x for x in r.ranking if x["effect"] == eff), None)
