@@ -81,3 +81,24 @@ def test_ties_go_to_fewer_parameters_by_the_one_standard_error_rule():
     assert _pick([best, same], base_o=1.0)["effect"] == "sensor_delay"
     # not significant: never picked
     assert _pick([dict(simple, significant=False)], base_o=1.0) is None
+
+
+def test_two_effects_on_different_signals_are_named_together(tmp_path):
+    """On a log of the independent reference car at 0.5 g with its accelerometer 0.7 m above the roll axis, the
+    car's own tyre nonlinearity (yaw and roll rate) and the height (a_y) are both there and fix different
+    signals: one step names them as a pair, fitted jointly, instead of whichever is larger alone."""
+    import diagbench as db
+    from tests.refsim.logs import make_log, write_csv
+    from tests.refsim.model import CARS, linear_equivalent_yaml
+
+    car = CARS["sedan"]
+    log = make_log(car, excitation="random", start="turn", hidden={"accel_height": {"z": 0.7}}, noise="low",
+                   seed=0, ay_peak=5.0)
+    (tmp_path / "car.yaml").write_text(linear_equivalent_yaml(car), encoding="utf-8")
+    r = db.explain(str(tmp_path / "car.yaml"), str(write_csv(log, tmp_path / "log.csv")))
+    assert set(r.verdict.split("+")) == {"accel_height", "tire_saturation"}, (r.verdict, r.advice)
+    assert r.verdict_all_params["accel_height"]["z"] == pytest.approx(0.7, rel=0.25)
+    singles = {x["effect"]: x for x in r.ranking if "+" not in x["effect"]}
+    assert singles["accel_height"]["significant"] and singles["tire_saturation"]["significant"]
+    assert r.best["share_of_excess_removed"] > max(singles["accel_height"]["share_of_excess_removed"],
+                                                   singles["tire_saturation"]["share_of_excess_removed"])

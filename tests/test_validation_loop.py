@@ -21,6 +21,8 @@ pytestmark = pytest.mark.slow
 DUR = 25.0
 
 CASES = CATALOGUE_CASES
+#: hidden a_y effects whose case drives the plant to 5 m/s^2, where its own tyres are no longer linear
+TOGETHER_WITH_TYRES = ("accel_height",)
 
 
 def test_every_catalogue_effect_has_a_case():
@@ -42,8 +44,15 @@ def test_explain_finds_the_hidden_effect(sedan, effect):
     d = make_measurement(sedan, {effect: params}, duration=DUR, seed=3, **opts)
     r = explain(sedan, d.t, d.steer, d.speed, d.y)
     top = r.ranking[0]
-    assert top["effect"] == effect, [(x["effect"], x["overall_nrmse"]) for x in r.ranking[:3]]
-    assert r.verdict == effect and top["significant"]
+    if effect in TOGETHER_WITH_TYRES:
+        # the plant's tyres saturate at the vehicle's friction: at 5 m/s^2 that nonlinearity (yaw and roll rate)
+        # is in the data beside the hidden a_y effect, and the two are named together, each at its value
+        assert top["effect"] == f"{effect}+tire_saturation" == r.verdict and top["significant"], r.ranking[:3]
+        assert r.verdict_all_params["tire_saturation"]["friction"] == pytest.approx(sedan.friction, rel=0.1)
+        top = dict(top, params=r.verdict_all_params[effect])
+    else:
+        assert top["effect"] == effect, [(x["effect"], x["overall_nrmse"]) for x in r.ranking[:3]]
+        assert r.verdict == effect and top["significant"]
     for p, true in params.items():
         got = top["params"][p]
         spec = EFFECTS[effect].params[p]

@@ -59,6 +59,9 @@ TIE_SE = 1.0
 PAIR_POOL = 4
 #: the name of a pair verdict joins its two effects
 PAIR_SEP = "+"
+#: two significant candidates whose gains overlap on less than this share of the signals' error (each
+#: candidate's positive per-signal gains as shares of its own) fix different things: they are fitted as a pair
+COMPLEMENT_OVERLAP = 0.3
 
 
 def noise_floor(y: np.ndarray) -> dict:
@@ -448,6 +451,14 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
     if not any(r["significant"] for r in ranking):
         ranking += _pairs(prob, base_effs, base, floor, rules, ranking, progress)
         ranking.sort(key=lambda r: r["overall_nrmse"])
+    else:  # two significant candidates that fix different signals are two effects: try them together
+        comp = _complementary([r for r in ranking if r["significant"] and r["category"] != "parameter"])
+        if comp:
+            singles = list(ranking)
+            tried = _pairs(prob, base_effs, base, floor, rules, ranking, progress, only=comp)
+            ranking = sorted(singles + tried, key=lambda r: r["overall_nrmse"])
+            if _pick(ranking, base_o) not in tried:  # a pair that does not win is not kept in the ranking
+                ranking = singles
     for r in ranking:
         r["regimes"] = r["evidence"]["regimes"]
     top = ranking[0] if ranking else None
@@ -480,19 +491,47 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
     return res
 
 
-def _pairs(prob: Problem, base_effs: dict, base: Candidate, floor: dict, rules, singles: list, progress) -> list:
-    """Rows of the best pairs of single candidates fitted jointly (when no single one passes).
+def _gain_profile(row: dict) -> np.ndarray:
+    """A candidate's positive per-signal gains as shares of their sum (``ay, yaw_rate, roll_rate``)."""
+    g = np.array([max(float((row.get("by_signal") or {}).get(k, {}).get("gain") or 0.0), 0.0) for k in OUT])
+    return g / g.sum() if g.sum() > 0 else g
 
-    The pool is the :data:`PAIR_POOL` singles that remove the most error
-    (physics and sensor effects that lower the error at all).  A pair passes
-    only if it passes the significance rule on the signals of both *and* each
-    member adds a real share (``min_share / 2`` of the excess) to what the
-    other removes alone: a real effect with a fit to noise beside it is no pair.
+
+def _complementary(significant: list) -> list:
+    """Pairs of the best significant candidate with each of the next ones whose gains lie on other signals.
+
+    E.g. an accelerometer height (a_y) beside the tyres' own nonlinearity
+    (yaw and roll rate): each is real, and neither explains what the other
+    does.  Overlap: the sum over signals of the smaller of the two
+    :func:`_gain_profile` shares, below :data:`COMPLEMENT_OVERLAP`; the next
+    :data:`PAIR_POOL` - 1 significant candidates are looked at.
+    """
+    if len(significant) < 2:
+        return []
+    best = significant[0]
+    pb = _gain_profile(best)
+    return [(best["effect"], r["effect"]) for r in significant[1:PAIR_POOL]
+            if float(np.minimum(pb, _gain_profile(r)).sum()) < COMPLEMENT_OVERLAP]
+
+
+def _pairs(prob: Problem, base_effs: dict, base: Candidate, floor: dict, rules, singles: list, progress,
+           only=None) -> list:
+    """Rows of pairs of single candidates fitted jointly.
+
+    By default (when no single one passes) the pool is the :data:`PAIR_POOL`
+    singles that remove the most error (physics and sensor effects that lower
+    the error at all); ``only`` names the pairs instead (two complementary
+    significant ones).  A pair passes only if it passes the significance rule
+    on the signals of both *and* each member adds a real share (``min_share /
+    2`` of the excess) to what the other removes alone: a real effect with a
+    fit to noise beside it is no pair.  It is named only if it also beats the
+    best single beyond a tie (:func:`_pick`).
     """
     pool = [r for r in singles if r["category"] != "parameter" and (r["gain"] or 0) > 0][:PAIR_POOL]
     gain_of = {r["effect"]: r for r in singles}
     rows = []
-    pairs = [(a["effect"], b["effect"]) for i, a in enumerate(pool) for b in pool[i + 1:]]
+    pairs = list(only) if only is not None else [(a["effect"], b["effect"]) for i, a in enumerate(pool)
+                                                 for b in pool[i + 1:]]
     for j, pair in enumerate(pairs):
         cand = fit_candidate(prob, base_effs, pair)
         row = _row(prob, pair, cand, base, floor, rules)
