@@ -195,6 +195,11 @@ def run_case(case: dict, car: str = "sedan", duration: float = 30.0) -> dict:
     eff = case["effect"]
     if r is not None:
         row = next((x for x in r.ranking if x["effect"] == eff), None)
+        if r.verdict and "+" in r.verdict and eff in r.verdict.split("+"):  # named in a pair: its joint fit
+            pr = next((x for x in r.ranking if x["effect"] == r.verdict), None)
+            if pr is not None:
+                own = eff + "."
+                row = dict(pr, params={k[len(own):]: v for k, v in pr["params"].items() if k.startswith(own)})
         truth = hidden.get(eff, {})
         out["truth"] = truth
         out["fitted"] = row["params"] if row else None
