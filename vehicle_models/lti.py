@@ -54,6 +54,15 @@ def discretise(A, B, dt: float):
     ConfigError
         If ``dt`` is not a positive finite number.
     """
+    E, n, _ = _hold_exponential(A, B, dt, ramp=False)
+    return E[..., :n, :n].copy(), E[..., :n, n:].copy()
+
+
+def _hold_exponential(A, B, dt: float, ramp: bool):
+    """``expm([[A, B(, 0)], [0, 0(, I/dt)], ...] dt)`` batched, with ``n`` and ``m``: the one exponential of both holds.
+
+    ``ramp``: append the input's slope block (first-order hold).
+    """
     if not (np.isfinite(dt) and dt > 0):
         raise ConfigError(f"sample time dt must be > 0 s, got {dt!r}")
     import scipy.linalg  # here, not at import: see the module docstring
@@ -61,12 +70,13 @@ def discretise(A, B, dt: float):
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     n, m = A.shape[-1], B.shape[-1]
-    batch = np.broadcast_shapes(A.shape[:-2], B.shape[:-2])
-    aug = np.zeros(batch + (n + m, n + m))
+    size = n + (2 * m if ramp else m)
+    aug = np.zeros(np.broadcast_shapes(A.shape[:-2], B.shape[:-2]) + (size, size))
     aug[..., :n, :n] = A
-    aug[..., :n, n:] = B
-    E = scipy.linalg.expm(aug * dt)
-    return E[..., :n, :n].copy(), E[..., :n, n:].copy()
+    aug[..., :n, n:n + m] = B
+    if ramp:
+        aug[..., n:n + m, n + m:] = np.eye(m) / dt
+    return scipy.linalg.expm(aug * dt), n, m
 
 
 def discretise_foh(A, B, dt: float):
@@ -102,19 +112,7 @@ def discretise_foh(A, B, dt: float):
     ConfigError
         If ``dt`` is not a positive finite number.
     """
-    if not (np.isfinite(dt) and dt > 0):
-        raise ConfigError(f"sample time dt must be > 0 s, got {dt!r}")
-    import scipy.linalg
-
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float)
-    n, m = A.shape[-1], B.shape[-1]
-    batch = np.broadcast_shapes(A.shape[:-2], B.shape[:-2])
-    aug = np.zeros(batch + (n + 2 * m, n + 2 * m))
-    aug[..., :n, :n] = A
-    aug[..., :n, n:n + m] = B
-    aug[..., n:n + m, n + m:] = np.eye(m) / dt
-    E = scipy.linalg.expm(aug * dt)
+    E, n, m = _hold_exponential(A, B, dt, ramp=True)
     g0, g1 = E[..., :n, n:n + m], E[..., :n, n + m:]
     return E[..., :n, :n].copy(), g0 - g1, g1.copy()
 
