@@ -87,7 +87,7 @@ class kernel_env:
 
 def record_inputs(scenario):
     """Closed-loop steer and speed at the plant rate, the initial state and the yaw rate of one run."""
-    from diagbench.batch import simulate_plant
+    from diagbench.simulation.pipeline import simulate_plant
     from vehicle_models.plant import NonlinearPlant
 
     if scenario.plant_model != "nonlinear":
@@ -169,8 +169,7 @@ def run(n_runs: int = 1000, repeat: int = 2, duration: float = 10.0, zoh_check: 
     import scipy
 
     from diagbench import load_scenario, simulate
-    from vehicle_models import kernel
-
+    from vehicle_models.kernel import loop as kernel
     sc = load_scenario(SCENARIO).replace(duration=duration)
     nb_version, threads = _numba_info()
     have_kernel = kernel.available()

@@ -5,7 +5,7 @@
 Columns: hidden and recovered parameters, the cross-validated overall NRMSE of the
 baseline and with the verdict, the noise floor (noisy data vs. noise-free
 truth on the same window) and the share of the error above it that the
-effect removes.  The same datasets as tests/test_validation_loop.py.
+effect removes.  The same datasets as tests/validation/test_loop.py.
 """
 import argparse
 import time

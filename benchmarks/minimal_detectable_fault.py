@@ -5,8 +5,8 @@
 Steady cornering at each speed and lateral acceleration (a straight run for
 0), fault-free, with the paper's method and the robust one on the same seeds;
 the minimal bias is computed from the fault-free residuals and limits
-(:func:`diagbench.detectability.minimal_detectable_bias`, checked against
-injected faults in ``tests/test_detectability.py``).  NaN (a gap in the
+(:func:`diagbench.diagnosis.detectability.minimal_detectable_bias`, checked against
+injected faults in ``tests/diagnosis/test_detectability.py``).  NaN (a gap in the
 figure) = the method false-alarms there without any fault.
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import diagbench as db
-from diagbench.detectability import minimal_detectable_bias
+from diagbench.diagnosis.detectability import minimal_detectable_bias
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDS = (10.0, 20.0, 30.0)

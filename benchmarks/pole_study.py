@@ -6,12 +6,12 @@ are simulated once (closed-loop nonlinear plant, true signals at the ECU
 rate).  Then, for many candidate sets of four continuous poles (seeded random:
 four real poles, one complex pair and two real poles, two complex pairs; plus
 the two shipped default sets), an ``ObserverBank`` is built exactly as
-``diagbench.batch`` builds it (the scenario's ECU period and speed range)
+``diagbench.simulation.pipeline`` builds it (the scenario's ECU period and speed range)
 with the candidate for every observer, and run over each scenario.
 
 Score of observer ``i`` at a speed: the worst, over the two *other* outputs
 ``j``, of ``max_t |y_hat_ij - y_j| / threshold_j`` with
-``diagbench.scenario.DEFAULT_THRESHOLDS`` (1 = the residual reaches its
+``diagbench.simulation.scenario.DEFAULT_THRESHOLDS`` (1 = the residual reaches its
 threshold: a false alarm).  By default the observers see the noise-free true
 signals and the error is taken against them (pure model mismatch and observer
 transients); ``--measured`` feeds the scenario's seeded sensor models instead
@@ -115,7 +115,7 @@ def prepare_cases(measured: bool = False) -> list[dict]:
 
 def cross_scores(est: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """(3 observers,) worst peak cross-estimation error / threshold; ``est`` (1, T, 3, 3), ``ref`` (1, T, 3)."""
-    from diagbench.scenario import DEFAULT_THRESHOLDS
+    from diagbench.simulation.scenario import DEFAULT_THRESHOLDS
     from observers.bank import SENSORS
 
     thr = np.array([DEFAULT_THRESHOLDS[s] for s in SENSORS])
@@ -133,7 +133,7 @@ def _run_case(poles: dict, case: dict) -> np.ndarray:
 
 def evaluate(poles: tuple, cases=None) -> np.ndarray:
     """Scores (n_cases, 3 observers) of one pole set used by all observers; NaN = unstable, skipped."""
-    from diagbench.errors import ObservabilityError
+    from diagbench.core.errors import ObservabilityError
     from observers.bank import SENSORS
 
     cases = _CASES if cases is None else cases

@@ -40,12 +40,12 @@ stages = {"interpreter start (to the first line)": c_start}
 def mark(name, c0):
     stages[name] = time.process_time() - c0
 c0 = time.process_time(); import numpy; mark("import numpy", c0)
-c0 = time.process_time(); import diagbench.cli, diagbench.scenario; mark("import diagbench.cli, scenario", c0)
-c0 = time.process_time(); import diagbench.batch; mark("import diagbench.batch (observers, scipy)", c0)
-c0 = time.process_time(); import diagbench.report; mark("import diagbench.report (matplotlib)", c0)
-import diagbench.batch as B, diagbench.driver as D, diagbench.report as R
+c0 = time.process_time(); import diagbench.cli.main, diagbench.simulation.scenario; mark("import diagbench.cli.main, scenario", c0)
+c0 = time.process_time(); import diagbench.simulation.pipeline; mark("import diagbench.simulation.pipeline (observers, scipy)", c0)
+c0 = time.process_time(); import diagbench.reporting.run; mark("import diagbench.reporting.run (matplotlib)", c0)
+import diagbench.simulation.pipeline as B, diagbench.simulation.driver as D, diagbench.reporting.run as R
 from vehicle_models.actuators import SteeringActuator
-import vehicle_models.effect_chain as EC, vehicle_models.kernel as K, vehicle_models.integrate as I
+import vehicle_models.effects.chain as EC, vehicle_models.kernel as K, vehicle_models.integrate as I
 from vehicle_models.plant import NonlinearPlant
 def wrap(obj, name, key):
     orig = getattr(obj, name)
@@ -69,7 +69,7 @@ for obj, name, key in [(B, "preflight", "  observer bank design (preflight)"),
                        (R, "_save", "  figures (fit_margins + savefig)")]:
     wrap(obj, name, key)
 scenario, duration, n, out = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
-c0 = time.process_time(); sc = diagbench.scenario.load_scenario(scenario).replace(duration=duration)
+c0 = time.process_time(); sc = diagbench.simulation.scenario.load_scenario(scenario).replace(duration=duration)
 mark("load_scenario", c0)
 c0 = time.process_time(); res = B.simulate(sc, n, with_linear=(n == 1)); mark("simulate", c0)
 if n == 1:

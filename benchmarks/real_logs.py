@@ -8,7 +8,7 @@ gyros, a CAN steer held at 20 Hz, and tyres that saturate in the step steer.  Ea
 also carries what the user's real logs had (a start mid-turn, a stray sample after a
 gap, error codes, spikes, braking out of the manoeuvre, a deg/rad mix-up in a mapping).
 
-Each log is written to a file and run through the CLI entry point (diagbench.cli.main)
+Each log is written to a file and run through the CLI entry point (diagbench.cli.main.main)
 as a user would: `diagbench compare` and `diagbench explain --steps 3`.  Printed per log:
 the exit code and wall time of each command, the overall NRMSE of compare, explain's
 overall NRMSE before (step 0) and after (last step) and the verdict of every step; a
@@ -36,8 +36,8 @@ LOGS = {
 
 
 def run_cli(argv):
-    """``diagbench.cli.main(argv)`` -> (exit code, stdout, stderr, seconds); exceptions become code -1."""
-    from diagbench.cli import main
+    """``diagbench.cli.main.main(argv)`` -> (exit code, stdout, stderr, seconds); exceptions become code -1."""
+    from diagbench.cli.main import main
 
     out, err = io.StringIO(), io.StringIO()
     t0 = time.perf_counter()

@@ -25,7 +25,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--steps", type=int, default=1, help="explain --steps")
     a = ap.parse_args()
-    from diagbench.cli import main as cli
+    from diagbench.cli.main import main as cli
     from diagbench.validation.tracklog import make_track_log
     from vehicle_models.params import load_vehicle
 

@@ -12,10 +12,10 @@ documented where it is defined::
     m = db.load_measurement("examples/track_log.csv")
     db.compare(v, m).fit_percent(); db.fit(v, m, ["izz"]); db.explain(v, m).verdict
 
-Names are imported on first use (PEP 562), so ``import diagbench.errors`` from
+Names are imported on first use (PEP 562), so ``import diagbench.core.errors`` from
 the physics packages stays cheap and free of import cycles.  Every function
 here checks its arguments first: a wrong type or value raises
-:class:`~diagbench.errors.ArgumentError` naming the argument and what was
+:class:`~diagbench.core.errors.ArgumentError` naming the argument and what was
 expected.
 """
 from __future__ import annotations
@@ -26,12 +26,12 @@ __version__ = "0.1.0"
 
 #: public name -> module that defines it
 _API = {
-    "load_scenario": "diagbench.scenario",
-    "Scenario": "diagbench.scenario",
+    "load_scenario": "diagbench.simulation.scenario",
+    "Scenario": "diagbench.simulation.scenario",
     "load_vehicle": "vehicle_models.params",
     "VehicleParams": "vehicle_models.params",
-    "simulate": "diagbench.batch",
-    "BatchResult": "diagbench.batch",
+    "simulate": "diagbench.simulation.pipeline",
+    "BatchResult": "diagbench.simulation.pipeline",
     "load_measurement": "diagbench.measurements",
     "Measurement": "diagbench.measurements",
     "compare": "diagbench.validation.loop",
@@ -42,12 +42,12 @@ _API = {
     "ExplainResult": "diagbench.validation.explain",
     "EffectChain": "vehicle_models.effects",
     "EFFECTS": "vehicle_models.effects",
-    "EVALUATORS": "diagbench.residuals",
-    "SENSORS": "diagbench.signals",
-    "DiagbenchError": "diagbench.errors",
-    "ConfigError": "diagbench.errors",
-    "DataError": "diagbench.errors",
-    "ArgumentError": "diagbench.errors",
+    "EVALUATORS": "diagbench.diagnosis.residuals",
+    "SENSORS": "diagbench.core.signals",
+    "DiagbenchError": "diagbench.core.errors",
+    "ConfigError": "diagbench.core.errors",
+    "DataError": "diagbench.core.errors",
+    "ArgumentError": "diagbench.core.errors",
 }
 
 __all__ = sorted(_API) + ["__version__"]
@@ -58,8 +58,8 @@ __all__ = sorted(_API) + ["__version__"]
 # object, so their arguments are checked here (an ArgumentError naming the argument, instead of an
 # AttributeError or a pathlib TypeError from deep inside).
 def _fail(argument: str, expected: str, value):
-    from .errors import ArgumentError
-    from .scenario import _shown
+    from diagbench.core.errors import ArgumentError
+    from diagbench.simulation.scenario import _shown
 
     raise ArgumentError(argument, f"expected {expected}, got {_shown(value)}")
 
@@ -82,8 +82,8 @@ def _vehicle_arg(args: dict, key: str, optional: bool = False) -> None:
 def _measurement_arg(args: dict, key: str = "measurement") -> None:
     from pathlib import Path
 
-    from .measurements import Measurement
-    from .validation.loop import ModelInputs
+    from diagbench.measurements import Measurement
+    from diagbench.validation.loop import ModelInputs
 
     v = args.get(key)
     items = list(v) if isinstance(v, (list, tuple)) else [v]
@@ -135,7 +135,7 @@ def _check_fit(a):
 
 
 def _check_explain(a):
-    from .errors import ArgumentError
+    from diagbench.core.errors import ArgumentError
 
     _vehicle_arg(a, "vehicle")
     _measurement_arg(a)

@@ -15,7 +15,7 @@ comma2k19_canonical.csv in the current folder.  Exit 2 with a one-line message o
 import sys
 from pathlib import Path
 
-from diagbench.errors import DiagbenchError
+from diagbench.core.errors import DiagbenchError
 from diagbench.measurements import load_measurement
 
 HERE = Path(__file__).resolve().parent

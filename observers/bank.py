@@ -41,17 +41,17 @@ from typing import Mapping
 
 import numpy as np
 
-from diagbench.errors import ObservabilityError, ConfigError, DataError, closest
-from diagbench.schema import Field, read_mapping
-from diagbench.units import parse_quantity
+from diagbench.core.errors import ObservabilityError, ConfigError, DataError, closest
+from diagbench.core.schema import Field, read_mapping
+from diagbench.core.units import parse_quantity
 from vehicle_models.effects import Effect, effects_of, validate_effects
-from diagbench.signals import SENSORS
+from diagbench.core.signals import SENSORS
 from vehicle_models.linear import STATES, linear_model
 from vehicle_models.params import VehicleParams
 
-from .design import format_poles, parse_poles
-from .lowspeed import BLEND
-from .schedule import (DEFAULT_GRID, ScheduledObserver, blend, build_scheduled_observer, speed_grid, tabulate_model,
+from observers.design import format_poles, parse_poles
+from observers.lowspeed import BLEND
+from observers.schedule import (DEFAULT_GRID, ScheduledObserver, blend, build_scheduled_observer, speed_grid, tabulate_model,
                        weights)
 
 __all__ = ["SENSORS", "DEFAULT_POLES", "DEFAULT_DT", "vehicle_modes", "ObserverBank", "OBSERVER_BANKS",

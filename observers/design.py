@@ -35,7 +35,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from diagbench.errors import ConfigError, ObservabilityError
+from diagbench.core.errors import ConfigError, ObservabilityError
 from vehicle_models.linear import STATES
 from vehicle_models.lti import discretise  # re-exported: the one ZOH of the project
 

@@ -8,7 +8,7 @@ all three outputs) but its model is the nonlinear plant of
 :mod:`vehicle_models.plant` (load-sensitive Magic Formula tyres, load
 transfer, the same code the simulation steps), and each filter carries its
 own covariance, so every estimate comes with its standard deviation: the
-adaptive thresholds of :mod:`diagbench.robust` are built from it.
+adaptive thresholds of :mod:`diagbench.diagnosis.adaptive` are built from it.
 
 Filter, batched over runs and the three observers, at ECU step ``k``
 (current-estimator form, like the paper's bank)::
@@ -39,11 +39,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from diagbench.errors import ConfigError, DataError
-from diagbench.signals import SENSORS
+from diagbench.core.errors import ConfigError, DataError
+from diagbench.core.signals import SENSORS
 from vehicle_models.plant import NonlinearPlant
 
-from .lowspeed import design_noise
+from observers.lowspeed import design_noise
 
 __all__ = ["PROCESS_NOISE", "EKFBank"]
 

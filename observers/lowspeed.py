@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sl
 
-from diagbench.errors import ObservabilityError
+from diagbench.core.errors import ObservabilityError
 
 __all__ = ["LOW_SPEED_LIMIT", "HEALTHY_NOISE_RATIO", "BLEND", "STEER_UNCERTAINTY", "design_noise",
            "cross_noise", "kalman_gain", "blend_weights", "residual_noise"]
@@ -195,7 +195,7 @@ def residual_noise(bank, residuals: dict) -> dict:
     ----------
     bank : ObserverBank
     residuals : mapping name -> (measured sensor, observer sensor)
-        E.g. :data:`diagbench.residuals.RESIDUALS`.
+        E.g. :data:`diagbench.diagnosis.residuals.RESIDUALS`.
 
     Returns
     -------

@@ -29,13 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from diagbench.errors import ConfigError, ObservabilityError
+from diagbench.core.errors import ConfigError, ObservabilityError
 from vehicle_models.effects import augmented_matrices, effects_of
 from vehicle_models.linear import MIN_SPEED, OUTPUTS, STATES
 from vehicle_models.params import VehicleParams
 
-from .design import check_observable, discrete_observer_gain, discretise, observer_poles
-from .lowspeed import BLEND, HEALTHY_NOISE_RATIO, LOW_SPEED_LIMIT, blend_weights, cross_noise, design_noise, kalman_gain
+from observers.design import check_observable, discrete_observer_gain, discretise, observer_poles
+from observers.lowspeed import BLEND, HEALTHY_NOISE_RATIO, LOW_SPEED_LIMIT, blend_weights, cross_noise, design_noise, kalman_gain
 
 __all__ = ["DEFAULT_GRID", "speed_grid", "interpolate", "weights", "blend", "ScheduledObserver", "tabulate_model",
            "build_scheduled_observer"]
@@ -370,7 +370,7 @@ def build_scheduled_observer(vehicle: VehicleParams, sensor: str, poles, dt: flo
         observable, or where the placement fails.
     """
     if sensor not in OUTPUTS:
-        from diagbench.errors import closest
+        from diagbench.core.errors import closest
 
         raise ConfigError(f"observer sensor '{sensor}' is unknown; expected one of {list(OUTPUTS)}{closest(sensor, OUTPUTS)}")
     grid = speed_grid() if grid is None else np.asarray(grid, dtype=float)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import diagbench as db
-from diagbench.errors import ConfigError
+from diagbench.core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 DLC100 = ROOT / "fault_scenarios" / "paper_dlc_100kmh.yaml"

@@ -305,7 +305,7 @@ def test_pending_lists_existing_modules():
 
 
 def test_discovery_finds_subpackages():
-    assert {"diagbench.units", "diagbench.validation.metrics", "vehicle_models.tyres"} <= set(MODULES)
+    assert {"diagbench.core.units", "diagbench.validation.metrics", "vehicle_models.tyres"} <= set(MODULES)
 
 
 def test_discovery_lists_modules_of_a_package_that_fails_to_import(tmp_path, monkeypatch):

@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from diagbench.errors import ConfigError
-from .kernel_steer import actuator_step
-from .lti import DeadTime, FirstOrderLag
-from .params import SteeringParams
+from diagbench.core.errors import ConfigError
+from vehicle_models.kernel.steer import actuator_step
+from vehicle_models.lti import DeadTime, FirstOrderLag
+from vehicle_models.params import SteeringParams
 
 __all__ = ["SteeringActuator"]
 
@@ -78,7 +78,7 @@ class SteeringActuator:
     def step(self, cmd) -> np.ndarray:
         """Advance by ``dt`` with command ``cmd`` (shape ``(n_batch,)``) held; return the angle.
 
-        The update is :func:`~vehicle_models.kernel_steer.actuator_step`, the
+        The update is :func:`~vehicle_models.kernel.steer.actuator_step`, the
         function the compiled loop of :mod:`vehicle_models.kernel` runs.
         """
         cmd = np.broadcast_to(np.asarray(cmd, dtype=float), (self.n_batch,))
@@ -100,7 +100,7 @@ class SteeringActuator:
             The road-wheel angle (written in place).
         params : tuple
             ``(whole, frac, max_angle, alpha, max_step)`` of
-            :func:`~vehicle_models.kernel_steer.actuator_step`.
+            :func:`~vehicle_models.kernel.steer.actuator_step`.
         """
         d = self._delay
         return d, self._lag.value, (d.whole, d.frac, float(self.params.max_angle), float(self.alpha),

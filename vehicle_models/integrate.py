@@ -11,7 +11,7 @@ else in :func:`rk4_step` on numpy arrays (the loop runs over time, numpy
 handles the batch); both evaluate the same right-hand side and agree to
 rounding.  With a steering actuator (and the vehicle's steer path) between a
 driver and the plant (``run_plant(..., actuator=...)``), the compiled loop
-also steps those (:mod:`vehicle_models.kernel_steer`), and Python is called
+also steps those (:mod:`vehicle_models.kernel.steer`), and Python is called
 only when the driver updates its command.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from diagbench.errors import ConfigError
+from diagbench.core.errors import ConfigError
 
 __all__ = ["rk4_step", "simulate", "run_plant"]
 
@@ -147,7 +147,7 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
     kernel : {None, 'numba', 'numpy'}, optional
         How to step: the compiled loop of :mod:`vehicle_models.kernel` or
         numpy's :func:`rk4_step`.  Default: the compiled loop when it is
-        :func:`~vehicle_models.kernel.available` and supports the plant
+        :func:`~vehicle_models.kernel.loop.available` and supports the plant
         (the two agree to rounding, ~1e-13 relative).
     actuator : SteeringActuator, optional
         A steering actuator (built for the ``n`` runs) between ``steer`` and
@@ -157,7 +157,7 @@ def run_plant(plant, t, speed, steer, x0=None, record=None, signals=None, kernel
         the next call; at each step the road-wheel angle at the tyres is
         ``steer_path.step(actuator.step(command))``.  With the compiled loop,
         the actuator and the steer path run inside it (the same functions,
-        :mod:`vehicle_models.kernel_steer`, the same numbers), so Python is
+        :mod:`vehicle_models.kernel.steer`, the same numbers), so Python is
         called only every ``every`` steps.  Both objects are advanced.
     steer_path : SteerPath, optional
         With ``actuator``: the steer path between it and the tyres (built for
@@ -253,7 +253,7 @@ def _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec,
         raise ConfigError(f"run_plant: actuator_angle must have shape ({n}, {N}), got {np.shape(angle_out)}")
     angle = np.empty((n, N))  # the actuator's angle (copied to angle_out at the end)
     if compiled is not None and path is None:
-        from .kernel import _pass_through
+        from vehicle_models.kernel.loop import _pass_through
 
         path = _pass_through(n)
     cmd = np.empty((n, N)) if steer_arr is None else np.array(np.broadcast_to(steer_arr, (n, N)))
@@ -305,7 +305,7 @@ def _recorded_outputs(plant, t_rec, x_rec, u_rec, signals) -> dict:
     other plants (a vehicle per run: parameters that follow the runs) and
     long records along time.
     """
-    from .plant import _PlantBase
+    from vehicle_models.plant import _PlantBase
 
     n, R = x_rec.shape[:2]
     names = list(plant.state_names)
@@ -326,10 +326,9 @@ def _recorded_outputs(plant, t_rec, x_rec, u_rec, signals) -> dict:
 
 def _stepper(plant, kernel, accel=None):
     """``(advance, compiled)``: ``advance(x, t, speed, steer, k0, k1, slot, x_rec, u_rec) -> x``, the compiled
-    or the numpy loop, and the :class:`~vehicle_models.kernel.PlantKernel` (``None`` for numpy); ``accel``
+    or the numpy loop, and the :class:`~vehicle_models.kernel.loop.PlantKernel` (``None`` for numpy); ``accel``
     (N,): the plant's ``a_x`` input (None: a plant without one)."""
-    from . import kernel as _kernel
-
+    from vehicle_models.kernel import loop as _kernel
     if kernel not in (None, "numba", "numpy"):
         raise ConfigError(f"run_plant: kernel must be None, 'numba' or 'numpy', got {kernel!r}")
     if kernel == "numba" and not _kernel.supports(plant):

@@ -24,11 +24,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from diagbench.errors import ConfigError
-from diagbench.signals import G, SENSORS
+from diagbench.core.errors import ConfigError
+from diagbench.core.signals import G, SENSORS
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .params import VehicleParams
+    from vehicle_models.params import VehicleParams
 
 __all__ = [
     "STATES",

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from diagbench.errors import ConfigError
-from .kernel_steer import delay_step
+from diagbench.core.errors import ConfigError
+from vehicle_models.kernel.steer import delay_step
 
 __all__ = ["discretise", "discretise_foh", "DeadTime", "FirstOrderLag", "pade_filter", "append_input_filter", "append_output_filter"]
 

@@ -25,11 +25,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from diagbench.errors import ConfigError, closest
-from diagbench.schema import Field, check_keys, load_yaml, read_mapping
-from diagbench.signals import G, SENSORS
+from diagbench.core.errors import ConfigError, closest
+from diagbench.core.schema import Field, check_keys, load_yaml, read_mapping
+from diagbench.core.signals import G, SENSORS
 
-from .effects import validate_effects
+from vehicle_models.effects import validate_effects
 
 __all__ = [
     "G",
@@ -175,7 +175,7 @@ class SensorSpec:
     Values are in the sensor's SI unit: [m/s^2] for ``ay``, [rad/s] for
     ``yaw_rate`` and ``roll_rate``.  Applied in the order true -> + bias ->
     + white noise -> clip to +-range -> round to resolution
-    (:mod:`diagbench.sensors`).
+    (:mod:`diagbench.simulation.sensors`).
 
     Parameters
     ----------
@@ -295,7 +295,7 @@ class VehicleParams:
         The nonlinear plant uses linear tyres (``C alpha`` per axle, the
         stiffness at the axle load): the validation model of a chain with a
         nonlinear effect but without ``tire_saturation``
-        (:meth:`~vehicle_models.effect_chain.EffectChain.model_vehicle`).  Not a
+        (:meth:`~vehicle_models.effects.chain.EffectChain.model_vehicle`).  Not a
         vehicle-file key.
     """
 

@@ -67,11 +67,11 @@ from typing import Sequence
 
 import numpy as np
 
-from diagbench.errors import ConfigError
-from .linear import linear_matrices, mass_matrix
-from .params import G, VehicleParams
-from .kernel_rhs import nonlinear_rhs, wheel_loads
-from .tyres import static_wheel_loads
+from diagbench.core.errors import ConfigError
+from vehicle_models.linear import linear_matrices, mass_matrix
+from vehicle_models.params import G, VehicleParams
+from vehicle_models.kernel.rhs import nonlinear_rhs, wheel_loads
+from vehicle_models.tyres import static_wheel_loads
 
 __all__ = ["STATES", "RELAXATION_STATES", "MIN_RELAXATION", "INPUTS", "PlantParams", "NonlinearPlant",
            "LinearPlant"]

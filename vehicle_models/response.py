@@ -54,13 +54,13 @@ from collections import OrderedDict
 
 import numpy as np
 
-from diagbench.errors import ArgumentError, ConfigError
-from diagbench.signals import SENSORS
+from diagbench.core.errors import ArgumentError, ConfigError
+from diagbench.core.signals import SENSORS
 
-from .effect_chain import input_signals, longitudinal_acceleration
-from .effects import EffectChain, effects_of
-from .integrate import run_plant
-from .lti import DeadTime, discretise, discretise_foh
+from vehicle_models.effects.chain import input_signals, longitudinal_acceleration
+from vehicle_models.effects import EffectChain, effects_of
+from vehicle_models.integrate import run_plant
+from vehicle_models.lti import DeadTime, discretise, discretise_foh
 
 __all__ = ["simulate_models", "simulate_model", "initial_state", "estimate_initial_state", "OUT", "CG_SIGNALS",
            "MAX_SUBSTEP", "INITIAL_WINDOW", "INITIAL_MODES", "INTERSAMPLE"]
@@ -322,7 +322,7 @@ def _discrete(v, chain, grid, dt, intersample="foh"):
 
 
 def _nonlinear_cg(cases, t, steer, speed, x0s, intersample="foh"):
-    from .plant import NonlinearPlant
+    from vehicle_models.plant import NonlinearPlant
 
     dt_data = _dt(t)
     vehicles = [chain.model_vehicle(v) for v, chain in cases]  # linear tyres unless tire_saturation

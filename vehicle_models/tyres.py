@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .params import G, VehicleParams
+from vehicle_models.params import G, VehicleParams
 
 __all__ = [
     "wheel_friction",

@@ -52,18 +52,18 @@ names are re-exported here.
 """
 from __future__ import annotations
 
-from .cleaning import BRIDGE_MAX_S, LIMITS, find_spikes
-from .held import detect_held, reconstruct_held
-from .loader import load_measurement
-from .mapping import (
+from diagbench.measurements.cleaning import BRIDGE_MAX_S, LIMITS, find_spikes
+from diagbench.measurements.held import detect_held, reconstruct_held
+from diagbench.measurements.loader import load_measurement
+from diagbench.measurements.mapping import (
     CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, mapping_from_dict, read_mapping_file,
 )
-from .measurement import Measurement
-from .quality import GAP_FACTOR, IRREGULAR_TOL, MAX_LISTED, SPIKE_K, SPIKE_WINDOW, QualityReport, quality_report
-from .readers import (
+from diagbench.measurements.measurement import Measurement
+from diagbench.measurements.quality import GAP_FACTOR, IRREGULAR_TOL, MAX_LISTED, SPIKE_K, SPIKE_WINDOW, QualityReport, quality_report
+from diagbench.measurements.readers import (
     READERS, RawTable, parse_hhmmss, read_csv_table, read_mat_table, read_mdf_table, read_vbo_table, split_header,
 )
-from .records import DroppedSegment, Finding, HeldChannel, Segment
+from diagbench.measurements.records import DroppedSegment, Finding, HeldChannel, Segment
 
 __all__ = [
     "CANONICAL", "REQUIRED", "SIGNALS", "FORMATS", "ColumnSpec", "ColumnMapping", "Measurement", "QualityReport",

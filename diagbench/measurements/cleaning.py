@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from .held import run_starts
-from .quality import find_spikes
+from diagbench.measurements.held import run_starts
+from diagbench.measurements.quality import find_spikes
 
 __all__ = ["LIMITS", "LIMIT_TEXT", "BRIDGE_MAX_S", "INVALID_KINDS", "invalid_masks", "invalid_runs",
            "bridge_linear"]

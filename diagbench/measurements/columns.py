@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DataError, UnitError, closest
-from ..units import convert_to_si, parse_quantity
-from .mapping import CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, _as_mapping
-from .readers import READERS, RawTable, npy_channels, parse_hhmmss
+from diagbench.core.errors import DataError, UnitError, closest
+from diagbench.core.units import convert_to_si, parse_quantity
+from diagbench.measurements.mapping import CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, _as_mapping
+from diagbench.measurements.readers import READERS, RawTable, npy_channels, parse_hhmmss
 
 __all__ = ["SUFFIX_FORMATS", "read_table", "resolve_columns", "columns_to_si", "check_time"]
 

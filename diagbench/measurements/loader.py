@@ -8,17 +8,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ArgumentError, DataError, closest
-from .cleaning import BRIDGE_MAX_S, INVALID_KINDS, LIMIT_TEXT, bridge_linear, invalid_masks, invalid_runs
-from .columns import check_time, columns_to_si, read_table, resolve_columns
-from .held import HELD_CHOICES, detect_held, reconstruct_held
-from .mapping import REQUIRED, SIGNALS
-from .measurement import Measurement
-from .plausibility import check_channel_unit, check_kinematics, check_time_unit
-from .quality import quality_report
-from .readers import RawTable
-from .records import FINDING_KINDS, Finding, HeldChannel
-from .segments import MAX_REPORTED, Removal, assemble, keep_pieces, split_pieces, time_pieces, trim_pieces
+from diagbench.core.errors import ArgumentError, DataError, closest
+from diagbench.measurements.cleaning import BRIDGE_MAX_S, INVALID_KINDS, LIMIT_TEXT, bridge_linear, invalid_masks, invalid_runs
+from diagbench.measurements.columns import check_time, columns_to_si, read_table, resolve_columns
+from diagbench.measurements.held import HELD_CHOICES, detect_held, reconstruct_held
+from diagbench.measurements.mapping import REQUIRED, SIGNALS
+from diagbench.measurements.measurement import Measurement
+from diagbench.measurements.plausibility import check_channel_unit, check_kinematics, check_time_unit
+from diagbench.measurements.quality import quality_report
+from diagbench.measurements.readers import RawTable
+from diagbench.measurements.records import FINDING_KINDS, Finding, HeldChannel
+from diagbench.measurements.segments import MAX_REPORTED, Removal, assemble, keep_pieces, split_pieces, time_pieces, trim_pieces
 
 __all__ = ["load_measurement"]
 

@@ -9,10 +9,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError, closest
-from ..errors import UnitError
-from ..schema import check_keys, load_yaml, quantity
-from ..units import convert_to_si
+from diagbench.core.errors import ConfigError, closest
+from diagbench.core.errors import UnitError
+from diagbench.core.schema import check_keys, load_yaml, quantity
+from diagbench.core.units import convert_to_si
 
 __all__ = ["CANONICAL", "REQUIRED", "SIGNALS", "FORMATS", "ColumnSpec", "ColumnMapping",
            "mapping_from_dict", "read_mapping_file", "unit_factor"]
@@ -148,7 +148,7 @@ def unit_factor(unit: str, dimension: str, where: str) -> float:
     unit : str
         A unit such as ``"deg/s"``.
     dimension : str
-        One of :data:`diagbench.units.DIMENSIONS`.
+        One of :data:`diagbench.core.units.DIMENSIONS`.
     where : str
         Where the unit was given, for the message.
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError, DataError, closest
-from .mapping import SIGNALS
-from .quality import QualityReport
-from .records import Segment
+from diagbench.core.errors import ConfigError, DataError, closest
+from diagbench.measurements.mapping import SIGNALS
+from diagbench.measurements.quality import QualityReport
+from diagbench.measurements.records import Segment
 
 __all__ = ["Measurement"]
 

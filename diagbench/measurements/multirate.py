@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DataError
-from .held import detect_held, reconstruct_held
+from diagbench.core.errors import DataError
+from diagbench.measurements.held import detect_held, reconstruct_held
 
 __all__ = ["GAP_STEPS", "UNIFORM_TOL", "Grid", "resample"]
 

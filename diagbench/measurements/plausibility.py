@@ -19,11 +19,11 @@ import math
 
 import numpy as np
 
-from ..errors import DataError
-from ..units import parse_unit
-from .cleaning import LIMITS
-from .quality import QualityReport
-from .records import Finding
+from diagbench.core.errors import DataError
+from diagbench.core.units import parse_unit
+from diagbench.measurements.cleaning import LIMITS
+from diagbench.measurements.quality import QualityReport
+from diagbench.measurements.records import Finding
 
 __all__ = ["STEER_LENGTH", "MS_MAX_RATE_HZ", "MS_MIN_CHANGE_S", "check_time_unit", "check_channel_unit",
            "check_kinematics"]

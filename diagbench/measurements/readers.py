@@ -9,8 +9,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import DataError
-from .mapping import ColumnMapping
+from diagbench.core.errors import DataError
+from diagbench.measurements.mapping import ColumnMapping
 
 __all__ = ["RawTable", "split_header", "check_text", "read_csv_table", "read_vbo_table", "read_mat_table",
            "read_mdf_table", "read_npy_dir", "npy_channels", "READERS", "parse_hhmmss", "MAX_MEASUREMENT_BYTES",
@@ -439,7 +439,7 @@ def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
     table = RawTable({n: None for n in names + (["time"] if "time" not in names else [])}, units)
 
     def loader(wanted):
-        from .multirate import resample
+        from diagbench.measurements.multirate import resample
 
         sigs = {n: mdf.get(n) for n in wanted if n != "time" or "time" in names}
         if not sigs:
@@ -510,7 +510,7 @@ def read_npy_dir(path: Path, m: ColumnMapping) -> RawTable:
     DataError
         No ``NAME.npy`` + ``NAME_t.npy`` pair, an unreadable array, or what :func:`~.multirate.resample` refuses.
     """
-    from .multirate import resample
+    from diagbench.measurements.multirate import resample
 
     pairs = npy_channels(path)
     if not pairs:

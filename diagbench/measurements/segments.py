@@ -10,8 +10,8 @@ from typing import Callable
 
 import numpy as np
 
-from .quality import GAP_FACTOR
-from .records import DroppedSegment, Finding, Segment
+from diagbench.measurements.quality import GAP_FACTOR
+from diagbench.measurements.records import DroppedSegment, Finding, Segment
 
 __all__ = ["Removal", "time_pieces", "split_pieces", "trim_pieces", "keep_pieces", "assemble", "MAX_REPORTED"]
 

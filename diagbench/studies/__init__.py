@@ -6,19 +6,19 @@ DIR`` are thin layers over :func:`load_study`, :func:`run_sweep` and
 """
 from __future__ import annotations
 
-from .study import RunSpec, Study
-from .studyfile import load_study, study_from_dict
+from diagbench.studies.study import RunSpec, Study
+from diagbench.studies.studyfile import load_study, study_from_dict
 
 __all__ = ["Study", "RunSpec", "load_study", "study_from_dict", "run_sweep", "tune", "load_sweep"]
 
 
 def __getattr__(name):
     if name in ("run_sweep", "load_sweep"):
-        from . import runner
+        from diagbench.studies import runner
 
         return getattr(runner, name)
     if name == "tune":
-        from .tune import tune
+        from diagbench.studies.tune import tune
 
         return tune
     raise AttributeError(name)

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..schema import check_keys, quantity
+from diagbench.core.errors import ConfigError
+from diagbench.core.schema import check_keys, quantity
 
 __all__ = ["Axis", "DISTRIBUTIONS", "parse_axis_spec"]
 
@@ -66,7 +66,7 @@ class Axis:
         rng : numpy.random.Generator
             The run's generator for this axis.
         dimension : str or None
-            Unit dimension of the value (:data:`diagbench.units.DIMENSIONS`);
+            Unit dimension of the value (:data:`diagbench.core.units.DIMENSIONS`);
             ``None`` for values that are not quantities (names, mappings).
         at : str
             Location for messages; default :attr:`where`.

@@ -22,7 +22,7 @@ Reduced per run (what ``tune`` needs; no time series are kept):
   steps at threshold ``thr`` when ``det[j] > thr``.
 
 For the robust method these hold the residuals' scores ``(|r| - floor) / std``
-(:meth:`diagbench.robust.AdaptiveEvaluator.scores`) instead of ``|r|``, and
+(:meth:`diagbench.diagnosis.adaptive.AdaptiveEvaluator.scores`) instead of ``|r|``, and
 ``thr`` is a sensor's ``k_sigma``: the same comparisons give its decisions.
 """
 from __future__ import annotations
@@ -33,13 +33,13 @@ from collections import OrderedDict
 
 import numpy as np
 
-from ..faults import fault_active_mask
-from ..metrics import run_metrics
-from ..diagnosis import evaluate
-from ..residuals import RESIDUALS, SUMS
-from ..sensors import SensorBank
-from ..signals import SENSORS
-from .plant import plant_signals, plant_vehicle
+from diagbench.simulation.faults import fault_active_mask
+from diagbench.diagnosis.metrics import run_metrics
+from diagbench.diagnosis.methods import evaluate
+from diagbench.diagnosis.residuals import RESIDUALS, SUMS
+from diagbench.simulation.sensors import SensorBank
+from diagbench.core.signals import SENSORS
+from diagbench.studies.plant import plant_signals, plant_vehicle
 
 __all__ = ["simulate_batch", "columns", "RESIDUAL_NAMES"]
 
@@ -97,7 +97,7 @@ def _cached(cache: OrderedDict, key, make):
 
 
 def _bank(key, scenario):
-    from ..batch import preflight
+    from diagbench.simulation.pipeline import preflight
 
     return _cached(_BANKS, key, lambda: preflight(scenario))
 
@@ -142,7 +142,7 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
     vehicles = None if plants == [()] else [plant_vehicle(sc.vehicle, p, study.source) for p in plants]
     t, rec = _nominal_plant(study.cache_key(specs[0]), sc) if vehicles is None else plant_signals(sc, vehicles)
     row_of = np.array([plants.index(s.vehicle) for s in specs])
-    from ..batch import sensor_frame_signals
+    from diagbench.simulation.pipeline import sensor_frame_signals
 
     frame = sensor_frame_signals(sc.vehicle, rec, dt)
     sensors = SensorBank(sc.vehicle.sensors)
@@ -163,7 +163,7 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
     d = sc.diagnosis
     scorer = None
     if std is not None:  # robust method: reduce the scores (|r| - floor) / std, so tune answers every k_sigma
-        from ..robust import AdaptiveEvaluator
+        from diagbench.diagnosis.adaptive import AdaptiveEvaluator
 
         scorer = AdaptiveEvaluator(d.thresholds, d.persistence, d.robust)
     values, margins, scores = {}, {}, {}

@@ -11,8 +11,8 @@ from __future__ import annotations
 import contextlib
 import uuid
 
-from ..errors import ConfigError, DiagbenchError, one_line
-from .executors import WorkerError
+from diagbench.core.errors import ConfigError, DiagbenchError, one_line
+from diagbench.studies.executors import WorkerError
 
 __all__ = ["DaskPool", "DASK_HINT"]
 
@@ -20,7 +20,7 @@ DASK_HINT = 'pip install "diagbench[dask]"'
 
 
 def _dask_task(study, batch):
-    from .runner import _batch_result
+    from diagbench.studies.runner import _batch_result
 
     return _batch_result(study, batch)
 

@@ -40,7 +40,7 @@ import threading
 import time
 from collections import deque
 
-from ..errors import ConfigError, DiagbenchError
+from diagbench.core.errors import ConfigError, DiagbenchError
 
 __all__ = ["resolve_workers", "check_workers", "LocalPool", "run_batches", "WorkerError", "SMALL_SWEEP_S"]
 
@@ -199,7 +199,7 @@ def _die_with_parent(parent: int) -> None:
 
 
 def _local_task(batch):
-    from .runner import _batch_result
+    from diagbench.studies.runner import _batch_result
 
     if _STUDY is None:  # pragma: no cover - _set_study failed (its future says why)
         raise WorkerError("the worker process did not receive the study")

@@ -2,15 +2,15 @@
 
 The plant, driver and actuator are deterministic (noise enters at the
 sensors), so every run of one design and one plant vehicle has the same true
-signals: they are simulated once (:func:`diagbench.batch.simulate_plant` with
+signals: they are simulated once (:func:`diagbench.simulation.pipeline.simulate_plant` with
 one run).  Runs whose plant vehicle differs (``vehicle.*`` axes) are stepped
 together, one row per distinct vehicle, on a plant built from the list of
 vehicles; the driver, the actuator and the observers keep the nominal vehicle.
 """
 from __future__ import annotations
 
-from ..batch import simulate_plant
-from ..errors import ConfigError, DiagbenchError
+from diagbench.simulation.pipeline import simulate_plant
+from diagbench.core.errors import ConfigError, DiagbenchError
 
 __all__ = ["plant_signals", "plant_vehicle"]
 

@@ -18,8 +18,8 @@ bytes as an uninterrupted one, whatever the batch size.  ``--runs`` may change
 between calls (runs already done are reused); a call that adds runs removes
 the older ``tune`` outputs (:data:`TUNE_OUTPUTS`).  A folder that holds anything
 else (or a sweep of another study) is refused unless ``force``, which starts
-from nothing, and only in a folder diagbench wrote (:mod:`diagbench.outputs`).
-While a sweep runs, its folder is claimed (:class:`~diagbench.outputs.claim_output`):
+from nothing, and only in a folder diagbench wrote (:mod:`diagbench.reporting.outputs`).
+While a sweep runs, its folder is claimed (:class:`~diagbench.reporting.outputs.claim_output`):
 a second process is refused before it writes anything.
 
 Where the batches run (``workers``, ``scheduler``; :mod:`~diagbench.studies.executors`):
@@ -40,10 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..outputs import MARKER, check_output, claim_output, is_diagbench_output, write_atomic, write_marker
-from .batches import columns, simulate_batch
-from .executors import LocalPool, check_workers, resolve_workers, run_batches
+from diagbench.core.errors import ConfigError
+from diagbench.reporting.outputs import MARKER, check_output, claim_output, is_diagbench_output, write_atomic, write_marker
+from diagbench.studies.batches import columns, simulate_batch
+from diagbench.studies.executors import LocalPool, check_workers, resolve_workers, run_batches
 
 __all__ = ["run_sweep", "load_sweep", "plan_batches", "SweepData", "Progress"]
 
@@ -259,7 +259,7 @@ def run_sweep(study, out, force: bool = False, batch_size: int | None = None, pr
         study.check()
         pool = None
         if scheduler is not None:  # reached before anything is written
-            from .dask_pool import DaskPool
+            from diagbench.studies.dask_pool import DaskPool
 
             pool = DaskPool(study, scheduler)
         try:

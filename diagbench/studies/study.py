@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ConfigError, DiagbenchError
-from ..schema import Field
-from .axes import Axis
+from diagbench.core.errors import ConfigError, DiagbenchError
+from diagbench.core.schema import Field
+from diagbench.studies.axes import Axis
 
 __all__ = ["Study", "RunSpec", "STUDY_KEYS", "AXIS_NAMES", "TUNE_FIELDS"]
 
@@ -263,7 +263,7 @@ class Study:
         return self._spec(i, out, base_fault)
 
     def _dimension(self, name, out, base_fault):
-        from ..faults import FAULT_KINDS, SENSOR_DIMENSIONS
+        from diagbench.simulation.faults import FAULT_KINDS, SENSOR_DIMENSIONS
 
         head, _, tail = name.partition(".")
         if name in ("speed",):
@@ -316,7 +316,7 @@ class Study:
         """
         key = spec.design_key
         if key not in self._designs:
-            from ..scenario import scenario_from_dict
+            from diagbench.simulation.scenario import scenario_from_dict
 
             data = copy.deepcopy(self.base.raw)
             d = spec.design
@@ -365,7 +365,7 @@ class Study:
         ConfigError
             An invalid fault, or one that starts after the end of the run.
         """
-        from ..faults import fault_from_config
+        from diagbench.simulation.faults import fault_from_config
 
         if not self._fault_axes():
             return list(self.base.faults)
@@ -399,7 +399,7 @@ class Study:
         ConfigError
             The first run whose values are invalid.
         """
-        from .plant import plant_vehicle
+        from diagbench.studies.plant import plant_vehicle
 
         seen, designs = set(), {}
         for i in range(self.runs):

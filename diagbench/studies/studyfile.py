@@ -9,11 +9,11 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-from ..errors import ConfigError, closest
-from ..schema import check_keys, load_yaml, read_mapping
-from ..signals import SENSORS
-from .axes import parse_axis_spec
-from .study import _FIXED, AXIS_NAMES, STUDY_KEYS, TUNE_FIELDS, Study
+from diagbench.core.errors import ConfigError, closest
+from diagbench.core.schema import check_keys, load_yaml, read_mapping
+from diagbench.core.signals import SENSORS
+from diagbench.studies.axes import parse_axis_spec
+from diagbench.studies.study import _FIXED, AXIS_NAMES, STUDY_KEYS, TUNE_FIELDS, Study
 
 __all__ = ["study_from_dict", "load_study"]
 
@@ -57,7 +57,7 @@ def study_from_dict(data: dict, where: str = "study", base_dir: Path | None = No
     ConfigError
         Unknown or missing keys, bad axes or values (one line naming the file and key).
     """
-    from ..scenario import load_scenario
+    from diagbench.simulation.scenario import load_scenario
 
     check_keys(data, STUDY_KEYS, where)
     for key in ("name", "scenario"):

@@ -30,11 +30,11 @@ import math
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..residuals import SUMS
-from ..robust import ROBUST_FIELDS
-from ..signals import SENSORS
-from .batches import RESIDUAL_NAMES
+from diagbench.core.errors import ConfigError
+from diagbench.diagnosis.residuals import SUMS
+from diagbench.diagnosis.adaptive import ROBUST_FIELDS
+from diagbench.core.signals import SENSORS
+from diagbench.studies.batches import RESIDUAL_NAMES
 
 __all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_threshold", "check_tunable", "tune", "false_alarms_by",
            "threshold_units", "base_thresholds", "DISPLAY_UNITS", "GRID_POINTS", "K_SIGMA_MIN"]
@@ -42,7 +42,7 @@ __all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_thresho
 #: sensor -> (unit text, SI per unit) for reports and the YAML snippet
 DISPLAY_UNITS = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", math.pi / 180), "roll_rate": ("deg/s", math.pi / 180)}
 GRID_POINTS = 120
-#: the smallest k_sigma_<sensor> a scenario accepts (from :data:`diagbench.robust.ROBUST_FIELDS`)
+#: the smallest k_sigma_<sensor> a scenario accepts (from :data:`diagbench.diagnosis.adaptive.ROBUST_FIELDS`)
 K_SIGMA_MIN = ROBUST_FIELDS["k_sigma_ay"].minimum
 MAX_LEVELS = 12
 
@@ -263,7 +263,7 @@ def base_thresholds(study) -> dict:
     """
     d = study.base.diagnosis
     if _method(study) == "robust":
-        from ..robust import AdaptiveEvaluator
+        from diagbench.diagnosis.adaptive import AdaptiveEvaluator
 
         return dict(AdaptiveEvaluator(d.thresholds, d.persistence, d.robust).k)
     return dict(d.thresholds)

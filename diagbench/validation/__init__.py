@@ -1,9 +1,9 @@
 """Validation of a model against a measurement: fit, compare (where it fails), explain.
 
 Only the comparison metrics are re-exported here; drawing lives in
-:mod:`diagbench.validation.plots` (imported on demand, matplotlib Agg).
+:mod:`diagbench.reporting.validation_plots` (imported on demand, matplotlib Agg).
 """
-from .metrics import (
+from diagbench.validation.metrics import (
     DEFAULT_BANDS,
     OVERALL_SIGNALS,
     Z99,

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vehicle_models.effect_chain import longitudinal_acceleration
+from vehicle_models.effects.chain import longitudinal_acceleration
 from vehicle_models.response import OUT
 
 __all__ = ["excitation", "parameter_spread", "IDENTIFIABLE_SHARE"]

@@ -39,13 +39,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from diagbench.errors import DataError
+from diagbench.core.errors import DataError
 from vehicle_models.effects import EFFECTS
 from vehicle_models.response import OUT
 
-from .fit import fit_parameters
-from .excitation import excitation, parameter_spread
-from .scoring import Candidate, Problem, apply_values, block_errors, evidence, fit_candidate, judge, signals_of
+from diagbench.validation.fit import fit_parameters
+from diagbench.validation.excitation import excitation, parameter_spread
+from diagbench.validation.scoring import Candidate, Problem, apply_values, block_errors, evidence, fit_candidate, judge, signals_of
 
 __all__ = ["noise_floor", "explain_signals", "explain_steps", "ExplainResult", "DEFAULT_CANDIDATES", "TIE_SHARE"]
 
@@ -286,7 +286,7 @@ def _row(prob: Problem, name, cand: Candidate, base: Candidate, floor: dict, rul
 def _negligible(name: str, values: dict, weak=()) -> bool:
     """All fitted parameters of effect ``name`` lie within the size that matters of doing nothing.
 
-    (:attr:`~vehicle_models.effect_registry.Effect.negligible`; parameters held
+    (:attr:`~vehicle_models.effects.registry.Effect.negligible`; parameters held
     by ``explain_fixed`` or not identifiable from the log do not count.)
     """
     cls = EFFECTS[name]
@@ -299,7 +299,7 @@ def _spread(prob: Problem, members, cand: Candidate) -> dict:
     """Standard deviation and identifiability of a candidate's free parameters.
 
     Taken at the fitted values and, where the effect has a null value
-    (:attr:`~vehicle_models.effect_registry.Effect.negligible`), also at the
+    (:attr:`~vehicle_models.effects.registry.Effect.negligible`), also at the
     edge of the null (the smallest size that matters), the larger counting: a parameter the data pin only through a
     second-order term (a mounting yaw angle at constant speed acts only through
     cos(yaw) on a_y, a 1 % gain that any gain error of the model can take) is
@@ -337,7 +337,7 @@ def _spread(prob: Problem, members, cand: Candidate) -> dict:
 
 
 def _cv_nrmse(prob: Problem, yhat) -> list:
-    from .fit import nrmse_per_signal
+    from diagbench.validation.fit import nrmse_per_signal
 
     d = nrmse_per_signal(prob.y, yhat, np.ones(prob.t.size, bool))
     return [d[k] for k in OUT]
@@ -479,7 +479,7 @@ def explain_signals(vehicle, t, steer, speed, y, candidates=None, min_excess: fl
         folds=prob.n_folds, scoring="logs" if np.unique(log_index).size > 1 else "interleaved blocks",
         excitation=exc)
     if verdict is None and excess > min_excess:
-        from .hint import residual_hint
+        from diagbench.validation.hint import residual_hint
 
         full = prob.simulate([(base.vehicle, base_effs)])[0]
         res.hint = residual_hint(t, prob.steer, prob.speed, y, full, segments=segments)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from diagbench.errors import ArgumentError, closest
+from diagbench.core.errors import ArgumentError, closest
 from vehicle_models.effects import EFFECTS, effects_of
 
 from vehicle_models.response import OUT, simulate_models

@@ -63,7 +63,7 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid
 from scipy.signal import detrend, savgol_filter
 
-from diagbench.errors import ArgumentError
+from diagbench.core.errors import ArgumentError
 from vehicle_models.response import OUT
 
 __all__ = ["residual_hint", "hint_terms", "TERMS", "DELAYS", "SMOOTH"]

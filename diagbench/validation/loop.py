@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from diagbench.errors import ArgumentError, DataError
-from diagbench.signals import SENSORS
+from diagbench.core.errors import ArgumentError, DataError
+from diagbench.core.signals import SENSORS
 
 __all__ = ["DEFAULT_TOLERANCE", "MIN_MODEL_SPEED", "MIN_PIECE", "ModelInputs", "model_inputs", "CompareResult", "checks",
            "compare", "fit", "explain"]
@@ -410,8 +410,8 @@ def startup_error(inp: ModelInputs, y: np.ndarray) -> dict:
 def _summary(vehicle, inp: ModelInputs, tolerance) -> tuple[dict, dict]:
     from vehicle_models.effects import effects_of
 
-    from .excitation import excitation
-    from .metrics import compare_summary
+    from diagbench.validation.excitation import excitation
+    from diagbench.validation.metrics import compare_summary
 
     y = inp.simulate([(vehicle, effects_of(vehicle.effects))])[0]
     sim = {k: y[:, i] for i, k in enumerate(SENSORS)}
@@ -445,7 +445,7 @@ def checks(vehicle, inp: ModelInputs, simulated: dict, measurements=()) -> list:
     -------
     list of str
     """
-    from .sanity import sign_checks, steer_gain_check, vehicle_info
+    from diagbench.validation.sanity import sign_checks, steer_gain_check, vehicle_info
 
     out = []
     for m in measurements:
@@ -511,7 +511,7 @@ def compare(vehicle, measurement, tolerance=None, baseline=None, initial: str = 
     tol = dict(DEFAULT_TOLERANCE)
     for k, val in (tolerance or {}).items():
         if k not in tol:
-            from diagbench.errors import closest
+            from diagbench.core.errors import closest
 
             raise ArgumentError("tolerance", f"unknown signal '{k}'{closest(k, tol)}; expected {sorted(tol)}")
         if not float(val) > 0:
@@ -556,7 +556,7 @@ def fit(vehicle, measurement, params, max_nfev: int = 60, initial: str = "estima
     ArgumentError
         For an unknown, duplicated or not fittable parameter name (argument ``names``).
     """
-    from .fit import fit_parameters
+    from diagbench.validation.fit import fit_parameters
 
     v = _vehicle(vehicle)
     inp, _ = _inputs(measurement, v)
@@ -600,14 +600,14 @@ def explain(vehicle, measurement, candidates=None, steps: int = 1, fit=(), progr
     """
     from vehicle_models.effects import EFFECTS
 
-    from .explain import explain_steps
-    from .fit import Parameterisation
+    from diagbench.validation.explain import explain_steps
+    from diagbench.validation.fit import Parameterisation
 
     if int(steps) < 1:
         raise ArgumentError("steps", "expected an integer >= 1")
     for c in candidates or ():
         if c not in EFFECTS:
-            from diagbench.errors import closest
+            from diagbench.core.errors import closest
 
             raise ArgumentError("candidates", f"unknown effect '{c}'{closest(c, EFFECTS)}; known: {sorted(EFFECTS)}")
     v = _vehicle(vehicle)

@@ -34,12 +34,12 @@ import math
 
 import numpy as np
 
-from diagbench.errors import ConfigError, DataError, closest
-from diagbench.signals import SENSORS
-from .metrics_failure import (
+from diagbench.core.errors import ConfigError, DataError, closest
+from diagbench.core.signals import SENSORS
+from diagbench.validation.metrics_failure import (
     DEFAULT_BANDS, band_errors, binned_errors, default_operating_points, failure_intervals, severity_order,
 )
-from .metrics_signal import Z99, _same_length, _vec, estimate_lag, resid_correlation, signal_metrics
+from diagbench.validation.metrics_signal import Z99, _same_length, _vec, estimate_lag, resid_correlation, signal_metrics
 
 __all__ = [
     "DEFAULT_BANDS",

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from diagbench.errors import ConfigError, DataError, closest
-from .metrics_signal import _same_length, _vec
+from diagbench.core.errors import ConfigError, DataError, closest
+from diagbench.validation.metrics_signal import _same_length, _vec
 
 __all__ = [
     "DEFAULT_BANDS", "failure_intervals", "severity_order", "binned_errors", "band_errors",

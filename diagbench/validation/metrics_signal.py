@@ -11,7 +11,7 @@ import math
 import numpy as np
 from scipy import stats
 
-from diagbench.errors import ConfigError, DataError
+from diagbench.core.errors import ConfigError, DataError
 
 __all__ = ["Z99", "estimate_lag", "signal_metrics", "resid_correlation"]
 

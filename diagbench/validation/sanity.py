@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from diagbench.signals import SENSORS
+from diagbench.core.signals import SENSORS
 
 __all__ = ["vehicle_info", "steer_gain_check", "sign_checks", "DEG_PER_RAD"]
 

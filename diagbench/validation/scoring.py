@@ -37,8 +37,8 @@ import numpy as np
 from vehicle_models.effects import EFFECTS, effects_of
 from vehicle_models.response import OUT, simulate_models
 
-from .fit import fit_parameters, nrmse_per_signal
-from .metrics import estimate_lag
+from diagbench.validation.fit import fit_parameters, nrmse_per_signal
+from diagbench.validation.metrics import estimate_lag
 
 __all__ = ["Problem", "Candidate", "fit_candidate", "judge", "evidence", "signals_of", "apply_values", "BLOCK_SECONDS",
            "MIN_BLOCKS", "REGIME_EDGES"]

@@ -17,15 +17,15 @@ import numpy as np
 import yaml
 from scipy.signal import butter, sosfiltfilt
 
-from diagbench.errors import ConfigError, closest
-from diagbench.signals import G
+from diagbench.core.errors import ConfigError, closest
+from diagbench.core.signals import G
 from vehicle_models.effects import effects_of, validate_effects
 from vehicle_models.linear import steady_state_yaw_gain
 from vehicle_models.lti import DeadTime
 from vehicle_models.params import load_vehicle
 from vehicle_models.response import OUT, simulate_models
 
-from .synth import DEFAULT_NOISE
+from diagbench.validation.synth import DEFAULT_NOISE
 
 __all__ = ["TrackLog", "make_track_log", "make_track_day", "MANEUVERS", "MAPPING_ERRORS", "ERROR_CODE"]
 

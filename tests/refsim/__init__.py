@@ -15,9 +15,9 @@ Public API::
     tyre_shortfall(car="sedan", ay=3.0, speed=None) -> dict
     SEDAN, SUV, CARS, RefCar, Options, Inputs, Simulation, simulate
 """
-from .model import (CARS, G, SEDAN, SUV, Inputs, Options, RefCar, Simulation, linear_equivalent_yaml,
+from tests.refsim.model import (CARS, G, SEDAN, SUV, Inputs, Options, RefCar, Simulation, linear_equivalent_yaml,
                     linear_gains, simulate, steady_state, tyre_force)
-from .logs import EXCITATIONS, HIDDEN, NOISE, STARTS, make_log, tyre_shortfall, write_csv
+from tests.refsim.logs import EXCITATIONS, HIDDEN, NOISE, STARTS, make_log, tyre_shortfall, write_csv
 
 __all__ = ["CARS", "G", "SEDAN", "SUV", "Inputs", "Options", "RefCar", "Simulation", "linear_equivalent_yaml",
            "linear_gains", "simulate", "steady_state", "tyre_force", "EXCITATIONS", "HIDDEN", "NOISE", "STARTS",

@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import CARS, G, Inputs, Options, RefCar, Simulation, linear_gains, steady_state
+from tests.refsim.model import CARS, G, Inputs, Options, RefCar, Simulation, linear_gains, steady_state
 
 __all__ = ["EXCITATIONS", "STARTS", "HIDDEN", "NOISE", "make_log", "write_csv", "tyre_shortfall",
            "true_car_options", "excitation_shape"]

@@ -11,9 +11,9 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from . import logs
-from .logs import make_log, tyre_shortfall, write_csv
-from .model import (CARS, G, SEDAN, SUV, Inputs, Options, Simulation, linear_equivalent_yaml, linear_gains,
+from tests.refsim import logs
+from tests.refsim.logs import make_log, tyre_shortfall, write_csv
+from tests.refsim.model import (CARS, G, SEDAN, SUV, Inputs, Options, Simulation, linear_equivalent_yaml, linear_gains,
                     steady_state)
 
 HERE = Path(__file__).parent

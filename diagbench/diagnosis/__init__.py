@@ -1,0 +1,1 @@
+"""diagbench/diagnosis"""

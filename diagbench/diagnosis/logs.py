@@ -1,0 +1,442 @@
+"""``diagbench diagnose``: the observer bank, residuals and decision on *measured* logs.
+
+The logs load exactly as for ``compare`` (:func:`load_logs`, the steps of
+:func:`diagbench.cli.validation.load_inputs` for each log on its own:
+``--data`` repeatable, ``--mapping``, ``--start``/``--end``, gaps, held channels, units);
+the measured steer is the road-wheel angle.  Each gap-free piece of a log
+(:attr:`~diagbench.validation.loop.ModelInputs.segments`) is put on the ECU grid
+(``diagnosis.ecu_rate``; linear interpolation when the log has another rate) and
+diagnosed on its own: the observers restart after a gap.  Faults (``--faults``, a YAML
+list in the scenario's ``faults:`` format, times in seconds of log time) are injected
+onto the logged signals in SI; the files are never modified.  One observer bank,
+designed over the speeds every log reaches, runs through
+:func:`diagbench.diagnosis.methods.run_diagnosis`, the same call as ``run``; ``--method robust``
+selects the robust method there.  Outputs: :mod:`diagbench.reporting.diagnose`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from diagbench.core.errors import ConfigError
+from diagbench.core.signals import SENSORS
+
+__all__ = ["add_parser", "command", "read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs",
+           "load_logs", "SegmentDiagnosis", "LogDiagnosis", "SETTLE"]
+
+#: seconds without decisions after each (re)start of the observers (``--settle``): restarted mid-manoeuvre
+#: on examples/track_log.csv, the calibrated sedan's observers cross a threshold for up to 0.39 s
+SETTLE = 0.5
+
+
+# ------------------------------------------------------------------ input files
+def read_faults_file(path) -> list:
+    """The faults of a ``--faults`` file: a YAML list in the scenario's ``faults:`` format (or a scenario).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    list of Fault
+        SI values; times in seconds of log time (since the file's first sample).
+
+    Raises
+    ------
+    ConfigError
+        Missing file, bad YAML, not a list, or a bad entry (named ``FILE[i].key``).
+    """
+    from diagbench.simulation.faults import parse_faults
+    from diagbench.core.schema import load_yaml
+
+    data = load_yaml(path, "faults file", allow_list=True)
+    where = str(path)
+    if isinstance(data, dict) and "faults" in data:
+        data, where = data["faults"], f"{path}: faults"
+    if not isinstance(data, list):
+        got = "an empty file" if data in (None, {}) else type(data).__name__
+        raise ConfigError(f"{where}: expected a list of faults (the scenario's faults: format, e.g. "
+                          f"'- {{sensor: yaw_rate, kind: bias, start: 20 s, magnitude: 5 deg/s}}'), got {got}")
+    return parse_faults(data, where)
+
+
+def read_diagnosis_file(path=None, method=None):
+    """The diagnosis settings of ``diagnose``: defaults, a ``--diagnosis`` file, then ``--method``.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        YAML mapping of the scenario's ``diagnosis:`` keys (``thresholds``, ``poles``, ``method``,
+        ...), or a scenario file (its ``diagnosis:``).
+    method : str, optional
+        ``paper`` or ``robust``; overrides the file's ``method``.
+
+    Returns
+    -------
+    Diagnosis
+
+    Raises
+    ------
+    ConfigError
+        Missing file, unknown key or bad value (named ``FILE.key``).
+    """
+    from diagbench.simulation.scenario import _read_diagnosis
+    from diagbench.core.schema import load_yaml
+
+    data, where = {}, "diagnosis"
+    if path is not None:
+        data, where = load_yaml(path, "diagnosis file"), str(path)
+        if "diagnosis" in data:
+            data, where = data["diagnosis"] or {}, f"{path}.diagnosis"
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where}: expected a mapping of diagnosis settings, got {type(data).__name__}")
+    if method is not None:
+        data = {**data, "method": method}
+        where = f"{where} (--method {method})" if path is not None else "--method"
+    return _read_diagnosis(dict(data), where)
+
+
+def check_faults(faults, inp, where: str = "faults") -> list:
+    """Refuse a fault that acts on no diagnosed sample of a log; note one that starts before it.
+
+    Parameters
+    ----------
+    faults : sequence of Fault
+    inp : ModelInputs
+        The diagnosed pieces (log time in :attr:`~ModelInputs.log_time`).
+    where : str
+        The faults file, for the message.
+
+    Returns
+    -------
+    list of str
+        Notes: a fault that starts before the log's first diagnosed sample acts from it on
+        (its detection delay still counts from its start).
+
+    Raises
+    ------
+    ConfigError
+        ``FILE[i].start: ... outside the log ...``, naming the log and its time span.
+    """
+    notes = []
+    for i, f in enumerate(faults):
+        for k, log in enumerate(inp.logs):
+            lt = inp.log_time[inp.log_index == k]
+            t0, t1 = float(lt.min()), float(lt.max())
+            key, val = ("start", f.start) if f.start > t1 + 1e-9 else ("end", f.end)
+            if key == "start" or (f.end is not None and f.end <= t0 + 1e-9):
+                raise ConfigError(f"{where}[{i}].{key}: {val:g} s is outside the log {Path(log).name} "
+                                  f"(diagnosed log time {t0:.2f}-{t1:.2f} s); fault times are seconds since the "
+                                  "file's first sample")
+            if f.start < t0 - 1e-9:
+                notes.append(f"{where}[{i}]: the {f.kind} fault on {f.sensor} starts at {f.start:g} s, before the "
+                             f"first diagnosed sample of {Path(log).name} ({t0:.2f} s): it acts from there on")
+    return notes
+
+
+# ------------------------------------------------------------------ diagnosis
+@dataclass
+class SegmentDiagnosis:
+    """One gap-free piece of a log, diagnosed on the ECU grid.
+
+    Parameters
+    ----------
+    log : int
+        Index of the log (into :attr:`LogDiagnosis.logs`).
+    t, steer, speed : ndarray (T,)
+        Seconds of log time of each ECU step, road-wheel angle [rad], speed [m/s].
+    logged, measured : ndarray (T, 3)
+        The sensors as logged and as the diagnosis saw them (plus the injected faults) [SI].
+    fault_active, enabled : ndarray (T,) of bool
+        A fault acts; the observers have settled after the piece's (re)start.
+    output : DiagnosisOutput
+        Estimates, their std (robust), residuals (one run; no bit set while settling).
+    """
+
+    log: int
+    t: np.ndarray
+    steer: np.ndarray
+    speed: np.ndarray
+    logged: np.ndarray
+    measured: np.ndarray
+    fault_active: np.ndarray
+    output: object
+    enabled: np.ndarray
+
+
+@dataclass
+class LogDiagnosis:
+    """The diagnosis of one or several logs (what :mod:`diagbench.reporting.diagnose` writes).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    diagnosis : Diagnosis
+    faults : list of Fault
+    logs : tuple of str
+        The files, in ``--data`` order.
+    segments : list of SegmentDiagnosis
+        In log order, then time order.
+    bank : object
+        The observer bank that ran (one for all pieces).
+    findings : list of str
+        What was done to put the logs on the ECU grid.
+    settle : float
+        Seconds after each (re)start without decisions [s].
+    """
+
+    vehicle: object
+    diagnosis: object
+    faults: list
+    logs: tuple
+    segments: list
+    bank: object
+    findings: list = field(default_factory=list)
+    settle: float = 0.0
+
+    def of_log(self, k: int) -> list:
+        """The pieces (:class:`SegmentDiagnosis`) of log ``k``."""
+        return [s for s in self.segments if s.log == k]
+
+
+def _ecu_grid(t, cols: dict, rate: float):
+    """Columns of one piece on ``t[0] + k / rate`` (linear interpolation)."""
+    n = int(np.floor((t[-1] - t[0]) * rate + 1e-6)) + 1
+    tg = t[0] + np.arange(n) / rate
+    return tg, {k: np.interp(tg, t, v) for k, v in cols.items()}
+
+
+def _settled(res, n: int):
+    """``res`` with no residual bit set in the first ``n`` ECU steps (sums and decisions follow)."""
+    from diagbench.diagnosis.residuals import SUMS, signature_matches
+
+    bits = {k: np.concatenate([np.zeros_like(b[:, :n]), b[:, n:]], axis=1) for k, b in res.bits.items()}
+    sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
+    return replace(res, bits=bits, sums=sums, decision=signature_matches(sums))
+
+
+def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle: float = SETTLE) -> LogDiagnosis:
+    """Diagnose measured model inputs piece by piece, with faults injected in log time.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        The observers' model.
+    inputs : ModelInputs or list of ModelInputs
+        From :func:`~diagbench.validation.loop.model_inputs`, one per log (logs may have
+        different rates: each is put on the ECU grid).
+    diagnosis : Diagnosis
+        Method, thresholds, poles, ECU rate, ...
+    faults : sequence of Fault
+        Injected onto the logged signals (SI; times in seconds of log time).
+    seed : int
+        Seed of the ``noise`` faults (log ``k`` draws from ``SeedSequence(seed).spawn(n_logs)[k]``).
+    settle : float
+        No residual bit in the first ``settle`` seconds of each piece: the observers restart from
+        the steady state of the first steer, so a piece that starts mid-manoeuvre shows a transient.
+
+    Returns
+    -------
+    LogDiagnosis
+
+    Raises
+    ------
+    ConfigError, ObservabilityError
+        The observer bank cannot be built for the vehicle over the logged speeds.
+    """
+    from diagbench.diagnosis.methods import make_bank, run_diagnosis
+    from diagbench.simulation.faults import apply_faults, fault_active_mask
+
+    inputs = list(inputs) if isinstance(inputs, (list, tuple)) else [inputs]
+    faults = list(faults)
+    rate = float(diagnosis.ecu_rate)
+    findings, pieces, logs = [], [], []
+    for inp in inputs:
+        k0 = len(logs)
+        logs += list(inp.logs)
+        resample = abs(inp.dt * rate - 1.0) > 1e-6
+        if resample:
+            findings.append(f"{', '.join(Path(p).name for p in inp.logs)}: logged at {1 / inp.dt:g} Hz, put on the "
+                            f"{rate:g} Hz ECU grid by linear interpolation")
+        for a, b in inp.segments:
+            cols = {"steer": inp.steer[a:b], "speed": inp.speed[a:b],
+                    **{s: inp.y[a:b, j] for j, s in enumerate(SENSORS)}}
+            t = inp.log_time[a:b]
+            if resample:
+                t, cols = _ecu_grid(t, cols, rate)
+            pieces.append((k0 + int(inp.log_index[a]), t, cols))
+    lo = min(float(np.min(c["speed"])) for _, _, c in pieces)
+    hi = max(float(np.max(c["speed"])) for _, _, c in pieces)
+    bank = make_bank(vehicle, diagnosis, (lo, hi))
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(len(logs))]
+    segs = []
+    for k, t, cols in pieces:
+        logged = {s: cols[s][None, :] for s in SENSORS}
+        meas = apply_faults(faults, t, logged, [rngs[k]])
+        y = np.stack([meas[s] for s in SENSORS], axis=-1)
+        out = run_diagnosis(vehicle, diagnosis, cols["steer"][None], cols["speed"][None], y, bank=bank)
+        n = min(t.size, int(round(settle * rate)))
+        if n:
+            out = replace(out, residuals=_settled(out.residuals, n))
+        segs.append(SegmentDiagnosis(k, t, cols["steer"], cols["speed"], np.stack([cols[s] for s in SENSORS], -1),
+                                     y[0], fault_active_mask(faults, t), out, np.arange(t.size) >= n))
+    if settle > 0:
+        findings.append(f"observers restarted at the start of each of the {len(segs)} piece(s): no decision in "
+                        f"the first {settle:g} s of each while they settle (--settle)")
+    return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle))
+
+
+def load_logs(vehicle, data, mapping=None, start=None, end=None, keep_held=False, progress=None):
+    """Load each log as ``compare`` does, each on its own (logs of different rates may be mixed).
+
+    Parameters
+    ----------
+    vehicle : str or Path
+        Vehicle file or shipped name.
+    data, mapping : list of str or Path
+        Measurement files; no mapping, one for all logs or one per log.
+    start, end : float, optional
+        Cut each log to ``[start, end]`` seconds of log time.
+    keep_held : bool
+        Keep sample-and-hold channels raw.
+    progress : Progress, optional
+
+    Returns
+    -------
+    tuple
+        ``(VehicleParams, [Measurement, ...], [ModelInputs, ...])``.
+
+    """
+    from vehicle_models.params import load_vehicle
+
+    from diagbench.measurements import load_measurement
+    from diagbench.cli.validation import _mappings
+    from diagbench.validation.loop import model_inputs
+
+    v = load_vehicle(vehicle)
+    ms, inps = [], []
+    for path, mp in zip(data, _mappings(data, mapping or [])):
+        if progress:
+            progress.say(f"loading {Path(path).name}")
+        ms.append(load_measurement(path, mapping=mp, vehicle=v, start=start, end=end,
+                                   held="keep" if keep_held else "reconstruct"))
+        inps.append(model_inputs(ms[-1]))
+    return v, ms, inps
+
+
+# ------------------------------------------------------------------ CLI
+def add_parser(subparsers):
+    """Add the ``diagnose`` sub-command to the ``diagbench`` parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The subparsers of the ``diagbench`` parser.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The sub-command's parser (``func`` is :func:`command`).
+    """
+    p = subparsers.add_parser("diagnose", help="run the diagnosis (observers, residuals, decision) on measured logs, "
+                                                "optionally with faults injected; writes summary.json and report.md")
+    opts = {
+        "vehicle": dict(required=True, help="vehicle YAML file (or a shipped vehicle name): the observers' model, "
+                                            "e.g. one calibrated by fit or explain"),
+        "data": dict(required=True, action="append", help="measurement file (CSV, VBO, MAT, MDF); give it several "
+                                                          "times for several logs (a fleet)"),
+        "mapping": dict(action="append", help="column mapping YAML (names, units, signs, offsets): one for all logs "
+                                              "or one per --data"),
+        "method": dict(choices=("paper", "robust"), help="diagnosis method (default: the --diagnosis file's, else "
+                                                         "paper)"),
+        "diagnosis": dict(help="YAML with the scenario's diagnosis: settings (thresholds, poles, persistence, method, "
+                               "robust, ecu_rate), or a scenario file"),
+        "faults": dict(help="YAML list of faults in the scenario's faults: format, injected onto the logged signals "
+                            "(times in s of log time)"),
+        "seed": dict(type=int, default=0, help="seed of injected noise faults (default 0)"),
+        "settle": dict(help="no decision this long after each (re)start of the observers (log start, each gap), "
+                            f"seconds or e.g. '300 ms' (default {SETTLE:g} s)"),
+        "start": dict(type=float, help="use the log from this time on [s of log time]"),
+        "end": dict(type=float, help="use the log up to this time [s of log time]"),
+        "keep-held": dict(action="store_true", help="keep sample-and-hold channels as logged (default: rebuild them)"),
+        "out": dict(required=True, help="output folder (written whole or not at all)"),
+        "force": dict(action="store_true", help="replace an existing non-empty --out folder whole"),
+    }
+    for name, kw in opts.items():
+        p.add_argument(f"--{name}", **kw)
+    p.set_defaults(func=command)
+    return p
+
+
+def _input_files(args) -> list:
+    from vehicle_models.params import resolve_vehicle_path
+
+    from diagbench.core.errors import DiagbenchError
+
+    out = [*args.data, *(args.mapping or []), args.faults, args.diagnosis]
+    try:
+        out.append(resolve_vehicle_path(str(args.vehicle)))
+    except DiagbenchError:
+        pass  # reported when the vehicle loads
+    return [p for p in out if p]
+
+
+def _seconds(text: str, option: str) -> float:
+    """A bare number (seconds, as ``--start``) or a time quantity such as ``'300 ms'``."""
+    from diagbench.core.schema import quantity
+
+    try:
+        return float(text)
+    except ValueError:
+        return quantity(text, "time", option)
+
+
+def command(args) -> int:
+    """Run ``diagbench diagnose`` (parsed by :func:`add_parser`).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+        0 when the diagnosis ran (whether or not it raised alarms).
+
+    Raises
+    ------
+    DiagbenchError
+        A user mistake (bad file, key, value, log); the CLI prints it on one line.
+    """
+    from diagbench.reporting.diagnose import data_doc, diagnose_summary, terminal_lines, write_diagnose_outputs
+    from diagbench.reporting.run import check_output
+    from diagbench.cli.validation import Progress, _outputs
+    from diagbench.validation.loop import checks
+
+    check_output(args.out, _input_files(args), force=args.force)  # before any work
+    diagnosis = read_diagnosis_file(args.diagnosis, args.method)
+    settle = SETTLE if args.settle is None else _seconds(args.settle, "--settle")
+    if not 0 <= settle <= 60:
+        raise ConfigError(f"--settle: expected 0 to 60 s, got {args.settle!r}")
+    faults = read_faults_file(args.faults) if args.faults else []
+    prog = Progress("diagnose")
+    v, ms, inps = load_logs(args.vehicle, args.data, args.mapping, args.start, args.end, args.keep_held, prog)
+    notes = [n for inp in inps for n in check_faults(faults, inp, str(args.faults))]
+    prog.say(f"diagnosing ({diagnosis.method})")
+    res = diagnose_inputs(v, inps, diagnosis, faults, seed=args.seed, settle=settle)
+    res.findings += notes
+    prog.say("checking the model against the logs")
+    pre = [f"{Path(m.source).name}: " if len(ms) > 1 else "" for m in ms]
+    warnings = [p + w for p, m, inp in zip(pre, ms, inps) for w in checks(v, inp, _outputs(inp, v, v.effects), [m])]
+    prog.close()
+    files = {"vehicle_file": str(args.vehicle), "data_files": [str(d) for d in args.data],
+             "mapping_files": [str(m) for m in args.mapping or []], "faults_file": args.faults,
+             "diagnosis_file": args.diagnosis, "start": args.start, "end": args.end, "keep_held": bool(args.keep_held),
+             "seed": int(args.seed), "settle": settle}
+    s = diagnose_summary(res, files, data=data_doc(ms, inps), warnings=warnings)
+    write_diagnose_outputs(res, s, args.out, force=args.force)
+    print("\n".join(terminal_lines(s, args.out)))
+    return 0
