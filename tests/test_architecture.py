@@ -154,10 +154,11 @@ def test_the_checker_finds_what_it_looks_for(tmp_path):
     graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert cycles(graph) == [["a", "b", "c"]]
     f = tmp_path / "x.py"
-    f.write_text("from .errors import _shown\nfrom ..vehicle_models import lti\nimport numpy\n")
-    known = {"diagbench.core.errors": None, "vehicle_models.lti": None}
+    f.write_text("from .errors import _shown\nfrom ..simulation import faults\nfrom vehicle_models import lti\nimport numpy\n")
+    known = {"diagbench.core.errors": None, "diagbench.simulation.faults": None, "vehicle_models.lti": None}
     got = imports("diagbench.core.x", f, known)
-    assert ("diagbench.core.errors", "_shown") in got and ("vehicle_models.lti", None) in got
+    assert sorted(got) == sorted([("diagbench.core.errors", "_shown"), ("diagbench.simulation.faults", None),
+                                  ("vehicle_models.lti", None)])
     assert len(modules()) > 50 and import_graph()["diagbench.cli.main"]
 
 

@@ -23,7 +23,7 @@ Profiles (``HYPOTHESIS_PROFILE``):
 * ``ci`` (default): 300 examples per test (about 2,100 cases in all), derandomized
   so every run tries the same cases; the file runs in well under a minute.
 * ``thorough``: 2,000 examples per test, 14,000 cases (18,000 loader calls) in all (at least 10,000,
-  checked by the last test), random seeds; the tests are then marked ``slow``::
+  checked by the last test, which checks at least 1,500 in ``ci``), random seeds; the tests are then marked ``slow``::
 
       HYPOTHESIS_PROFILE=thorough pytest tests/measurements/test_fuzz_loaders.py -p no:cacheprovider
 
@@ -658,10 +658,12 @@ def test_fixed_k6_vehicle_path_control_character(work):
     check(lambda: scenario_from_dict(d, "k6", base_dir=work), "k6", counter="known")
 
 
-def test_thorough_profile_ran_at_least_10000_cases():
-    """In the thorough profile, the tests above ran at least 10,000 generated cases in all."""
+def test_the_fuzzers_ran_the_profiles_number_of_cases():
+    """The tests above ran the generated cases their profile promises: at least 10,000 in all in the
+    thorough profile, at least 1,500 in the ci profile (300 examples per test, fewer where hypothesis
+    exhausts a small strategy).  Skipped only when some of the fuzzers were deselected (``-k``)."""
     fuzzed = {k: n for k, n in COUNTS.items() if k != "known"}
-    if not THOROUGH or len(fuzzed) < 11:
-        pytest.skip("counts cases only in a full run with HYPOTHESIS_PROFILE=thorough")
+    if len(fuzzed) < 11:
+        pytest.skip(f"only {len(fuzzed)} of the 11 fuzzers ran in this session (deselected)")
     print(fuzzed)
-    assert sum(fuzzed.values()) >= 10_000, fuzzed
+    assert sum(fuzzed.values()) >= (10_000 if THOROUGH else 1_500), fuzzed

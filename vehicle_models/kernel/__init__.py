@@ -1,2 +1,3 @@
-"""The compiled plant loop: the loop and its numpy fallback (:mod:`.loop`), the numba entry points
-(:mod:`.compiled`), the right-hand side (:mod:`.rhs`) and the steering path (:mod:`.steer`)."""
+"""The compiled plant loop: the loop and its numpy fallback (:mod:`vehicle_models.kernel.loop`), the numba
+entry points (:mod:`vehicle_models.kernel.compiled`), the right-hand side (:mod:`vehicle_models.kernel.rhs`)
+and the steering path (:mod:`vehicle_models.kernel.steer`)."""
