@@ -1,4 +1,4 @@
-"""How the default observer poles (``observers.bank.DEFAULT_POLES``) were chosen, repeated.
+"""How the default observer poles (``observers.poles.DEFAULT_POLES``) were chosen, repeated.
 
 The fault-free ISO 3888-1 double lane changes of the shipped sedan at 85 and
 100 km/h (``fault_scenarios/paper_dlc_85kmh.yaml``, ``paper_dlc_100kmh.yaml``)
@@ -87,7 +87,7 @@ def random_poles(rng: np.random.Generator, family: str) -> tuple:
 
 def candidates(per_family: int, seed: int) -> list[tuple[str, tuple]]:
     """The shipped default sets first, then ``per_family`` seeded random sets of each family."""
-    from observers.bank import DEFAULT_POLES
+    from observers.poles import DEFAULT_POLES
 
     out = [("default(ay,yaw_rate)", tuple(DEFAULT_POLES["ay"])), ("default(roll_rate)", tuple(DEFAULT_POLES["roll_rate"]))]
     if tuple(DEFAULT_POLES["yaw_rate"]) != tuple(DEFAULT_POLES["ay"]):
@@ -194,7 +194,9 @@ def study(per_family: int = 60, seed: int = 0, workers: int = 2, measured: bool 
 
 def report(res: dict, top: int = 5, rank_by: str = "85", log=print) -> dict:
     """Print the best ``top`` candidates per observer and the defaults' ranks; JSON-able summary."""
-    from observers.bank import DEFAULT_POLES, SENSORS, vehicle_modes
+    from observers.bank import SENSORS
+    from observers.model import vehicle_modes
+    from observers.poles import DEFAULT_POLES
 
     cands, scores, cases = res["candidates"], res["scores"], res["cases"]
     labels = [c["label"] for c in cases]

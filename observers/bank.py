@@ -30,7 +30,7 @@ Model effects: the observers are built on
 ``augmented_matrices(vehicle, grid, effects, pade=True)`` (default: the
 vehicle file's ``effects:``), so each has ``n = 4 + k`` states.  The user
 gives 4 poles per observer (the body) and the extra states get fixed fast
-defaults (:func:`observers.design.observer_poles`), or all ``n``.  A known
+defaults (:func:`observers.poles.observer_poles`), or all ``n``.  A known
 sensor offset (``sensor_bias``) is subtracted from the measurements before
 the innovation and added back to the estimates: the estimates are those of
 what the *sensor* reads, so residuals compare like with like.
@@ -42,63 +42,24 @@ from typing import Mapping
 import numpy as np
 
 from diagbench.core.errors import ObservabilityError, ConfigError, DataError, closest
-from diagbench.core.schema import Field, read_mapping
-from diagbench.core.units import parse_quantity
 from vehicle_models.effects import Effect, effects_of, validate_effects
 from diagbench.core.signals import SENSORS
-from vehicle_models.linear import STATES, linear_model
+from vehicle_models.linear import STATES
 from vehicle_models.params import VehicleParams
 
-from observers.design import format_poles, parse_poles
+from observers.grid import DEFAULT_GRID, blend, speed_grid, weights
 from observers.lowspeed import BLEND
-from observers.schedule import (DEFAULT_GRID, ScheduledObserver, blend, build_scheduled_observer, speed_grid, tabulate_model,
-                       weights)
+from observers.model import tabulate_model
+from observers.poles import DEFAULT_POLES, format_poles
+from observers.schedule import ScheduledObserver, build_scheduled_observer
 
-__all__ = ["SENSORS", "DEFAULT_POLES", "DEFAULT_DT", "vehicle_modes", "ObserverBank", "OBSERVER_BANKS",
-           "bank_from_config"]
+__all__ = ["SENSORS", "DEFAULT_DT", "ObserverBank"]
 
 #: Default ECU period [s].
 DEFAULT_DT = 0.01
-#: Default continuous observer poles [1/s], per observer (the paper leaves them open).
-#:
-#: How they were chosen (``benchmarks/pole_study.py`` repeats the study): for
-#: random pole sets we measured the peak cross-estimation error of each
-#: observer on the fault-free ISO 3888-1 lane change of the shipped sedan at
-#: 85 km/h (must stay well inside the thresholds) and at 100 km/h.  Poles near
-#: the vehicle's own yaw/lateral mode (-4.6±8.2j, -9.1±7.5j at 85 km/h) make the
-#: a_y- and yaw-rate-based observers follow the *model* rather than chase their
-#: one sensor: their estimates stay within about 0.4-0.5 of the thresholds at
-#: 85 km/h, and the tyre saturation at 100 km/h still shows as model mismatch.
-#: Fast poles (-15 .. -35) let the innovation of a single sensor corrupt the
-#: other states (a_y observer's roll-rate estimate off by ~9 deg/s at 85 km/h).
-#: The roll-rate observer prefers one slow and three fast real poles.  All are
-#: distinct, as single-output placement requires.
-DEFAULT_POLES: dict[str, tuple[complex, ...]] = {
-    "ay": (complex(-5.0, 9.0), complex(-5.0, -9.0), -8.0, -14.0),
-    "yaw_rate": (complex(-5.0, 9.0), complex(-5.0, -9.0), -8.0, -14.0),
-    "roll_rate": (-4.5, -10.0, -27.0, -41.0),
-}
 _TABLES = ("Ad", "Bd", "M", "Ci", "Di", "C", "D")
 #: :meth:`ObserverBank.run` interpolates the matrices of this many (run, step) pairs at once
 _RUN_ROWS = 4096
-
-
-def vehicle_modes(vehicle: VehicleParams, speed: float = 23.6) -> np.ndarray:
-    """Eigenvalues [1/s] of the vehicle's linear 3-DOF model at ``speed``.
-
-    Parameters
-    ----------
-    vehicle : VehicleParams
-    speed : float
-        Longitudinal speed [m/s]; default 23.6 m/s (85 km/h).
-
-    Returns
-    -------
-    ndarray (4,) of complex
-        Eigenvalues of ``A`` (the body modes, no model effects), in the order
-        :func:`numpy.linalg.eigvals` returns them.
-    """
-    return np.linalg.eigvals(linear_model(vehicle, speed).A)
 
 
 class ObserverBank:
@@ -110,7 +71,7 @@ class ObserverBank:
         The vehicle the observers model.
     poles : mapping sensor -> continuous poles [1/s], optional
         4 body poles (extra effect states get default poles) or one per
-        observer state.  Missing sensors use :data:`DEFAULT_POLES`.
+        observer state.  Missing sensors use :data:`~observers.poles.DEFAULT_POLES`.
     dt_ecu : float
         ECU period [s].
     speed_range : (float, float), optional
@@ -462,7 +423,7 @@ class ObserverBank:
 
     # ------------------------------------------------------------------ config
     def to_dict(self) -> dict:
-        """Plain mapping that :func:`bank_from_config` reads back.
+        """Plain mapping that :func:`~observers.config.bank_from_config` reads back.
 
         Returns
         -------
@@ -502,37 +463,6 @@ class ObserverBank:
             lines.append(f"states: {', '.join(self.states)}")
         return "\n".join(lines)
 
-    @classmethod
-    def from_config(cls, vehicle: VehicleParams, data: Mapping | None, where: str = "observers",
-                    speed_range=None) -> "ObserverBank":
-        """Build from a config mapping (keys of :data:`CONFIG_FIELDS`).
-
-        Parameters
-        ----------
-        vehicle : VehicleParams
-        data : mapping or None
-            ``kind``, ``poles``, ``dt``, ``speed_range``, ``grid_step``,
-            ``effects``; values may carry units.  ``None`` = all defaults.
-        where : str
-            Location for error messages.
-        speed_range : (float, float), optional
-            Speeds to cover [m/s] if ``data`` gives no ``speed_range``.
-
-        Returns
-        -------
-        ObserverBank
-
-        Raises
-        ------
-        ConfigError
-            Unknown key or bad value.
-        ObservabilityError
-            As for the constructor.
-        """
-        cfg = read_mapping(data, CONFIG_FIELDS, where)
-        return cls(vehicle, cfg["poles"], cfg["dt"], cfg["speed_range"] or speed_range, cfg["grid_step"],
-                   cfg["effects"])
-
 
 def _midpoints(grid: np.ndarray) -> np.ndarray:
     """The speeds halfway between neighbouring grid speeds (where :meth:`ObserverBank.check_interpolated_stability`
@@ -551,80 +481,3 @@ def _effects(vehicle: VehicleParams, effects) -> list:
         if not isinstance(e, Effect):
             raise ConfigError(f"observer effects: expected Effect objects or a mapping name -> params, got {e!r}")
     return out
-
-
-def _read_effects(raw, where: str) -> dict:
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{where}: expected a mapping effect name -> parameters (or {{}} for none)")
-    return validate_effects(raw, where)
-
-
-def _read_poles(raw, where: str) -> dict:
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{where}: expected a mapping sensor -> list of 4 poles in 1/s (or one per observer state)")
-    out = {}
-    for key, val in raw.items():
-        if key not in SENSORS:
-            raise ConfigError(f"{where}: unknown sensor '{key}'{closest(key, SENSORS)}")
-        out[key] = parse_poles(val, f"{where}.{key}")
-    return out
-
-
-def _read_range(raw, where: str):
-    if not isinstance(raw, (list, tuple)) or len(raw) != 2:
-        raise ConfigError(f"{where}: expected [low, high] speeds, e.g. ['10 km/h', '120 km/h']")
-    return tuple(parse_quantity(x, "speed", where) for x in raw)
-
-
-def _kind(raw, where: str) -> str:
-    if raw not in OBSERVER_BANKS:
-        raise ConfigError(f"{where}: unknown observer bank kind '{raw}'{closest(raw, OBSERVER_BANKS)}")
-    return raw
-
-
-CONFIG_FIELDS = {
-    "kind": Field(None, default="luenberger", convert=_kind, doc="observer bank kind"),
-    "poles": Field(None, default=None, convert=_read_poles, doc="sensor -> 4 body poles or one per observer state [1/s]"),
-    "dt": Field("time", default=DEFAULT_DT, positive=True, doc="ECU period [s]"),
-    "speed_range": Field(None, default=None, convert=_read_range, doc="[low, high] speeds the observers cover"),
-    "grid_step": Field("speed", default=DEFAULT_GRID[2], positive=True, doc="scheduling grid step [m/s]"),
-    "effects": Field(None, default=None, convert=_read_effects,
-                     doc="model effects of the observers (default: the vehicle's effects)"),
-}
-
-#: Registry of observer-bank kinds (Kalman variants will be added here).
-OBSERVER_BANKS = {"luenberger": ObserverBank}
-
-
-def bank_from_config(vehicle: VehicleParams, data: Mapping | None, where: str = "observers", speed_range=None):
-    """The observer bank named by ``data['kind']`` (default ``luenberger``).
-
-    Parameters
-    ----------
-    vehicle : VehicleParams
-        The vehicle the observers model.
-    data : mapping or None
-        The scenario's ``observers:`` mapping (keys of :data:`CONFIG_FIELDS`);
-        ``None`` = all defaults.
-    where : str
-        Location for error messages, e.g. ``"scenario.yaml.observers"``.
-    speed_range : (float, float), optional
-        Speeds to cover [m/s] if ``data`` gives no ``speed_range``.
-
-    Returns
-    -------
-    ObserverBank
-        An instance of ``OBSERVER_BANKS[kind]``.
-
-    Raises
-    ------
-    ConfigError
-        Unknown kind, unknown key or bad value.
-    ObservabilityError
-        As for :class:`ObserverBank`.
-    """
-    kind = (data or {}).get("kind", "luenberger")
-    cls = OBSERVER_BANKS.get(kind)
-    if cls is None:
-        raise ConfigError(f"{where}.kind: unknown observer bank kind '{kind}'{closest(kind, OBSERVER_BANKS)}")
-    return cls.from_config(vehicle, data, where, speed_range)

@@ -18,9 +18,9 @@ So each observer has two structures:
   residual stays within :data:`HEALTHY_NOISE_RATIO` times the noise of the
   sensor it is compared with (:func:`cross_noise`);
 * a **steady-state Kalman filter** below the highest unhealthy speed
-  ``v_b`` (searched on a fixed grid from the model's minimum speed up to
-  :data:`LOW_SPEED_LIMIT`, so it is a property of the vehicle, poles and
-  sensors and not of the scenario's speed range).  Its gain comes from the
+  ``v_b`` (:func:`unhealthy_speed`: searched on a fixed grid from the model's
+  minimum speed up to :data:`LOW_SPEED_LIMIT`, so it is a property of the
+  vehicle, poles and sensors and not of the scenario's speed range).  Its gain comes from the
   discrete Riccati equation with the sensor's own noise as ``R`` and a steer
   uncertainty as process noise (:func:`kalman_gain`): defined wherever the
   pair is detectable (the vehicle is stable), smooth in speed, and it leaves
@@ -32,16 +32,29 @@ the result between grid speeds.  Above :data:`LOW_SPEED_LIMIT` the user's
 placement is always kept (a noisy design there is the user's choice, and the
 predicted residual noise, :func:`residual_noise`, lets ``diagbench check`` warn
 about thresholds the noise alone would cross).
+
+The module reads in the order of the design of one observer
+(:func:`observers.schedule.build_scheduled_observer`): the noise a placement
+feeds into the cross-estimates, the judge of where the placement is healthy,
+the Kalman gain below, the blend weights in between.
 """
 from __future__ import annotations
+
+from collections import OrderedDict
 
 import numpy as np
 import scipy.linalg as sl
 
 from diagbench.core.errors import ObservabilityError
+from vehicle_models.linear import MIN_SPEED, OUTPUTS
+from vehicle_models.params import VehicleParams
+
+from observers.design import placement_gain
+from observers.grid import speed_grid
+from observers.model import placed_states, tabulate_model
 
 __all__ = ["LOW_SPEED_LIMIT", "HEALTHY_NOISE_RATIO", "BLEND", "STEER_UNCERTAINTY", "design_noise",
-           "cross_noise", "kalman_gain", "blend_weights", "residual_noise"]
+           "cross_noise", "unhealthy_speed", "kalman_gain", "blend_weights", "residual_noise"]
 
 #: Highest speed [m/s] at which the low-speed structure may replace the user's placement.
 LOW_SPEED_LIMIT = 12.0
@@ -110,6 +123,86 @@ def cross_noise(F: np.ndarray, M: np.ndarray, C: np.ndarray, i: int, sigma: np.n
         return np.full(C.shape[0], np.inf)
     P = sl.solve_discrete_lyapunov(F, (M @ M.T) * sigma[i] ** 2)
     return np.sqrt(np.maximum(np.einsum("jk,kl,jl->j", C, P, C), 0.0))
+
+
+def unhealthy_speed(vehicle: VehicleParams, sensor: str, poles, dt: float, effects=()) -> float | None:
+    """Highest speed up to ``LOW_SPEED_LIMIT`` where the placement of ``poles`` is unhealthy.
+
+    Searched on the fixed grid ``speed_grid((MIN_SPEED, LOW_SPEED_LIMIT))``:
+    unhealthy = the placement fails, or a cross-estimate's steady-state noise
+    exceeds ``HEALTHY_NOISE_RATIO`` times the compared sensor's noise
+    (:func:`cross_noise`).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+        Its sensors give the design noise.
+    sensor : str
+        The observer's sensor.
+    poles : sequence of complex
+        All continuous poles of the observer [1/s] (``observer_poles``).
+    dt : float
+        ECU period [s].
+    effects : sequence of Effect
+        The observers' model effects.
+
+    Returns
+    -------
+    float or None
+        The speed [m/s], or None if the placement is healthy at every speed of the grid.
+    """
+    effects = list(effects)
+    fx = repr([(type(e).__name__, e.name, sorted(e.values.items())) for e in effects])  # exact float reprs
+    p = np.asarray(poles, dtype=complex)
+    key = ("speed", repr(vehicle), sensor, p.shape, p.tobytes(), float(dt), fx, MIN_SPEED, LOW_SPEED_LIMIT,
+           HEALTHY_NOISE_RATIO)
+    if key not in _MEMO:
+        _remember(key, _unhealthy_speed(vehicle, sensor, poles, dt, effects, fx))
+    _MEMO.move_to_end(key)
+    return _MEMO[key]
+
+
+#: results of :func:`unhealthy_speed` and the reference-grid models they are judged on, by their inputs: a
+#: bank designs three observers on one model, and a vehicle's low-speed structure is the same for every
+#: scenario (most recent last, at most :data:`_MEMO_SIZE`)
+_MEMO: OrderedDict = OrderedDict()
+_MEMO_SIZE = 32
+
+
+def _remember(key, value) -> None:
+    _MEMO[key] = value
+    while len(_MEMO) > _MEMO_SIZE:
+        _MEMO.popitem(last=False)
+
+
+def _unhealthy_speed(vehicle, sensor, poles, dt, effects, fx) -> float | None:
+    """:func:`unhealthy_speed`, computed (``fx``: the fingerprint of ``effects``)."""
+    ref = speed_grid((MIN_SPEED, LOW_SPEED_LIMIT))
+    key = ("model", repr(vehicle), float(dt), fx, ref.tobytes())
+    if key not in _MEMO:
+        _remember(key, tabulate_model(vehicle, ref, dt, effects))
+    model = _MEMO[key]
+    n = model["A"].shape[-1]
+    keep = placed_states(model, sensor, n)
+    i = OUTPUTS.index(sensor)
+    sigma = design_noise(vehicle.sensors, OUTPUTS)
+    others = [j for j in range(len(OUTPUTS)) if j != i]
+    worst = None
+    for g, v in enumerate(ref):
+        Ad, C = model["Ad"][g], model["C"][g]
+        try:  # judged on the observer as built: L zero on the passive states, M = Ad^-1 L on all of them
+            L = np.zeros((n, 1))
+            L[keep] = placement_gain(Ad[np.ix_(keep, keep)], C[i : i + 1][:, keep], poles, dt, sensor, float(v),
+                                     form="L")
+            M = np.linalg.solve(Ad, L)
+            F = (np.eye(n) - M @ C[i : i + 1]) @ Ad
+            ratio = cross_noise(F, M, C, i, sigma)[others] / sigma[others]
+            healthy = bool(np.all(ratio <= HEALTHY_NOISE_RATIO))
+        except (ObservabilityError, np.linalg.LinAlgError):
+            healthy = False
+        if not healthy:
+            worst = float(v)
+    return worst
 
 
 def kalman_gain(Ad: np.ndarray, Bd: np.ndarray, Ci: np.ndarray, r: float, name: str = "",

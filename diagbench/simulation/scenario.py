@@ -81,7 +81,7 @@ def _read_diagnosis(data, where: str) -> Diagnosis:
     thr = read_mapping(data.get("thresholds"), _THRESH_FIELDS, f"{where}.thresholds")
     poles = None
     if data.get("poles") is not None:
-        from observers.design import parse_poles  # here: importing the observers loads scipy.linalg
+        from observers.poles import parse_poles  # here: importing the observers loads scipy.linalg
 
         raw = data["poles"]
         check_keys(raw, SENSORS, f"{where}.poles")

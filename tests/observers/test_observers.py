@@ -7,11 +7,14 @@ import pytest
 from scipy.signal import cont2discrete
 
 from diagbench.core.errors import ConfigError, DataError, ObservabilityError
-from observers.bank import DEFAULT_POLES, SENSORS, ObserverBank, bank_from_config
-from observers.design import (check_observable, check_poles, discrete_observer_gain, discretise,
-                              observability_report, place_observer_gain)
+from observers.bank import SENSORS, ObserverBank
+from observers.config import bank_from_config
+from observers.design import (check_observable, discrete_observer_gain, discretise, observability_report,
+                              place_observer_gain)
+from observers.grid import interpolate, speed_grid
 from observers.lowspeed import BLEND, HEALTHY_NOISE_RATIO, LOW_SPEED_LIMIT
-from observers.schedule import build_scheduled_observer, interpolate, speed_grid
+from observers.poles import DEFAULT_POLES, check_poles
+from observers.schedule import build_scheduled_observer
 from vehicle_models.linear import OUTPUTS, linear_matrices, linear_model
 from vehicle_models.params import load_vehicle
 

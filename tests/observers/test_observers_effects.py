@@ -6,8 +6,9 @@ import pytest
 from scipy.signal import cont2discrete
 
 from diagbench.core.errors import ConfigError, ObservabilityError
-from observers.bank import SENSORS, ObserverBank, bank_from_config
-from observers.design import default_extra_poles
+from observers.bank import SENSORS, ObserverBank
+from observers.config import bank_from_config
+from observers.poles import default_extra_poles
 from vehicle_models.effects import augmented_matrices, effects_of
 from vehicle_models.linear import OUTPUTS, STATES
 from vehicle_models.params import load_vehicle

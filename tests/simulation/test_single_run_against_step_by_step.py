@@ -16,7 +16,7 @@ import diagbench.simulation.pipeline as B
 from diagbench.core.errors import ConfigError
 from diagbench.simulation.scenario import load_scenario
 from observers.bank import ObserverBank
-from observers.schedule import interpolate
+from observers.grid import interpolate
 from vehicle_models.params import load_vehicle
 
 SCENARIOS = sorted(p for p in (Path(__file__).resolve().parents[2] / "fault_scenarios").glob("*.yaml")
@@ -164,7 +164,7 @@ def _ref_spectral_radius(bank):
 @pytest.mark.parametrize("effects", [None, {"steering_lag": {"time_constant": 0.04}, "sensor_bias": {"ay": 0.1},
                                             "sensor_delay": {"ay": 0.02, "yaw_rate": 0.0, "roll_rate": 0.01}}])
 def test_bank_design_in_one_pass_unchanged(effects):
-    from observers.schedule import tabulate_model
+    from observers.model import tabulate_model
 
     v = load_vehicle("sedan")
     bank = ObserverBank(v, None, 0.01, speed_range=(4.0, 30.0), effects=effects)
@@ -184,9 +184,8 @@ def test_bank_design_in_one_pass_unchanged(effects):
 @pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")
 def test_low_speed_structure_memo_gives_the_computed_speeds():
     """unhealthy_speed is remembered by its inputs: the same value as computing it, a new one for new inputs."""
-    import observers.schedule as S
-    from observers.design import observer_poles
-    from observers.bank import DEFAULT_POLES
+    import observers.lowspeed as S
+    from observers.poles import DEFAULT_POLES, observer_poles
 
     v = load_vehicle("sedan")
     noisy = v.replace(sensors={**v.sensors, "ay": replace(v.sensors["ay"], noise_std=4.0 * v.sensors["ay"].noise_std)})
