@@ -214,13 +214,30 @@ class EKFBank:
         DataError
             Shapes do not match, a non-finite value, or a speed below the model's minimum.
         """
+        y, steer, speed = self._checked_inputs(y, steer, speed)
+        n, T = steer.shape
+        if self.chain.steer_delay or self.chain.steer_lags or self.chain.steer_offset:  # what the tyres see
+            steer = np.stack([self.chain.steer_series(s, self.dt) for s in steer]) if T else steer
+        lat, steer_o, speed_o = self._observer_inputs(steer, speed)
+        est = np.empty((n, T, 3, 3))
+        std = np.empty((n, T, 3, 3))
+        if T == 0:
+            return est, std
+        z, P = self._prior(steer, speed)
+        self._filter(y, steer_o, speed_o, z, P, est, std)
+        if lat.any():
+            self._align_latencies(est, std, lat)
+        return est, std
+
+    def _checked_inputs(self, y, steer, speed):
+        """``y, steer, speed`` of :meth:`run` as float arrays, after checking their shapes and values."""
         y = np.asarray(y, dtype=float)
         steer = np.asarray(steer, dtype=float)
         speed = np.asarray(speed, dtype=float)
         if y.ndim != 3 or y.shape[2] != 3 or steer.shape != y.shape[:2] or speed.shape != y.shape[:2]:
             raise DataError(f"EKF bank: expected y (n, T, 3), steer and speed (n, T); got {y.shape}, "
                             f"{steer.shape}, {speed.shape}")
-        n, T = steer.shape
+        T = steer.shape[1]
         from vehicle_models.linear import MIN_SPEED
 
         for name, a in (("measurements", y), ("steer", steer), ("speed", speed)):
@@ -228,32 +245,41 @@ class EKFBank:
                 raise DataError(f"EKF bank: {name} hold non-finite values; diagnose gap-free pieces only")
         if T and np.min(speed) < MIN_SPEED:
             raise DataError(f"EKF bank: speed {np.min(speed):.3g} m/s is below the model's minimum {MIN_SPEED:g} m/s")
-        if self.chain.steer_delay or self.chain.steer_lags or self.chain.steer_offset:  # what the tyres see
-            steer = np.stack([self.chain.steer_series(s, self.dt) for s in steer]) if T else steer
-        # sensor latencies: filter i runs on inputs delayed by its sensor's latency, so its model time is the
-        # time its sensor reports; its estimate of sensor j is then shifted by (latency_j - latency_i)
+        return y, steer, speed
+
+    def _observer_inputs(self, steer, speed):
+        """Sensor latencies ``(3,)`` [s] and each filter's steer and speed ``(n, T, 3)``.
+
+        Filter ``i`` runs on inputs delayed by its sensor's latency, so its model
+        time is the time its sensor reports; its estimate of sensor ``j`` is then
+        shifted by ``latency_j - latency_i`` (:meth:`_align_latencies`).
+        """
         lat = np.array([self.chain.sensor_delays.get(s, 0.0) for s in SENSORS])
         steer_o = np.repeat(steer[..., None], 3, axis=-1)
         speed_o = np.repeat(speed[..., None], 3, axis=-1)
-        if lat.any() and T:
+        if lat.any() and steer.shape[1]:
             from vehicle_models.lti import DeadTime
 
             for i in np.flatnonzero(lat):
                 steer_o[..., i] = DeadTime.shift(steer, lat[i], self.dt)
                 speed_o[..., i] = DeadTime.shift(speed, lat[i], self.dt)
-        est = np.empty((n, T, 3, 3))
-        std = np.empty((n, T, 3, 3))
-        if T == 0:
-            return est, std
-        nz = self.nz
+        return lat, steer_o, speed_o
+
+    def _prior(self, steer, speed):
+        """Prior state ``z (n, 3, nz)`` (the linear bank's steady state, if given) and covariance ``P (n, 3, nz, nz)``."""
+        n, nz = steer.shape[0], self.nz
         z = np.zeros((n, 3, nz))
         if self.linear is not None:
             z[..., :N_BODY] = self.linear.steady_state(steer[:, 0], speed[:, 0])[..., :N_BODY]
         P0 = np.diag([0.1, 0.01, 0.01, 1e-4] + [1e-4] * (nz - N_BODY))
         P = np.broadcast_to(P0, (n, 3, nz, nz)).copy()
-        obs = np.arange(3)
-        eye = np.eye(nz)
+        return z, P
 
+    def _filter(self, y, steer_o, speed_o, z, P, est, std) -> None:
+        """The filter steps of :meth:`run` from the prior ``z, P``: fills ``est`` and ``std`` (n, T, 3, 3)."""
+        n, T = steer_o.shape[:2]
+        obs = np.arange(3)
+        eye = np.eye(self.nz)
         f_post = A_post = H_post = u_prev = None
         for k in range(T):
             u = np.empty((n, 3, 2))
@@ -287,16 +313,17 @@ class EKFBank:
             var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
             std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise
             u_prev = u
-        if lat.any():
-            from vehicle_models.lti import DeadTime
 
-            for i in range(3):
-                for j in range(3):
-                    d = lat[j] - lat[i]
-                    if abs(d) > 1e-12:
-                        est[:, :, i, j] = DeadTime.shift(est[:, :, i, j], d, self.dt)
-                        std[:, :, i, j] = DeadTime.shift(std[:, :, i, j], d, self.dt)
-        return est, std
+    def _align_latencies(self, est, std, lat) -> None:
+        """Shift filter ``i``'s estimate (and std) of sensor ``j`` by ``lat[j] - lat[i]``, in place."""
+        from vehicle_models.lti import DeadTime
+
+        for i in range(3):
+            for j in range(3):
+                d = lat[j] - lat[i]
+                if abs(d) > 1e-12:
+                    est[:, :, i, j] = DeadTime.shift(est[:, :, i, j], d, self.dt)
+                    std[:, :, i, j] = DeadTime.shift(std[:, :, i, j], d, self.dt)
 
     def to_dict(self) -> dict:
         """Plain mapping of the bank's settings.
