@@ -19,7 +19,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from vehicle_models.linear import MIN_SPEED
-from diagbench.simulation.driver import DS, ReferencePath
+from diagbench.simulation.reference_path import DS, ReferencePath
 from diagbench.core.errors import ConfigError, DataError, DiagbenchError, closest
 from diagbench.core.schema import REQUIRED, Field, choice, read_mapping
 from diagbench.core.units import convert_to_si

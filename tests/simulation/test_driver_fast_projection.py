@@ -14,7 +14,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 import diagbench.simulation.pipeline as batch
-from diagbench.simulation.driver import DriverParams, PathFollower, ReferencePath
+from diagbench.simulation.driver import DriverParams, PathFollower
+from diagbench.simulation.reference_path import ReferencePath
 from diagbench.simulation.maneuvers import make_maneuver
 from diagbench.simulation.scenario import load_scenario
 from vehicle_models.lti import DeadTime
@@ -269,7 +270,7 @@ def test_beyond_the_path_end_and_before_its_start():
 
 def test_bounds_taken_in_as_the_vehicle_gets_further(monkeypatch):
     """A batch's bounds cover the path a block at a time, as far as the vehicles got (one run needs none)."""
-    from diagbench.simulation.driver import _PathTables
+    from diagbench.simulation.reference_path import _PathTables
 
     monkeypatch.setattr(_PathTables, "block", 50)
     monkeypatch.setattr(_PathTables, "lead", 70)
