@@ -17,6 +17,7 @@ __all__ = [
     "ArgumentError",
     "closest",
     "one_line",
+    "shown",
 ]
 
 
@@ -118,3 +119,25 @@ def closest(name: str, candidates) -> str:
     """
     match = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=1, cutoff=0.5)
     return f" (did you mean '{match[0]}'?)" if match else ""
+
+
+def shown(value) -> str:
+    """A value as an argument message shows it: its type and a short repr.
+
+    Parameters
+    ----------
+    value : object
+        What the user passed.
+
+    Returns
+    -------
+    str
+        ``"<type name> <repr>"``, the repr cut to 60 characters (``...`` at the end).
+
+    Examples
+    --------
+    >>> shown(3)
+    'int 3'
+    """
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"

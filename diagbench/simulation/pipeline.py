@@ -472,18 +472,18 @@ def _check_simulate(scenario, n_runs, with_linear) -> int:
     """:func:`simulate`'s arguments checked at the boundary; returns ``n_runs`` as an int."""
     import os
 
-    from diagbench.core.errors import ArgumentError
-    from diagbench.simulation.scenario import Scenario, _shown
+    from diagbench.core.errors import ArgumentError, shown
+    from diagbench.simulation.scenario import Scenario
 
     if not isinstance(scenario, Scenario):
         if isinstance(scenario, (str, os.PathLike)):
             raise ArgumentError("scenario", f"expected a Scenario, got the path {str(scenario)!r}; load it first: "
                                             f"simulate(load_scenario({str(scenario)!r}), n_runs)")
-        raise ArgumentError("scenario", f"expected a Scenario (from diagbench.load_scenario), got {_shown(scenario)}")
+        raise ArgumentError("scenario", f"expected a Scenario (from diagbench.load_scenario), got {shown(scenario)}")
     if isinstance(n_runs, (bool, np.bool_)) or not isinstance(n_runs, (int, np.integer)) or n_runs < 1:
-        raise ArgumentError("n_runs", f"expected an integer >= 1 (the number of runs), got {_shown(n_runs)}")
+        raise ArgumentError("n_runs", f"expected an integer >= 1 (the number of runs), got {shown(n_runs)}")
     if not isinstance(with_linear, (bool, np.bool_)):
-        raise ArgumentError("with_linear", f"expected True or False, got {_shown(with_linear)}")
+        raise ArgumentError("with_linear", f"expected True or False, got {shown(with_linear)}")
     return int(n_runs)
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from diagbench.core.errors import ConfigError
+from diagbench.core.errors import ConfigError, shown
 from diagbench.core.schema import Field, check_keys, choice, load_yaml, read_mapping
 from diagbench.core.signals import SENSORS
 from diagbench.core.units import parse_quantity
@@ -206,7 +206,7 @@ class Scenario:
         _mapping_argument(maneuver, "maneuver", "maneuver keys, e.g. {'kind': 'step_steer'}")
         if faults is not None and (isinstance(faults, (str, bytes)) or not isinstance(faults, (list, tuple))):
             raise ArgumentError("faults", f"expected a list of faults (mappings as in the faults: list, or Fault "
-                                          f"objects; [] for none), got {_shown(faults)}")
+                                          f"objects; [] for none), got {shown(faults)}")
         data = copy.deepcopy(self.raw)
         diag = data.setdefault("diagnosis", {}) or {}
         data["diagnosis"] = diag
@@ -382,12 +382,6 @@ def is_study_mapping(data) -> bool:
     return isinstance(data, dict) and "scenario" in data and not {"vehicle", "maneuver"} & set(data)
 
 
-def _shown(value) -> str:
-    """A value as an argument message shows it: its type and a short repr."""
-    text = repr(value)
-    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
-
-
 def _path_argument(value, argument: str, what: str) -> Path:
     """``value`` as a Path, or :class:`~diagbench.core.errors.ArgumentError` naming ``argument``."""
     import os
@@ -395,7 +389,7 @@ def _path_argument(value, argument: str, what: str) -> Path:
     from diagbench.core.errors import ArgumentError
 
     if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)):
-        raise ArgumentError(argument, f"expected the path of {what} (a str or pathlib.Path), got {_shown(value)}")
+        raise ArgumentError(argument, f"expected the path of {what} (a str or pathlib.Path), got {shown(value)}")
     if not str(value).strip():
         raise ArgumentError(argument, f"expected the path of {what}, got an empty string")
     return Path(value)
@@ -408,5 +402,5 @@ def _mapping_argument(value, argument: str, what: str):
     from diagbench.core.errors import ArgumentError
 
     if value is not None and not isinstance(value, Mapping):
-        raise ArgumentError(argument, f"expected a mapping of {what}, got {_shown(value)}")
+        raise ArgumentError(argument, f"expected a mapping of {what}, got {shown(value)}")
     return value
