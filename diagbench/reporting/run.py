@@ -1,7 +1,7 @@
 """Run reports: summary.json, a Markdown report with figures, a CSV of every signal.
 
 Computing is apart from drawing: the ``*_plot(result, ax=None)`` functions
-draw from a :class:`~diagbench.simulation.pipeline.BatchResult`; :func:`write_run_outputs`
+draw from a :class:`~diagbench.simulation.batch_result.BatchResult`; :func:`write_run_outputs`
 writes everything into a staging folder and moves it into place, so an output
 folder is written whole or not at all.
 
@@ -48,7 +48,7 @@ def summary_dict(result, i: int = 0) -> dict:
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
 
@@ -100,7 +100,7 @@ def sensors_plot(result, i: int = 0, axes=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     axes : sequence of 3 matplotlib Axes, optional
@@ -136,7 +136,7 @@ def signatures_plot(result, i: int = 0, axes=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     axes : sequence of 4 matplotlib Axes, optional
@@ -179,7 +179,7 @@ def plant_vs_linear_plot(result, i: int = 0, axes=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     axes : sequence of 3 matplotlib Axes, optional
@@ -215,7 +215,7 @@ def residual_margin_plot(result, i: int = 0, ax=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     ax : matplotlib Axes, optional
@@ -261,7 +261,7 @@ def trajectory_plot(result, i: int = 0, ax=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     ax : matplotlib Axes, optional
@@ -672,7 +672,7 @@ def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False) 
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     out : str or Path
         Output folder (created if needed).
     i : int
