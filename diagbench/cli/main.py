@@ -7,6 +7,7 @@ found faults.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
@@ -231,7 +232,7 @@ def _cmd_vehicles(args) -> int:
 
     for name, path in shipped_vehicles().items():
         v = load_vehicle(path)
-        print(f"{name:10s} {v.mass:7.0f} kg  L={v.wheelbase:.2f} m  K={v.understeer_gradient * 180 / 3.14159265:.3f} "
+        print(f"{name:10s} {v.mass:7.0f} kg  L={v.wheelbase:.2f} m  K={math.degrees(v.understeer_gradient):.3f} "
               f"deg/(m/s^2)  {path}")
     return 0
 

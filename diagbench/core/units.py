@@ -16,6 +16,7 @@ import re
 from typing import Any
 
 from diagbench.core.errors import UnitError
+from diagbench.core.signals import G
 
 __all__ = ["DIMENSIONS", "parse_quantity", "parse_unit", "convert_to_si", "format_dimension"]
 
@@ -39,7 +40,7 @@ _BASE = {
     "°": (math.pi / 180.0, (0, 0, 0, 1)),
     "N": (1.0, (1, 1, -2, 0)),
     "kN": (1e3, (1, 1, -2, 0)),
-    "g": (9.80665, (1, 0, -2, 0)),  # standard gravity, as used in vehicle dynamics
+    "g": (G, (1, 0, -2, 0)),  # standard gravity, as used in vehicle dynamics
     "mph": (0.44704, (1, 0, -1, 0)),
     "kph": (1.0 / 3.6, (1, 0, -1, 0)),
     "%": (0.01, (0, 0, 0, 0)),

@@ -11,19 +11,19 @@ import math
 
 import numpy as np
 
+from diagbench.core.signals import G
 from diagbench.measurements.held import run_starts
 from diagbench.measurements.quality import find_spikes
 
 __all__ = ["LIMITS", "LIMIT_TEXT", "BRIDGE_MAX_S", "INVALID_KINDS", "invalid_masks", "invalid_runs",
            "bridge_linear"]
 
-G0 = 9.80665
 #: canonical signal -> (lowest, highest) physically possible value in SI
 LIMITS: dict[str, tuple[float, float]] = {
     "speed": (-0.5, 100.0),                      # m/s; GPS/wheel speed noise at standstill allowed
     "steer": (-1.0, 1.0),                        # rad, front road-wheel angle (57 deg)
     "steering_wheel": (-6 * math.pi, 6 * math.pi),  # rad, three turns of the steering wheel
-    "ay": (-2.5 * G0, 2.5 * G0),                 # m/s^2, 2.5 g
+    "ay": (-2.5 * G, 2.5 * G),                   # m/s^2, 2.5 g
     "yaw_rate": (-3.0, 3.0),                     # rad/s (172 deg/s)
     "roll_rate": (-3.0, 3.0),                    # rad/s
     "roll": (-0.5, 0.5),                         # rad (29 deg)

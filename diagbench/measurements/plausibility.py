@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from diagbench.core.errors import DataError
+from diagbench.core.signals import G
 from diagbench.core.units import parse_unit
 from diagbench.measurements.cleaning import LIMITS
 from diagbench.measurements.quality import QualityReport
@@ -28,15 +29,14 @@ from diagbench.measurements.records import Finding
 __all__ = ["STEER_LENGTH", "MS_MAX_RATE_HZ", "MS_MIN_CHANGE_S", "check_time_unit", "check_channel_unit",
            "check_kinematics"]
 
-G0 = 9.80665
 #: the unit a value probably has when it is implausible for the given one (same dimension)
 _LIKELY = {"rad/s": "deg/s", "rad": "deg", "g": "m/s^2", "m/s": "km/h"}
 #: the unit of a steer angle that reads too small in the given unit
 _SMALL = {"deg": "rad", "°": "rad"}
 #: ratio ay / (speed * yaw_rate) -> what it means (speed, ay and yaw_rate all in SI)
 _RATIOS = [
-    (1.0 / G0, "ay", "g", "ay looks like it is in g"),
-    (G0, "ay", "m/s^2", "ay looks like it is in m/s^2, not g"),
+    (1.0 / G, "ay", "g", "ay looks like it is in g"),
+    (G, "ay", "m/s^2", "ay looks like it is in m/s^2, not g"),
     (1.0 / 3.6, "speed", "km/h", "speed looks like it is in km/h"),
     (3.6, "speed", "m/s", "speed looks like it is in m/s, not km/h"),
     (math.pi / 180.0, "yaw_rate", "deg/s", "yaw_rate looks like it is in deg/s"),

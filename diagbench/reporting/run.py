@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from diagbench.reporting.outputs import atomic_output_dir, check_output  # noqa: F401  (part of this module's API)
+from diagbench.core.signals import G
 from diagbench.diagnosis.residuals import DECISIONS, SENSORS
 from diagbench.diagnosis.validity import validity_report
 
@@ -600,7 +601,7 @@ def _markdown(summary: dict, result, figs: dict, i: int = 0) -> str:
         f"| isolation correct | {summary['isolation_correct'] if summary['isolation_correct'] is not None else '-'} |",
         f"| false alarm | {summary['false_alarm']} |",
         f"| alarms raised | {len(summary['alarms'])} |",
-        f"| peak lateral acceleration | {summary['max_lateral_accel']:.2f} m/s² ({summary['max_lateral_accel'] / 9.80665:.2f} g) |",
+        f"| peak lateral acceleration | {summary['max_lateral_accel']:.2f} m/s² ({summary['max_lateral_accel'] / G:.2f} g) |",
         "",
         "## Is the linear model valid here?",
         "",

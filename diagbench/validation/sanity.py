@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from diagbench.core.signals import SENSORS
+from diagbench.core.signals import G, SENSORS
 
 __all__ = ["vehicle_info", "steer_gain_check", "sign_checks", "DEG_PER_RAD"]
 
@@ -50,7 +50,7 @@ def vehicle_info(vehicle) -> dict:
     gain = linear_model(v, vx).steady_state(1.0)["out_yaw_rate"]
     L = v.wheelbase
     K = (vx / gain - L) / vx**2
-    out = {"understeer_gradient": float(K), "understeer_gradient_deg_per_g": float(K * DEG_PER_RAD * 9.80665),
+    out = {"understeer_gradient": float(K), "understeer_gradient_deg_per_g": float(K * DEG_PER_RAD * G),
            "characteristic_speed": None, "critical_speed": None, "oversteer": bool(K < 0), "warning": None}
     if K > 1e-9:
         out["characteristic_speed"] = float(np.sqrt(L / K))
