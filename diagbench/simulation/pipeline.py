@@ -9,7 +9,8 @@ The diagnosis never acts on the vehicle, so the pipeline is one-directional:
 the plant (with driver and steering actuator, at ``plant.rate``) runs first;
 its true signals are sampled at the ECU rate, passed through the sensor models
 and the injected faults, and then the observer bank and the residual evaluator
-run over the ECU steps.
+run over the ECU steps.  What a batch produced is a
+:class:`~diagbench.simulation.batch_result.BatchResult`.
 """
 from __future__ import annotations
 
