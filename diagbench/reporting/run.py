@@ -1,7 +1,7 @@
 """Run reports: summary.json, a Markdown report with figures, a CSV of every signal.
 
 Computing is apart from drawing: the ``*_plot(result, ax=None)`` functions
-draw from a :class:`~diagbench.simulation.pipeline.BatchResult`; :func:`write_run_outputs`
+draw from a :class:`~diagbench.simulation.batch_result.BatchResult`; :func:`write_run_outputs`
 writes everything into a staging folder and moves it into place, so an output
 folder is written whole or not at all.
 
@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from diagbench.reporting.outputs import atomic_output_dir, check_output  # noqa: F401  (part of this module's API)
+from diagbench.core.signals import G
 from diagbench.diagnosis.residuals import DECISIONS, SENSORS
 from diagbench.diagnosis.validity import validity_report
 
@@ -48,7 +49,7 @@ def summary_dict(result, i: int = 0) -> dict:
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
 
@@ -100,7 +101,7 @@ def sensors_plot(result, i: int = 0, axes=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     axes : sequence of 3 matplotlib Axes, optional
@@ -136,7 +137,7 @@ def signatures_plot(result, i: int = 0, axes=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     axes : sequence of 4 matplotlib Axes, optional
@@ -179,7 +180,7 @@ def plant_vs_linear_plot(result, i: int = 0, axes=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     axes : sequence of 3 matplotlib Axes, optional
@@ -215,7 +216,7 @@ def residual_margin_plot(result, i: int = 0, ax=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     ax : matplotlib Axes, optional
@@ -261,7 +262,7 @@ def trajectory_plot(result, i: int = 0, ax=None):
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     i : int
         Index of the run.
     ax : matplotlib Axes, optional
@@ -600,7 +601,7 @@ def _markdown(summary: dict, result, figs: dict, i: int = 0) -> str:
         f"| isolation correct | {summary['isolation_correct'] if summary['isolation_correct'] is not None else '-'} |",
         f"| false alarm | {summary['false_alarm']} |",
         f"| alarms raised | {len(summary['alarms'])} |",
-        f"| peak lateral acceleration | {summary['max_lateral_accel']:.2f} m/s² ({summary['max_lateral_accel'] / 9.80665:.2f} g) |",
+        f"| peak lateral acceleration | {summary['max_lateral_accel']:.2f} m/s² ({summary['max_lateral_accel'] / G:.2f} g) |",
         "",
         "## Is the linear model valid here?",
         "",
@@ -672,7 +673,7 @@ def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False) 
     Parameters
     ----------
     result : BatchResult
-        A simulated batch (:class:`~diagbench.simulation.pipeline.BatchResult`).
+        A simulated batch (:class:`~diagbench.simulation.batch_result.BatchResult`).
     out : str or Path
         Output folder (created if needed).
     i : int
