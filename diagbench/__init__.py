@@ -31,7 +31,7 @@ _API = {
     "load_vehicle": "vehicle_models.params",
     "VehicleParams": "vehicle_models.params",
     "simulate": "diagbench.simulation.pipeline",
-    "BatchResult": "diagbench.simulation.pipeline",
+    "BatchResult": "diagbench.simulation.batch_result",
     "load_measurement": "diagbench.measurements",
     "Measurement": "diagbench.measurements",
     "compare": "diagbench.validation.loop",
@@ -59,9 +59,9 @@ __all__ = sorted(_API) + ["__version__"]
 # AttributeError or a pathlib TypeError from deep inside).
 def _fail(argument: str, expected: str, value):
     from diagbench.core.errors import ArgumentError
-    from diagbench.simulation.scenario import _shown
+    from diagbench.core.errors import shown
 
-    raise ArgumentError(argument, f"expected {expected}, got {_shown(value)}")
+    raise ArgumentError(argument, f"expected {expected}, got {shown(value)}")
 
 
 def _is_path(value) -> bool:

@@ -295,7 +295,7 @@ def _alive(pid: int) -> bool:
 
 def test_workers_die_when_the_sweep_is_killed_and_the_sweep_resumes_right(tmp_path, capsys):
     pytest.importorskip("psutil")
-    from test_studies_parallel import STUDY, assert_same_sweep
+    from tests.studies.test_studies_parallel import STUDY, assert_same_sweep
 
     from diagbench.studies import load_study, run_sweep
 
