@@ -253,9 +253,9 @@ def _run_actuated(advance, compiled, x, t, speed, steer, steer_arr, slot, x_rec,
         raise ConfigError(f"run_plant: actuator_angle must have shape ({n}, {N}), got {np.shape(angle_out)}")
     angle = np.empty((n, N))  # the actuator's angle (copied to angle_out at the end)
     if compiled is not None and path is None:
-        from vehicle_models.kernel.loop import _pass_through
+        from vehicle_models.effects.chain import SteerPath
 
-        path = _pass_through(n)
+        path = SteerPath.pass_through(n)
     cmd = np.empty((n, N)) if steer_arr is None else np.array(np.broadcast_to(steer_arr, (n, N)))
     buf = np.empty((n, N))  # the angle at the tyres
     view = x.view()
@@ -305,11 +305,11 @@ def _recorded_outputs(plant, t_rec, x_rec, u_rec, signals) -> dict:
     other plants (a vehicle per run: parameters that follow the runs) and
     long records along time.
     """
-    from vehicle_models.plant import _PlantBase
+    from vehicle_models.plant import PlantBase
 
     n, R = x_rec.shape[:2]
     names = list(plant.state_names)
-    by_runs = isinstance(plant, _PlantBase) and plant.n is None and 0 < R <= _CHUNK
+    by_runs = isinstance(plant, PlantBase) and plant.n is None and 0 < R <= _CHUNK
     step = max(1, _CHUNK // max(R if by_runs else n, 1))
     rec: dict = {}
     for a in range(0, max(n if by_runs else R, 1), step):

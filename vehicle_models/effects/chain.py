@@ -99,6 +99,21 @@ class SteerPath:
         self.alpha = np.array([lag.alpha for lag in self.lags], dtype=float)
         self.z = np.zeros((len(self.lags) + 1, int(n)))
 
+    @classmethod
+    def pass_through(cls, n: int) -> "SteerPath":
+        """A steer path without offset, dead time or lags (the tyres see the actuator's angle).
+
+        Parameters
+        ----------
+        n : int
+            Batch size.
+
+        Returns
+        -------
+        SteerPath
+        """
+        return cls(0.0, (), 1.0, n)
+
     def step(self, steer) -> np.ndarray:
         """Push the actuator's steer (n,) of this step; return the steer at the tyres (n,).
 

@@ -43,7 +43,7 @@ import numpy as np
 from numba.core import types as nbtypes
 from numba.extending import intrinsic
 
-from vehicle_models.kernel.loop import KernelParams
+from vehicle_models.kernel.params import KernelParams
 from vehicle_models.kernel.rhs import make_nonlinear_rhs
 from vehicle_models.kernel.steer import delay_step, make_steer_steps
 from vehicle_models.tyres import tyre_force
@@ -55,7 +55,8 @@ _HERE = Path(__file__).resolve().parent
 _MODELS = _HERE.parent
 # numba checks only this file's time stamp: the compiled physics also comes from these files, so the
 # cache lives in a folder named after their contents (an edit of the physics cannot load stale code)
-_SOURCES = ("kernel/compiled.py", "kernel/rhs.py", "kernel/steer.py", "tyres.py", "plant.py", "kernel/loop.py", "kernel/__init__.py")
+_SOURCES = ("kernel/compiled.py", "kernel/rhs.py", "kernel/steer.py", "tyres.py", "plant.py", "plant_params.py",
+            "kernel/params.py", "kernel/loop.py", "kernel/__init__.py")
 _STAMP = hashlib.blake2b(b"".join((_MODELS / f).read_bytes() for f in _SOURCES), digest_size=8).hexdigest()
 
 
@@ -417,7 +418,7 @@ def advance_serial(P, lag, rate, flags, x, t, speed, accel, steer, cmd, ks, slot
     Parameters
     ----------
     P : ndarray (fields, m)
-        The block's parameters, one column per run (fields of :data:`~vehicle_models.kernel.loop.KernelParams`).
+        The block's parameters, one column per run (fields of :data:`~vehicle_models.kernel.params.KernelParams`).
     lag, rate : ndarray (m,)
         Relaxation mask and ``1/sigma`` per run of the block.
     flags : ndarray (3,) of int64

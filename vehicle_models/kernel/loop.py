@@ -29,19 +29,13 @@ from __future__ import annotations
 
 import os
 import threading
-from collections import namedtuple
-from dataclasses import fields
-
 import numpy as np
 
 from diagbench.core.errors import ConfigError
-from vehicle_models.plant import NonlinearPlant, PlantParams
+from vehicle_models.kernel.params import KernelParams
+from vehicle_models.plant import NonlinearPlant
 
 __all__ = ["available", "supports", "PlantKernel", "plant_kernel", "THREADED_MIN_RUNS", "THREADED_MIN_STEPS"]
-
-#: one run's parameters in the kernel: the scalar fields of :class:`~vehicle_models.plant.PlantParams`
-KernelParams = namedtuple("KernelParams", [f.name for f in fields(PlantParams)
-                                           if f.name not in ("wheel_fz0", "wheel_c", "tyre")])
 
 
 def available() -> bool:
@@ -265,7 +259,9 @@ class PlantKernel:
             raise ConfigError(f"plant: built for {self.P.shape[0]} runs, got a state with leading size {n}")
         delay, angle, (a_whole, a_frac, max_angle, alpha, max_step) = actuator.kernel_state()
         if path is None:
-            path = _pass_through(n)
+            from vehicle_models.effects.chain import SteerPath
+
+            path = SteerPath.pass_through(n)
         pd = path.dead_time
         if delay.n != n or pd.n != n or angle.shape != (n,):
             raise ConfigError(f"plant: the steering actuator and steer path must be built for {n} runs")
@@ -307,13 +303,6 @@ def _call_normalised(fn, calls, actuated) -> None:
 # the actuator's dead time, angle, parameters, the path's dead time, lags, coefficients; the angle per step
 _NO_ACTUATOR = (np.zeros((2, 1)), np.zeros(1), np.zeros(8), np.zeros((2, 1)), np.zeros((1, 1)), np.zeros(0))
 _NO_ANGLE = np.zeros((1, 1))
-
-
-def _pass_through(n):
-    """A steer path without dead time or lags (the tyres see the actuator's angle)."""
-    from vehicle_models.effects.chain import SteerPath
-
-    return SteerPath(0.0, (), 1.0, n)
 
 
 #: batches from this many runs are spread over threads (as many as numba's) ...
