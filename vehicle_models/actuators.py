@@ -24,7 +24,7 @@ import numpy as np
 from diagbench.core.errors import ConfigError
 from vehicle_models.kernel.steer import actuator_step
 from vehicle_models.lti import DeadTime, FirstOrderLag
-from vehicle_models.params import SteeringParams
+from vehicle_models.component_params import SteeringParams
 
 __all__ = ["SteeringActuator"]
 

@@ -14,7 +14,7 @@ factor ``Fz`` cancelled, so a lifted wheel (``Fz = 0``) simply gives zero
 force.  The load factors ``1 - eps (r - 1)`` are clipped at zero.
 
 All functions are vectorised numpy and broadcast over any shapes.  The
-``tyre`` argument is a :class:`~vehicle_models.params.TyreParams` or any object
+``tyre`` argument is a :class:`~vehicle_models.component_params.TyreParams` or any object
 with the same attributes (scalars or arrays, e.g. per-run values).
 """
 from __future__ import annotations

@@ -25,7 +25,7 @@ from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
-from vehicle_models.params import SENSOR_FIELDS, SENSOR_NAMES
+from vehicle_models.component_params import SENSOR_FIELDS, SENSOR_NAMES
 
 from diagbench.core.errors import ConfigError, closest
 from diagbench.core.schema import REQUIRED, Field, check_keys, read_mapping

@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from vehicle_models.params import SENSOR_FIELDS, SENSOR_NAMES, SensorSpec
+from vehicle_models.component_params import SENSOR_FIELDS, SENSOR_NAMES, SensorSpec
 
 from diagbench.core.errors import ConfigError, closest
 from diagbench.simulation.faults import TIME_TOL, Fault, apply_faults
@@ -192,7 +192,7 @@ def override_specs(specs: Mapping[str, SensorSpec], cfg_mapping: Any, where: str
         The vehicle's sensors (not modified).
     cfg_mapping : mapping or None
         ``{sensor: {field: value}}`` with the fields of
-        :data:`vehicle_models.params.SENSOR_FIELDS` (strict keys, units,
+        :data:`vehicle_models.component_params.SENSOR_FIELDS` (strict keys, units,
         bounds); fields not given keep their value from ``specs`` (or the
         schema default for a sensor not in ``specs``).  ``None`` = no change.
     where : str

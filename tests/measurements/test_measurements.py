@@ -14,7 +14,8 @@ from diagbench.measurements import (
     ColumnMapping, find_spikes, load_measurement, mapping_from_dict, parse_hhmmss, quality_report,
     read_mapping_file, split_header,
 )
-from vehicle_models.params import SteeringParams, load_vehicle
+from vehicle_models.component_params import SteeringParams
+from vehicle_models.params import load_vehicle
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 ROOT = Path(__file__).resolve().parents[2]

@@ -7,7 +7,8 @@ import pytest
 from diagbench.core.errors import ConfigError, UnitError
 from diagbench.simulation.faults import parse_faults
 from diagbench.simulation.sensors import SensorBank, ecu_times, override_specs, run_generators, sample
-from vehicle_models.params import G, SENSOR_NAMES, SensorSpec, load_vehicle
+from vehicle_models.component_params import SENSOR_NAMES, SensorSpec
+from vehicle_models.params import G, load_vehicle
 
 IDEAL = {n: SensorSpec() for n in SENSOR_NAMES}
 

@@ -4,7 +4,7 @@ import pytest
 
 from diagbench.core.errors import ConfigError
 from vehicle_models.actuators import SteeringActuator
-from vehicle_models.params import SteeringParams
+from vehicle_models.component_params import SteeringParams
 
 DT = 1e-3
 

@@ -10,7 +10,8 @@ from vehicle_models.kernel import loop as kernel
 from vehicle_models.actuators import SteeringActuator
 from vehicle_models.effects.chain import SteerPath
 from vehicle_models.integrate import run_plant
-from vehicle_models.params import SteeringParams, load_vehicle
+from vehicle_models.component_params import SteeringParams
+from vehicle_models.params import load_vehicle
 from vehicle_models.plant import NonlinearPlant
 
 pytestmark = pytest.mark.skipif(not kernel.available(), reason="numba not installed (pip install -e '.[fast]')")

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from vehicle_models.params import G, TyreParams, load_vehicle
+from vehicle_models.component_params import TyreParams
+from vehicle_models.params import G, load_vehicle
 from vehicle_models.tyres import (
     axle_force,
     axle_linear_limit,

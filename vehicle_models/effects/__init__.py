@@ -55,7 +55,8 @@ from vehicle_models.effects.catalogue import (  # noqa: F401 - the catalogue cla
     RollGravity, SensorBias, SensorDelay, SteerOffset, SteeringCompliance, SteeringDeadTime, SteeringLag,
     TireRelaxation, TireSaturation,
 )
-from vehicle_models.effects.chain import AugmentedModel, EffectChain, SteerPath, augmented_matrices
+from vehicle_models.effects.chain import EffectChain, SteerPath, augmented_matrices
+from vehicle_models.statespace import AugmentedModel
 
 __all__ = [
     "ParamSpec", "Effect", "EFFECTS", "register", "make_effect", "validate_effects", "effects_of",

@@ -76,7 +76,7 @@ class TireSaturation(Effect):
     """Nonlinear, load-sensitive Magic Formula tyres limited by friction.
 
     Replaces the linear cornering stiffness in the plant (nonlinear plant,
-    :class:`~vehicle_models.params.TyreParams`); the observers keep the linear
+    :class:`~vehicle_models.component_params.TyreParams`); the observers keep the linear
     tyres.
 
     Parameters
@@ -285,7 +285,7 @@ class SteeringCompliance(Effect):
 
     The effective front cornering stiffness is ``C_af / (1 + compliance C_af)``,
     why a fitted front stiffness comes out low on real cars.  Added to the
-    vehicle's :attr:`~vehicle_models.params.SteeringParams.compliance`.
+    vehicle's :attr:`~vehicle_models.component_params.SteeringParams.compliance`.
 
     Parameters
     ----------
@@ -347,7 +347,7 @@ class SteerOffset(Effect):
     series, :class:`~vehicle_models.effects.chain.SteerPath` in a scenario (the
     actuator's angle is what the sensor reads), and the observers subtract the
     known offset from the steer measurement
-    (:attr:`~vehicle_models.effects.chain.AugmentedModel.input_offset`).  With a
+    (:attr:`~vehicle_models.statespace.AugmentedModel.input_offset`).  With a
     linear model a constant input offset is a constant response: the yaw rate,
     for example, is biased by ``-G_r(v_x) offset`` in steady state, ``G_r`` the
     steady-state yaw-rate gain.

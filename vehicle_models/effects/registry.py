@@ -15,7 +15,7 @@ from diagbench.core.errors import ConfigError, closest
 from diagbench.core.units import parse_quantity
 
 if TYPE_CHECKING:
-    from vehicle_models.effects.chain import AugmentedModel
+    from vehicle_models.statespace import AugmentedModel
 
 __all__ = ["ParamSpec", "Effect", "EFFECTS", "register", "make_effect", "validate_effects", "effects_of"]
 

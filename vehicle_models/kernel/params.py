@@ -16,3 +16,7 @@ __all__ = ["KernelParams"]
 #: one run's parameters in the kernel: the scalar fields of :class:`~vehicle_models.plant_params.PlantParams`
 KernelParams = namedtuple("KernelParams", [f.name for f in fields(PlantParams)
                                            if f.name not in ("wheel_fz0", "wheel_c", "tyre")])
+KernelParams.__doc__ = (
+    "One run's plant parameters in the compiled loop: the scalar fields of PlantParams, in its order.\n\n"
+    "Parameters\n----------\n" + ", ".join(KernelParams._fields) + " : float\n"
+    "    As in :class:`~vehicle_models.plant_params.PlantParams` (one run's value).\n")
