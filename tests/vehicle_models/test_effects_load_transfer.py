@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from diagbench.core.signals import G
-from vehicle_models.effects.catalogue import axle_stiffness_scale
+from vehicle_models.effects.chassis import axle_stiffness_scale
 from vehicle_models.effects import EFFECTS, EffectChain, effects_of
 from vehicle_models.integrate import run_plant
 from vehicle_models.linear import linear_matrices

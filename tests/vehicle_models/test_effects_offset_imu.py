@@ -7,7 +7,7 @@ from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
 from diagbench.core.signals import G
-from vehicle_models.effects.catalogue import mount_rotation
+from vehicle_models.effects.sensors import mount_rotation
 from vehicle_models.effects import EFFECTS, EffectChain, augmented_matrices, effects_of, make_effect
 from vehicle_models.linear import steady_state_yaw_gain
 from vehicle_models.params import load_vehicle, vehicle_from_dict

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from vehicle_models.effects.catalogue import roll_stop_balance
+from vehicle_models.effects.chassis import roll_stop_balance
 from vehicle_models.effects import EFFECTS, EffectChain, effects_of
 from vehicle_models.integrate import run_plant
 from vehicle_models.linear import linear_matrices

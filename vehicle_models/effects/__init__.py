@@ -43,18 +43,17 @@ the observers.  Writing a new effect: subclass :class:`Effect`, set ``name``,
 :func:`register`.
 
 The code lives in :mod:`vehicle_models.effects.registry` (the registry and the
-hooks), :mod:`vehicle_models.effects.catalogue` (the shipped effects) and
-:mod:`vehicle_models.effects.chain` (:class:`EffectChain`); this module
-re-exports them.
+hooks), :mod:`vehicle_models.effects.catalogue` (the shipped effects, in
+catalogue order; the classes in :mod:`~vehicle_models.effects.steering`,
+:mod:`~vehicle_models.effects.chassis` and :mod:`~vehicle_models.effects.sensors`),
+:mod:`vehicle_models.effects.chain` (:class:`EffectChain`) and
+:mod:`vehicle_models.statespace` (:class:`AugmentedModel`); this module
+re-exports the registry, the chain and the model.
 """
 from __future__ import annotations
 
 from vehicle_models.effects.registry import EFFECTS, Effect, ParamSpec, effects_of, make_effect, register, validate_effects
-from vehicle_models.effects.catalogue import (  # noqa: F401 - the catalogue classes, as before the split
-    AccelHeight, AccelLeverArm, CorneringStiffnessScale, ImuMisalignment, LongitudinalLoadTransfer, RollBumpStop,
-    RollGravity, SensorBias, SensorDelay, SteerOffset, SteeringCompliance, SteeringDeadTime, SteeringLag,
-    TireRelaxation, TireSaturation,
-)
+from vehicle_models.effects import catalogue  # noqa: F401 - registers the shipped effects in EFFECTS
 from vehicle_models.effects.chain import EffectChain, SteerPath, augmented_matrices
 from vehicle_models.statespace import AugmentedModel
 
