@@ -22,7 +22,8 @@ from vehicle_models.actuators import SteeringActuator
 from vehicle_models.effects import EffectChain
 from vehicle_models.integrate import run_plant
 from vehicle_models.plant import LinearPlant, NonlinearPlant
-from vehicle_models.response import CG_SIGNALS, simulate_models
+from vehicle_models.cg_response import CG_SIGNALS
+from vehicle_models.response import simulate_models
 from observers.bank import ObserverBank
 
 from diagbench.diagnosis.methods import evaluate, run_diagnosis

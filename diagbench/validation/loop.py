@@ -130,13 +130,13 @@ class ModelInputs:
         Parameters
         ----------
         seconds : float, optional
-            Default :data:`vehicle_models.response.INITIAL_WINDOW`.
+            Default :data:`vehicle_models.initial_estimate.INITIAL_WINDOW`.
 
         Returns
         -------
         (T,) bool array
         """
-        from vehicle_models.response import INITIAL_WINDOW
+        from vehicle_models.initial_estimate import INITIAL_WINDOW
 
         n = int(round((INITIAL_WINDOW if seconds is None else seconds) / self.dt))
         m = np.zeros(self.t.size, bool)
@@ -391,7 +391,7 @@ def startup_error(inp: ModelInputs, y: np.ndarray) -> dict:
         ``initial`` (how the state was chosen), ``window_s``, and per signal
         ``nrmse_start`` and ``nrmse_rest``.
     """
-    from vehicle_models.response import INITIAL_WINDOW
+    from vehicle_models.initial_estimate import INITIAL_WINDOW
 
     m = inp.startup_mask()
     out = {"initial": inp.initial, "intersample": inp.intersample, "window_s": INITIAL_WINDOW, "signals": {}}

@@ -16,7 +16,8 @@ from tests.refsim.logs import STARTS, make_log, write_csv
 from tests.refsim.model import CARS, linear_equivalent_yaml
 from vehicle_models.effects import effects_of
 from vehicle_models.params import load_vehicle
-from vehicle_models.response import INITIAL_WINDOW, estimate_initial_state, simulate_models
+from vehicle_models.initial_estimate import INITIAL_WINDOW, estimate_initial_state
+from vehicle_models.response import simulate_models
 
 ROOT = Path(__file__).resolve().parents[2]
 DT = 0.01
