@@ -20,6 +20,39 @@ from vehicle_models.tyres import wheel_force
 __all__ = ["make_nonlinear_rhs", "nonlinear_rhs", "wheel_loads"]
 
 
+#: the docstring of the function :func:`make_nonlinear_rhs` returns (:data:`nonlinear_rhs`)
+_RHS_DOC = """State rates and tyre quantities of the nonlinear plant (ISO 8855, SI).
+
+Parameters
+----------
+vy, r, pr, phi, psi : float or ndarray
+    Lateral velocity, yaw rate, roll rate, roll angle, yaw angle.
+lag_f, lag_r : float or ndarray
+    The lagged slips (used only with ``relax``).
+delta, vx : float or ndarray
+    Road-wheel angle [rad] and forward speed [m/s].
+p : PlantParams or KernelParams
+    Parameters, broadcastable against the states.
+lag : bool or ndarray of bool
+    Runs whose tyres see the lagged slips.
+rate : float or ndarray
+    ``1 / sigma`` [1/m] of those runs.
+relax, compliant : bool
+    The plant has relaxation states / steering compliance.
+ax : float or ndarray
+    The speed's time derivative ``a_x`` [m/s^2] (the longitudinal load
+    transfer, ``p.long_transfer``).
+
+Returns
+-------
+rates : tuple of 9
+    ``vy', r', p', phi', psi', X', Y'`` and the two lagged slips' rates.
+aux : tuple of 9
+    ``alpha_f, alpha_r, F_yf, F_yr, kin_f, kin_r, dfz_f, dfz_r, dz``
+    (``dz``: the load each front wheel gives to each rear wheel under ``a_x``).
+"""
+
+
 def make_nonlinear_rhs(where, axle_forces, xp=np):
     """The nonlinear plant's right-hand side, written once for numpy arrays and compiled scalars.
 
@@ -53,36 +86,6 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
     """
 
     def rhs(vy, r, pr, phi, psi, lag_f, lag_r, delta, vx, p, lag, rate, relax, compliant, ax=0.0):
-        """State rates and tyre quantities of the nonlinear plant (ISO 8855, SI).
-
-        Parameters
-        ----------
-        vy, r, pr, phi, psi : float or ndarray
-            Lateral velocity, yaw rate, roll rate, roll angle, yaw angle.
-        lag_f, lag_r : float or ndarray
-            The lagged slips (used only with ``relax``).
-        delta, vx : float or ndarray
-            Road-wheel angle [rad] and forward speed [m/s].
-        p : PlantParams or KernelParams
-            Parameters, broadcastable against the states.
-        lag : bool or ndarray of bool
-            Runs whose tyres see the lagged slips.
-        rate : float or ndarray
-            ``1 / sigma`` [1/m] of those runs.
-        relax, compliant : bool
-            The plant has relaxation states / steering compliance.
-        ax : float or ndarray
-            The speed's time derivative ``a_x`` [m/s^2] (the longitudinal load
-            transfer, ``p.long_transfer``).
-
-        Returns
-        -------
-        rates : tuple of 9
-            ``vy', r', p', phi', psi', X', Y'`` and the two lagged slips' rates.
-        aux : tuple of 9
-            ``alpha_f, alpha_r, F_yf, F_yr, kin_f, kin_r, dfz_f, dfz_r, dz``
-            (``dz``: the load each front wheel gives to each rear wheel under ``a_x``).
-        """
         kin_f = delta - xp.arctan((vy + p.lf * r) / vx) + p.camber_slip * phi
         kin_r = p.roll_steer_rear * phi - xp.arctan((vy - p.lr * r) / vx)
         alpha_f, alpha_r = kin_f, kin_r
@@ -130,6 +133,7 @@ def make_nonlinear_rhs(where, axle_forces, xp=np):
                  pr, r, vx * c - vy * s, vx * s + vy * c, lag_rate_f, lag_rate_r)
         return rates, (alpha_f, alpha_r, fyf, fyr, kin_f, kin_r, dfz_f, dfz_r, dz)
 
+    rhs.__doc__ = _RHS_DOC
     return rhs
 
 
