@@ -204,10 +204,10 @@ def _discrete(v, chain, grid, dt, intersample="foh"):
         m = chain.observer_model(v, grid, pade=False)
         C, D = _cg_rows(m)
         if intersample == "foh":
-            Ad, B0, B1 = discretise_foh(m.A, m.B, dt)
+            Ad, B0, B1 = m.discretise_foh(dt)
             got = (m, Ad, B0[..., 0], C, D, B1[..., 0])
         else:
-            Ad, Bd = discretise(m.A, m.B, dt)
+            Ad, Bd = m.discretise(dt)
             got = (m, Ad, Bd[..., 0], C, D, None)
         _MODELS[key] = got
         while len(_MODELS) > _CACHE_SIZE:

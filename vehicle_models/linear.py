@@ -26,6 +26,7 @@ import numpy as np
 
 from diagbench.core.errors import ConfigError
 from diagbench.core.signals import G, SENSORS
+from vehicle_models.statespace import StateSpaceModel
 
 if TYPE_CHECKING:  # pragma: no cover
     from vehicle_models.params import VehicleParams
@@ -263,11 +264,14 @@ def linear_matrices(v: VehicleParams, vx):
 
 
 @dataclass(frozen=True)
-class LinearModel:
+class LinearModel(StateSpaceModel):
     """The 3-DOF model at one speed: ``x' = A x + B delta``, ``y = C x + D delta``.
 
     States :data:`STATES`, input the front road-wheel angle ``delta`` [rad],
-    outputs :data:`OUTPUTS`, all SI.
+    outputs :data:`OUTPUTS`, all SI.  The interface of the linear models
+    (:class:`~vehicle_models.statespace.StateSpaceModel`: ``discretise``,
+    ``discretise_foh``, ``to_statespace``); the same model with effects is an
+    :class:`~vehicle_models.statespace.AugmentedModel`.
 
     Parameters
     ----------
@@ -288,6 +292,11 @@ class LinearModel:
     C: np.ndarray
     D: np.ndarray
     speed: float
+
+    @property
+    def states(self) -> tuple:
+        """The state names, :data:`STATES`."""
+        return STATES
 
     def output_matrix(self, sensor: str):
         """Row ``C_i`` and ``D_i`` of one output (``ay``, ``yaw_rate``, ``roll_rate``).
@@ -366,11 +375,7 @@ def to_statespace(v: VehicleParams, vx: float):
         Input ``steer``, outputs :data:`OUTPUTS`, states :data:`STATES`; named
         ``<vehicle>_3dof_<vx>mps`` (``.`` replaced by ``p``).
     """
-    import control
-
-    m = linear_model(v, vx)
-    return control.ss(m.A, m.B, m.C, m.D, inputs=["steer"], outputs=list(OUTPUTS), states=list(STATES),
-                      name=f"{v.name}_3dof_{vx:g}mps".replace(".", "p"))
+    return linear_model(v, vx).to_statespace(name=f"{v.name}_3dof_{vx:g}mps".replace(".", "p"))
 
 
 def paper_matrices(v: VehicleParams, vx: float):
