@@ -4,7 +4,9 @@
   hides a cycle, it does not remove it);
 - no private name (``_x``) imported from another module;
 - no module over 500 lines, no function over 80 lines (its docstring excluded);
-- ``diagbench/`` holds at most four plain modules at its top level.
+- ``diagbench/`` holds at most four plain modules at its top level;
+- the layers: ``diagbench.core`` imports nothing of the project, the physics (``vehicle_models``,
+  ``observers``) only ``diagbench.core``, and no library package imports ``diagbench.cli``.
 
 ``python tests/test_architecture.py`` prints the figures (the ones quoted in the architecture note).
 """
@@ -144,6 +146,23 @@ def long_functions() -> dict[str, int]:
     return out
 
 
+def layer_violations() -> list[str]:
+    """``importer -> imported`` for every import against the layers of docs/architecture.md."""
+    out = []
+    for m, targets in import_graph().items():
+        for t in targets:
+            if m.startswith("diagbench.core") and not t.startswith("diagbench.core"):
+                out.append(f"{m} -> {t} (core imports nothing of the project)")
+            elif m.split(".")[0] in ("vehicle_models", "observers") and t.startswith("diagbench") \
+                    and not t.startswith("diagbench.core"):
+                out.append(f"{m} -> {t} (the physics imports only diagbench.core)")
+            elif m.startswith("vehicle_models") and t.startswith("observers"):
+                out.append(f"{m} -> {t} (vehicle models know nothing of observers)")
+            elif t.startswith("diagbench.cli") and not m.startswith("diagbench.cli"):
+                out.append(f"{m} -> {t} (a library package never imports the CLI)")
+    return sorted(out)
+
+
 def top_level_modules() -> list[str]:
     return sorted(p.name for p in (ROOT / "diagbench").glob("*.py") if p.name != "__init__.py")
 
@@ -178,6 +197,10 @@ def test_no_function_over_80_lines():
     assert long_functions() == {}
 
 
+def test_no_import_against_the_layers():
+    assert layer_violations() == []
+
+
 def test_diagbench_has_at_most_four_plain_modules_at_its_top_level():
     assert len(top_level_modules()) <= MAX_TOP_LEVEL_MODULES, top_level_modules()
 
@@ -196,4 +219,7 @@ if __name__ == "__main__":
     print(f"modules over {MAX_MODULE_LINES} lines: {len(long_modules())}")
     for k, v in sorted(long_modules().items(), key=lambda kv: -kv[1]):
         print(f"    {k} {v}")
+    print(f"imports against the layers: {len(layer_violations())}")
+    for line in layer_violations():
+        print("   ", line)
     print(f"functions over {MAX_FUNCTION_LINES} lines: {len(long_functions())} {long_functions()}")
