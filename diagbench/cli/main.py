@@ -385,9 +385,9 @@ def main(argv=None) -> int:
         stderr; an :class:`~diagbench.core.errors.ArgumentError` names the CLI
         option (:data:`OPTIONS`) instead of the library argument; 130 after
         Ctrl-C (``diagbench: interrupted; nothing written``).  ``--out`` is
-        validated before any work (:func:`~diagbench.reporting.outputs.check_output`) and
+        validated before any work (:func:`~diagbench.reporting.outputs_check.check_output`) and
         claimed for this process until the command ends
-        (:class:`~diagbench.reporting.outputs.claim_output`).
+        (:class:`~diagbench.reporting.outputs_claim.claim_output`).
 
     Raises
     ------
@@ -405,7 +405,9 @@ def main(argv=None) -> int:
     claim = None
     try:
         if hasattr(args, "out"):  # validated and claimed before any work
-            from diagbench.reporting.outputs import check_output, claim_output, set_command
+            from diagbench.reporting.outputs_check import check_output
+            from diagbench.reporting.outputs_claim import claim_output
+            from diagbench.reporting.outputs_marker import set_command
 
             set_command(argv)
             # a sweep folder may already hold the same study's sweep (it is continued): run_sweep decides

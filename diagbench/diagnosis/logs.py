@@ -412,7 +412,7 @@ def command(args) -> int:
         A user mistake (bad file, key, value, log); the CLI prints it on one line.
     """
     from diagbench.reporting.diagnose import data_doc, diagnose_summary, terminal_lines, write_diagnose_outputs
-    from diagbench.reporting.run import check_output
+    from diagbench.reporting.outputs_check import check_output
     from diagbench.cli.validation import Progress, _outputs
     from diagbench.validation.loop import checks
 

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from diagbench.reporting.outputs import atomic_output_dir, check_output  # noqa: F401  (part of this module's API)
+from diagbench.reporting.outputs import atomic_output_dir  # noqa: F401  (part of this module's API)
+from diagbench.reporting.outputs_check import check_output  # noqa: F401  (part of this module's API)
 from diagbench.diagnosis.residuals import DECISIONS, SENSORS
 from diagbench.diagnosis.validity import validity_report
 

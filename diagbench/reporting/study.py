@@ -318,7 +318,7 @@ def report_markdown(result: dict) -> str:
 
 
 def _write(path: Path, data: bytes) -> None:
-    from diagbench.reporting.outputs import write_atomic
+    from diagbench.reporting.outputs_write import write_atomic
 
     write_atomic(path, data)  # synced to disk, then renamed into place
 

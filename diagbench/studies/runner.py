@@ -19,7 +19,7 @@ between calls (runs already done are reused); a call that adds runs removes
 the older ``tune`` outputs (:data:`TUNE_OUTPUTS`).  A folder that holds anything
 else (or a sweep of another study) is refused unless ``force``, which starts
 from nothing, and only in a folder diagbench wrote (:mod:`diagbench.reporting.outputs`).
-While a sweep runs, its folder is claimed (:class:`~diagbench.reporting.outputs.claim_output`):
+While a sweep runs, its folder is claimed (:class:`~diagbench.reporting.outputs_claim.claim_output`):
 a second process is refused before it writes anything.
 
 Where the batches run (``workers``, ``scheduler``; :mod:`~diagbench.studies.executors`):
@@ -41,7 +41,10 @@ from pathlib import Path
 import numpy as np
 
 from diagbench.core.errors import ConfigError
-from diagbench.reporting.outputs import MARKER, check_output, claim_output, is_diagbench_output, write_atomic, write_marker
+from diagbench.reporting.outputs_check import check_output
+from diagbench.reporting.outputs_claim import claim_output
+from diagbench.reporting.outputs_marker import MARKER, is_diagbench_output, write_marker
+from diagbench.reporting.outputs_write import write_atomic
 from diagbench.studies.batches import columns, simulate_batch
 from diagbench.studies.executors import LocalPool, check_workers, resolve_workers, run_batches
 

@@ -100,7 +100,7 @@ def test_two_processes_writing_one_new_out_the_second_is_refused(tmp_path, force
 
 HOLDER = textwrap.dedent("""
     import sys, time
-    from diagbench.reporting.outputs import claim_output
+    from diagbench.reporting.outputs_claim import claim_output
     claim_output(sys.argv[1]).acquire()
     print("held", flush=True)
     time.sleep(120)
@@ -182,7 +182,7 @@ def test_force_refuses_a_folder_diagbench_did_not_write(tmp_path, capsys, scenar
 
 def test_every_output_folder_carries_the_marker_and_force_replaces_only_such_a_folder(tmp_path, capsys, scenario):
     from diagbench import __version__
-    from diagbench.reporting.run import atomic_output_dir
+    from diagbench.reporting.outputs import atomic_output_dir
 
     out = tmp_path / "o"
     code, _, err = run(["run", scenario, "--out", out], capsys)
