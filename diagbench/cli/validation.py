@@ -19,6 +19,7 @@ import yaml
 
 from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSOR_DIMENSIONS, SENSORS
+from diagbench.reporting.loader_doc import loader_doc
 
 from diagbench.validation.loop import DEFAULT_TOLERANCE
 
@@ -136,21 +137,6 @@ def _write_vehicle(v, path: Path, header: str) -> None:
     path.write_text(text, encoding="utf-8")
 
 
-def _data_doc(ms, inp) -> dict:
-    """``data``: what the loader and the model inputs did to the log(s), for the JSON and the report."""
-    many = len(ms) > 1
-    findings = [f"{Path(m.source).name}: {f}" if many else str(f) for m in ms for f in m.findings]
-    findings += list(inp.findings)
-    segs = [{"log": Path(inp.logs[int(inp.log_index[a])]).name, "t0": float(inp.log_time[a]),
-             "t1": float(inp.log_time[b - 1]), "duration": float((b - a) * inp.dt), "samples": int(b - a)}
-            for a, b in inp.segments]
-    dropped = [{**d.to_dict(), "log": Path(m.source).name} for m in ms for d in getattr(m, "dropped", [])]
-    return {"findings": findings, "segments": segs, "dropped": dropped,
-            "quality": [m.quality.to_dict() for m in ms],
-            "held": {Path(m.source).name: {k: h.to_dict() for k, h in m.held.items()} for m in ms},
-            "invalid": {Path(m.source).name: dict(m.invalid) for m in ms}}
-
-
 def _say(doc: dict) -> None:
     """Print what was done to the data and every warning (terminal; also in report.md)."""
     for f in doc.get("data", {}).get("findings", []):
@@ -190,7 +176,7 @@ def _load(args, stage: str):
 
 # ------------------------------------------------------------------ compare
 def _cmd_compare(args) -> int:
-    from diagbench.reporting.run import atomic_output_dir
+    from diagbench.reporting.outputs import atomic_output_dir
 
     from diagbench.validation.loop import compare
     from diagbench.reporting.validation import compare_report
@@ -204,7 +190,7 @@ def _cmd_compare(args) -> int:
     prog.close()
     main = res.summary
     doc = {**_files(args), **main, "data_quality": ms[0].quality.to_dict() if len(ms) == 1 else None,
-           "data": _data_doc(ms, inp), "warnings": res.warnings, "vehicle_info": vehicle_info(v)}
+           "data": loader_doc(ms, inp), "warnings": res.warnings, "vehicle_info": vehicle_info(v)}
     sims = {"model": res.simulated}
     if res.baseline is not None:
         doc["baseline"] = {"vehicle_file": str(args.baseline), **res.baseline}
@@ -223,7 +209,7 @@ def _cmd_compare(args) -> int:
 
 # ------------------------------------------------------------------ fit
 def _cmd_fit(args) -> int:
-    from diagbench.reporting.run import atomic_output_dir
+    from diagbench.reporting.outputs import atomic_output_dir
 
     from diagbench.validation.loop import checks, fit
     from diagbench.reporting.validation import fit_report
@@ -235,7 +221,7 @@ def _cmd_fit(args) -> int:
     prog.close()
     from diagbench.validation.excitation import excitation
 
-    doc = {**_files(args), **fr.to_dict(), "data": _data_doc(ms, inp),
+    doc = {**_files(args), **fr.to_dict(), "data": loader_doc(ms, inp),
            "excitation": excitation(inp.t, inp.steer, inp.speed, inp.y, inp.segments)}
     doc["warnings"] = checks(fr.vehicle_, inp, _outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
     vf = fr.vehicle_.replace(effects=fr.effects_)
@@ -259,7 +245,7 @@ def _names(text):
 
 
 def _cmd_explain(args) -> int:
-    from diagbench.reporting.run import atomic_output_dir
+    from diagbench.reporting.outputs import atomic_output_dir
 
     from diagbench.validation.loop import checks, explain
     from diagbench.reporting.validation import explain_report
@@ -270,7 +256,7 @@ def _cmd_explain(args) -> int:
     res = explain(v, inp, candidates=_names(args.candidates) or None, steps=args.steps, fit=_names(args.fit),
                   progress=prog, initial=args.initial, intersample=args.intersample)
     prog.close()
-    doc = {**_files(args), **res.to_dict(), "data": _data_doc(ms, inp), "warnings": warnings,
+    doc = {**_files(args), **res.to_dict(), "data": loader_doc(ms, inp), "warnings": warnings,
            "vehicle_info": vehicle_info(v)}
     final = res.final_vehicle() or v
     added = [k for k in final.effects if k not in v.effects]

@@ -22,6 +22,7 @@ import numpy as np
 from diagbench.diagnosis.metrics import run_metrics
 from diagbench.diagnosis.residuals import DECISIONS
 from diagbench.core.signals import G, SENSORS
+from diagbench.reporting.loader_doc import loader_doc
 
 __all__ = ["log_metrics", "data_doc", "diagnose_summary", "terminal_lines", "log_view", "write_diagnose_outputs"]
 
@@ -142,11 +143,9 @@ def data_doc(measurements, inputs) -> dict:
         ``findings`` (prefixed by the log's name when there are several), ``dropped``,
         ``quality``, ``held``, ``invalid``.
     """
-    from diagbench.cli.validation import _data_doc
-
     data = {"findings": [], "dropped": [], "quality": [], "held": {}, "invalid": {}}
     for m, inp in zip(measurements, inputs):
-        doc = _data_doc([m], inp)
+        doc = loader_doc([m], inp)
         pre = f"{Path(m.source).name}: " if len(measurements) > 1 else ""
         data["findings"] += [pre + f for f in doc["findings"]]
         for key in ("dropped", "quality"):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from diagbench.core.signals import SENSORS
 
-from diagbench.reporting.validation_sections import _f, _per_log, md_table, param_unit  # package-private helpers
+from diagbench.reporting.validation_sections import cell, md_table, param_unit, per_log
 
 __all__ = ["fit_sections", "explain_sections"]
 
@@ -32,13 +32,13 @@ def fit_sections(doc: dict) -> dict:
     """
     prows = []
     for n, p in (doc.get("parameters") or {}).items():
-        prows.append((n, param_unit(n), _f(p.get("initial"), ".5g"), _f(p.get("value"), ".5g"),
-                      _f(p.get("std_error"), ".3g"), _f(p.get("relative_std_error"), ".2f", 100.0)))
+        prows.append((n, param_unit(n), cell(p.get("initial"), ".5g"), cell(p.get("value"), ".5g"),
+                      cell(p.get("std_error"), ".3g"), cell(p.get("relative_std_error"), ".2f", 100.0)))
     par = md_table(["parameter", "unit", "initial [unit]", "fitted [unit]", "std. error [unit]",
                     "rel. std. error [%]"], prows)
     before, after = doc.get("nrmse_before") or {}, doc.get("nrmse_after") or {}
-    rows = [(k, _f(before.get(k), ".4f"), _f(after.get(k), ".4f")) for k in SENSORS if k in before or k in after]
-    rows.append(("overall", _f(doc.get("overall_nrmse_before"), ".4f"), _f(doc.get("overall_nrmse_after"), ".4f")))
+    rows = [(k, cell(before.get(k), ".4f"), cell(after.get(k), ".4f")) for k in SENSORS if k in before or k in after]
+    rows.append(("overall", cell(doc.get("overall_nrmse_before"), ".4f"), cell(doc.get("overall_nrmse_after"), ".4f")))
     return {"parameters": par, "nrmse": md_table(["signal", "NRMSE before [-]", "NRMSE after [-]"], rows)}
 
 
@@ -47,20 +47,20 @@ def _ranking(rows) -> list[str]:
     out = []
     for r in rows:
         eff = r.get("effect", "?")
-        p = ", ".join(f"{k} = {_f(v, '.4g')}{_unit_suffix(param_unit(k if '.' in k else f'{eff}.{k}'))}"
+        p = ", ".join(f"{k} = {cell(v, '.4g')}{_unit_suffix(param_unit(k if '.' in k else f'{eff}.{k}'))}"
                       for k, v in (r.get("params") or {}).items()) or "-"
         ev = r.get("evidence") or {}
         evs = ev.get("signal", "-")
         if "lag_before" in ev:
-            evs += f" (lag {_f(ev['lag_before'], '+.3f')} → {_f(ev.get('lag_after'), '+.3f')} s)"
+            evs += f" (lag {cell(ev['lag_before'], '+.3f')} → {cell(ev.get('lag_after'), '+.3f')} s)"
         if "region" in ev:
-            evs += (f", most at |a_y| {_f(ev['region'].get('abs_ay_from'), '.1f')}-"
-                    f"{_f(ev['region'].get('abs_ay_to'), '.1f')} m/s²")
+            evs += (f", most at |a_y| {cell(ev['region'].get('abs_ay_from'), '.1f')}-"
+                    f"{cell(ev['region'].get('abs_ay_to'), '.1f')} m/s²")
         bound = r.get("at_bound") or []
         name = eff + (f" (on bound: {', '.join(bound)})" if bound else "")
         sig = r.get("significant")
-        out.append((name, r.get("category", "-"), p, _f(r.get("overall_nrmse")),
-                    _f(r.get("error_reduction"), ".1f", 100.0), _f(r.get("share_of_excess_removed"), ".0f", 100.0),
+        out.append((name, r.get("category", "-"), p, cell(r.get("overall_nrmse")),
+                    cell(r.get("error_reduction"), ".1f", 100.0), cell(r.get("share_of_excess_removed"), ".0f", 100.0),
                     r.get("blocks_improved", "-"), "-" if sig is None else ("yes" if sig else "no"), evs))
     return md_table(["effect", "kind", "fitted parameters [SI]", "NRMSE [-]", "error reduction [%]",
                      "share of excess [%]", "blocks improved [count]", "significant", "evidence"], out)
@@ -80,8 +80,8 @@ def _regimes(doc: dict) -> list[str]:
     role = "the verdict" if row.get("effect") == doc.get("verdict") else "the top candidate"
     return [f"### Evidence per |a_y| regime: {row.get('effect')} ({role})", ""] + md_table(
         ["|a_y| from [m/s²]", "|a_y| to [m/s²]", "NRMSE before [-]", "NRMSE after [-]", "samples [count]"],
-        [(_f(g.get("abs_ay_from"), ".2f"), _f(g.get("abs_ay_to"), ".2f"), _f(g.get("nrmse_before")),
-          _f(g.get("nrmse_after")), g.get("samples", "-")) for g in reg if isinstance(g, dict)])
+        [(cell(g.get("abs_ay_from"), ".2f"), cell(g.get("abs_ay_to"), ".2f"), cell(g.get("nrmse_before")),
+          cell(g.get("nrmse_after")), g.get("samples", "-")) for g in reg if isinstance(g, dict)])
 
 
 def _by_signal(doc: dict) -> list[str]:
@@ -94,8 +94,8 @@ def _by_signal(doc: dict) -> list[str]:
         return []
     role = "the verdict" if row.get("effect") == doc.get("verdict") else "the top candidate"
     on = set(row.get("scored_on") or SENSORS)
-    rows = [(k, "yes" if k in on else "no", _f(d.get("excess")), _f(d.get("gain")),
-             _f(d.get("share_of_excess_removed"), ".0f", 100.0), _f(d.get("harm"), ".2f"))
+    rows = [(k, "yes" if k in on else "no", cell(d.get("excess")), cell(d.get("gain")),
+             cell(d.get("share_of_excess_removed"), ".0f", 100.0), cell(d.get("harm"), ".2f"))
             for k, d in by.items() if isinstance(d, dict)]
     return [f"### Evidence per signal: {row.get('effect')} ({role})", "",
             "An effect is scored on the signals it acts on (a sensor effect on its sensor, the vehicle's physics "
@@ -106,8 +106,8 @@ def _by_signal(doc: dict) -> list[str]:
 
 def _hint(doc: dict) -> list[str]:
     """Terms outside the catalogue that explain what is left (a hint, never a verdict)."""
-    rows = [(h.get("signal"), h.get("term"), h.get("meaning"), _f(h.get("share_explained"), ".0f", 100.0),
-             _f(h.get("coefficient"), ".4g"), h.get("unit", "-")) for h in doc.get("hint") or []]
+    rows = [(h.get("signal"), h.get("term"), h.get("meaning"), cell(h.get("share_explained"), ".0f", 100.0),
+             cell(h.get("coefficient"), ".4g"), h.get("unit", "-")) for h in doc.get("hint") or []]
     if not rows:
         return []
     return ["### Outside the catalogue (a hint, not a verdict)", "",
@@ -120,13 +120,13 @@ def _hint(doc: dict) -> list[str]:
 def _nrmse_cell(x) -> str:
     if isinstance(x, dict):
         if "overall" in x or "overall_nrmse" in x:
-            return _f(x.get("overall", x.get("overall_nrmse")))
-        return ", ".join(f"{k} {_f(v)}" for k, v in x.items())
-    return _f(x)
+            return cell(x.get("overall", x.get("overall_nrmse")))
+        return ", ".join(f"{k} {cell(v)}" for k, v in x.items())
+    return cell(x)
 
 
 def _validation(doc: dict) -> list[str]:
-    parts = _per_log(doc.get("validation"))
+    parts = per_log(doc.get("validation"))
     if not parts:
         return []
     rows = [(Path(t).name or "-", _nrmse_cell(d.get("nrmse_before")), _nrmse_cell(d.get("nrmse_after")))
@@ -136,7 +136,7 @@ def _validation(doc: dict) -> list[str]:
 
 def _history(doc: dict) -> list[str]:
     hist = doc.get("error_history") or []
-    rows = [(h.get("model", "?"), *(_f((h.get("signals") or {}).get(k)) for k in SENSORS), _f(h.get("overall_nrmse")))
+    rows = [(h.get("model", "?"), *(cell((h.get("signals") or {}).get(k)) for k in SENSORS), cell(h.get("overall_nrmse")))
             for h in hist]
     return ["## The error after each added effect", ""] + md_table(
         ["model", *(f"{k} NRMSE [-]" for k in SENSORS), "overall NRMSE [-]"], rows)

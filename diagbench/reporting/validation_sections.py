@@ -26,7 +26,7 @@ from diagbench.core.signals import SENSORS
 
 from diagbench.validation.metrics import severity_order
 
-__all__ = ["SIGNAL_UNITS", "SI_UNITS", "MAX_INTERVALS", "md_table", "vehicle_labels", "legend_label",
+__all__ = ["SIGNAL_UNITS", "SI_UNITS", "MAX_INTERVALS", "cell", "per_log", "md_table", "vehicle_labels", "legend_label",
            "param_unit", "common_sections", "data_section", "compare_sections"]
 
 #: display unit and factor from SI of each sensor signal
@@ -44,8 +44,22 @@ _POW = {2: "²", 3: "³"}
 MAX_INTERVALS = 6
 
 
-def _f(x, fmt=".3f", scale=1.0) -> str:
-    """A table figure; ``-`` for a missing or undefined value."""
+def cell(x, fmt=".3f", scale=1.0) -> str:
+    """A number as a table cell: ``x * scale`` in ``fmt``; ``-`` for a missing or undefined value.
+
+    Parameters
+    ----------
+    x : object
+        The value; anything but a finite int or float (None, a bool, NaN, a string) gives ``-``.
+    fmt : str
+        Format specification (:func:`format`).
+    scale : float
+        Factor to the unit shown (e.g. ``180 / pi`` for deg/s).
+
+    Returns
+    -------
+    str
+    """
     if x is None or isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
         return "-"
     return format(x * scale, fmt)
@@ -179,8 +193,20 @@ def _warnings(doc: dict) -> list[str]:
     return ["## Warnings", "", *(f"- {w}" for w in ws), ""] if ws else []
 
 
-def _per_log(x) -> list[tuple[str, dict]]:
-    """``(title, part)`` pairs of a per-log value: one dict, a list of dicts or file -> dict."""
+def per_log(x) -> list[tuple[str, dict]]:
+    """``(title, part)`` pairs of a per-log value: one dict, a list of dicts or file -> dict.
+
+    Parameters
+    ----------
+    x : dict or list of dict
+        A document's per-log value (``data``, ``validation``, ...): one log's dict (its title ``""``),
+        a list of dicts (titled by their ``data_file``) or log name -> dict.
+
+    Returns
+    -------
+    list of (str, dict)
+        Empty for anything else.
+    """
     if isinstance(x, list):
         return [(str(d.get("data_file", "")), d) for d in x if isinstance(d, dict)]
     if not isinstance(x, dict):
@@ -205,7 +231,7 @@ def data_section(doc: dict) -> list[str]:
     list of str
         The section, or no line without ``data``.
     """
-    parts = _per_log(doc.get("data"))
+    parts = per_log(doc.get("data"))
     if not parts:
         return []
     out = ["## What was done to the data", ""]
@@ -217,15 +243,15 @@ def data_section(doc: dict) -> list[str]:
         segs = [s for s in d.get("segments") or [] if isinstance(s, dict)]
         if segs:
             dur = [s.get("duration", _diff(s)) for s in segs]
-            out.append(f"Segments used ({len(segs)}, {_f(sum(x for x in dur if x is not None), '.1f')} s in all):")
+            out.append(f"Segments used ({len(segs)}, {cell(sum(x for x in dur if x is not None), '.1f')} s in all):")
             out += [""] + md_table(["segment", "t0 [s]", "t1 [s]", "duration [s]"],
-                                   [(i + 1, _f(s.get("t0"), ".2f"), _f(s.get("t1"), ".2f"), _f(x, ".2f"))
+                                   [(i + 1, cell(s.get("t0"), ".2f"), cell(s.get("t1"), ".2f"), cell(x, ".2f"))
                                     for i, (s, x) in enumerate(zip(segs, dur))])
         drop = [s for s in d.get("dropped") or [] if isinstance(s, dict)]
         if drop:
             out += [f"Dropped ({len(drop)}):", ""]
             out += md_table(["t0 [s]", "t1 [s]", "duration [s]", "reason"],
-                            [(_f(s.get("t0"), ".2f"), _f(s.get("t1"), ".2f"), _f(s.get("duration", _diff(s)), ".2f"),
+                            [(cell(s.get("t0"), ".2f"), cell(s.get("t1"), ".2f"), cell(s.get("duration", _diff(s)), ".2f"),
                               s.get("reason", "-")) for s in drop])
     return out
 
@@ -241,12 +267,12 @@ def _vehicle_lines(info: dict) -> list[str]:
     if over is None and isinstance(k, (int, float)):
         over = k < 0
     kind = "" if over is None else (" (oversteers)" if over else " (understeers)")
-    out = [f"- understeer gradient K = {_f(k, '.4g')} rad/(m/s²) = {_f(kg, '.3g')} deg/g{kind}"]
+    out = [f"- understeer gradient K = {cell(k, '.4g')} rad/(m/s²) = {cell(kg, '.3g')} deg/g{kind}"]
     for key, text, note in (("characteristic_speed", "characteristic speed", "the largest yaw-rate gain"),
                             ("critical_speed", "critical speed", "above it the linear model is unstable")):
         v = info.get(key)
         if v is not None:
-            out.append(f"- {text} {_f(v, '.1f')} m/s = {_f(v, '.0f', 3.6)} km/h ({note})")
+            out.append(f"- {text} {cell(v, '.1f')} m/s = {cell(v, '.0f', 3.6)} km/h ({note})")
     if over:
         out.append("- an oversteering datasheet vehicle is unusual: check the cornering stiffnesses and lf/lr")
     return out
@@ -299,10 +325,10 @@ def excitation_section(doc: dict) -> list[str]:
         return []
     ay, sp, ax = e.get("ay_range") or [None, None], e.get("speed_range") or [None, None], e.get("ax_range") or [None, None]
     return ["### What the log holds (excitation)", "",
-            f"{_f(e.get('duration_s'), '.1f')} s; a_y {_f(ay[0], '.2f')} to {_f(ay[1], '.2f')} m/s² (1st-99th "
-            f"percentile, |a_y| up to {_f(e.get('abs_ay_max'), '.2f')}); speed {_f(sp[0], '.1f')}-{_f(sp[1], '.1f')} "
-            f"m/s; a_x {_f(ax[0], '.2f')} to {_f(ax[1], '.2f')} m/s²; steer-rate power half below "
-            f"{_f(e.get('steer_rate_f50_hz'), '.2f')} Hz, 90 % below {_f(e.get('steer_rate_f90_hz'), '.2f')} Hz. "
+            f"{cell(e.get('duration_s'), '.1f')} s; a_y {cell(ay[0], '.2f')} to {cell(ay[1], '.2f')} m/s² (1st-99th "
+            f"percentile, |a_y| up to {cell(e.get('abs_ay_max'), '.2f')}); speed {cell(sp[0], '.1f')}-{cell(sp[1], '.1f')} "
+            f"m/s; a_x {cell(ax[0], '.2f')} to {cell(ax[1], '.2f')} m/s²; steer-rate power half below "
+            f"{cell(e.get('steer_rate_f50_hz'), '.2f')} Hz, 90 % below {cell(e.get('steer_rate_f90_hz'), '.2f')} Hz. "
             "A parameter the log does not excite is reported as not identifiable, not as fitted.", ""]
 
 
@@ -314,13 +340,13 @@ def _fit_table(doc: dict) -> list[str]:
         if s is None:
             continue
         u, sc = SIGNAL_UNITS[k]
-        lag = _f(s.get("lag"), "+.3f") + (" (search limit)" if s.get("lag_at_limit") else "")
-        rows.append((k, u, _f(s.get("fit_percent"), ".1f"), _f(s.get("nrmse")), _f(s.get("rmse"), ".3g", sc),
-                     _f(s.get("max_abs_error"), ".3g", sc), _f(s.get("bias"), ".3g", sc), lag))
+        lag = cell(s.get("lag"), "+.3f") + (" (search limit)" if s.get("lag_at_limit") else "")
+        rows.append((k, u, cell(s.get("fit_percent"), ".1f"), cell(s.get("nrmse")), cell(s.get("rmse"), ".3g", sc),
+                     cell(s.get("max_abs_error"), ".3g", sc), cell(s.get("bias"), ".3g", sc), lag))
     out = ["## Fit per signal", ""]
     out += md_table(["signal", "unit", "fit [%]", "NRMSE [-]", "RMSE [unit]", "max abs error [unit]", "bias [unit]",
                      "lag [s]"], rows)
-    return out + [f"Overall NRMSE (mean of the three): **{_f(doc.get('overall_nrmse'))}**; "
+    return out + [f"Overall NRMSE (mean of the three): **{cell(doc.get('overall_nrmse'))}**; "
                   "lag > 0: the model is late.", "", *_startup(doc)]
 
 
@@ -332,7 +358,7 @@ def _startup(doc: dict) -> list[str]:
     how = {"estimate": f"fitted to the first {s['window_s']:g} s of each piece (least squares through the model)",
            "steady": "matched to the first samples, nearest to steady state",
            "zero": "rest"}.get(s.get("initial"), str(s.get("initial")))
-    rows = [(k, _f(r.get("nrmse_start")), _f(r.get("nrmse_rest"))) for k, r in s["signals"].items()]
+    rows = [(k, cell(r.get("nrmse_start")), cell(r.get("nrmse_rest"))) for k, r in s["signals"].items()]
     return ["## Start-up", "", f"Initial state: {how} (`--initial {s.get('initial')}`). The error of the first "
             f"{s['window_s']:g} s of each piece apart from the rest (both over the signal's spread of the whole "
             "record): a start-up error far above the rest means the model starts in the wrong state. Inputs "
@@ -353,9 +379,9 @@ def _side_by_side(doc: dict) -> list[str]:
             continue
         u, sc = SIGNAL_UNITS[k]
         sm, sb = doc["signals"][k], b["signals"][k]
-        rows.append((k, u, _f(sm.get("nrmse")), _f(sb.get("nrmse")), _f(sm.get("rmse"), ".3g", sc),
-                     _f(sb.get("rmse"), ".3g", sc)))
-    rows.append(("overall", "-", _f(doc.get("overall_nrmse")), _f(b.get("overall_nrmse")), "-", "-"))
+        rows.append((k, u, cell(sm.get("nrmse")), cell(sb.get("nrmse")), cell(sm.get("rmse"), ".3g", sc),
+                     cell(sb.get("rmse"), ".3g", sc)))
+    rows.append(("overall", "-", cell(doc.get("overall_nrmse")), cell(b.get("overall_nrmse")), "-", "-"))
     out = ["## Side by side", "", f"- model: `{doc.get('vehicle_file', '?')}` ({doc.get('vehicle', '?')}), effects: "
            f"{', '.join(doc.get('effects') or []) or 'none'}",
            f"- baseline: `{b.get('vehicle_file', '?')}` ({b.get('vehicle', '?')}), effects: "
@@ -376,22 +402,22 @@ def _worst_first(w: dict) -> list[dict]:
 def _signal_bullets(doc: dict, k: str, worst: list[dict]) -> list[str]:
     w = doc["where_it_fails"][k]
     u, s = SIGNAL_UNITS[k]
-    head = f"- **{k}** (tolerance {_f(w.get('tolerance'), '.3g', s)} {u}): {len(worst)} interval(s) above tolerance"
+    head = f"- **{k}** (tolerance {cell(w.get('tolerance'), '.3g', s)} {u}): {len(worst)} interval(s) above tolerance"
     if worst:
-        head += (f", the worst peaks at {_f(worst[0].get('peak_abs_error'), '.3g', s)} {u} "
-                 f"({_f(worst[0].get('peak_time'), '.2f')} s)")
+        head += (f", the worst peaks at {cell(worst[0].get('peak_abs_error'), '.3g', s)} {u} "
+                 f"({cell(worst[0].get('peak_time'), '.2f')} s)")
     out = [head]
     op = w.get("by_operating_point") or {}
     for var, text, xs, xu in (("abs_ay", "|a_y|", 1.0, "m/s²"), ("speed", "speed", 3.6, "km/h")):
         bins = [b for b in op.get(var, []) if b.get("count")]
         b = max(bins, key=lambda b_: b_.get("rmse") or 0, default=None)
         if b:
-            out.append(f"  - worst {text} bin {_f(b['lo'], '.3g', xs)}-{_f(b['hi'], '.3g', xs)} {xu}: RMSE "
-                       f"{_f(b.get('rmse'), '.3g', s)} {u} ({b['count']} samples)")
+            out.append(f"  - worst {text} bin {cell(b['lo'], '.3g', xs)}-{cell(b['hi'], '.3g', xs)} {xu}: RMSE "
+                       f"{cell(b.get('rmse'), '.3g', s)} {u} ({b['count']} samples)")
     bands = (w.get("by_band") or {}).get("bands") or []
     if bands:
         out.append("  - RMSE by frequency band: " + ", ".join(
-            f"{b['lo']:g}-{b['hi']:g} Hz {_f(b.get('rmse'), '.3g', s)} {u}" for b in bands))
+            f"{b['lo']:g}-{b['hi']:g} Hz {cell(b.get('rmse'), '.3g', s)} {u}" for b in bands))
     ra = (doc.get("residual_analysis") or {}).get(k)
     if ra:
         out.append(f"  - residual whiteness {'ok' if ra.get('whiteness_ok') else 'FAILS'}, independence from inputs "
@@ -409,8 +435,8 @@ def _where_it_fails(doc: dict) -> list[str]:
     rows = []
     for k in keys:
         u, s = SIGNAL_UNITS[k]
-        rows += [(k, u, iv["rank"], _f(iv.get("peak_abs_error"), ".3g", s), _f(iv.get("duration"), ".2f"),
-                  _f(iv.get("start"), ".2f"), _f(iv.get("end"), ".2f"), _f(iv.get("peak_time"), ".2f"))
+        rows += [(k, u, iv["rank"], cell(iv.get("peak_abs_error"), ".3g", s), cell(iv.get("duration"), ".2f"),
+                  cell(iv.get("start"), ".2f"), cell(iv.get("end"), ".2f"), cell(iv.get("peak_time"), ".2f"))
                  for iv in worst[k][:MAX_INTERVALS]]
     if rows:
         out += ["", f"### Failure intervals, worst first (at most {MAX_INTERVALS} per signal)", ""]
