@@ -3,13 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from diagbench.core.signals import DISPLAY_UNITS, SENSORS
 from diagbench.diagnosis.residuals import RESIDUALS, SUMS
-from diagbench.core.signals import SENSORS
 
 __all__ = ["limits_plot", "robust_lines", "SETTLE"]
-
-_UNIT = {"ay": (1.0, "m/s²"), "yaw_rate": (180.0 / np.pi, "deg/s"), "roll_rate": (180.0 / np.pi, "deg/s")}
-
 
 #: the start-up transient of the filters: the y range of :func:`limits_plot` is set from the data after it
 SETTLE = 1.0  # [s]
@@ -41,10 +38,11 @@ def _settled_top(t, curves, settle: float = SETTLE) -> tuple:
 
 
 def limits_plot(result, i: int = 0, axes=None):
-    """Per sensor: its two residuals and their adaptive limits in the sensor's unit.
+    """Per sensor: its two residuals and their adaptive limits in the sensor's display unit.
 
     The y range is that of the curves after the filters' start-up (the first :data:`SETTLE` s):
-    a start-up transient above it is clipped, and the axes say so with its peak.
+    a start-up transient above it is clipped, and the axes say so with its peak.  Units:
+    :data:`~diagbench.core.signals.DISPLAY_UNITS`.
 
     Parameters
     ----------
@@ -65,7 +63,7 @@ def limits_plot(result, i: int = 0, axes=None):
         _, axes = _pyplot().subplots(3, 1, figsize=(9, 7.5), sharex=True)
     lim = result.residuals.limits
     for ax, sensor in zip(axes, SENSORS):
-        scale, unit = _UNIT[sensor]
+        unit, scale = DISPLAY_UNITS[sensor].unit, DISPLAY_UNITS[sensor].scale
         curves = []
         for name, color in zip(SUMS[sensor], ("C0", "C1")):
             v, li = result.residuals.values[name][i] * scale, lim[name][i] * scale
@@ -115,7 +113,7 @@ def robust_lines(result, i: int = 0) -> list:
              "| residual | limit: median, 99th percentile, max | peak residual / limit (fault-free) | first above limit [s] |",
              "|---|---|---|---|"]
     for name, (sensor, _) in RESIDUALS.items():
-        scale, unit = _UNIT[sensor]
+        unit, scale = DISPLAY_UNITS[sensor].unit, DISPLAY_UNITS[sensor].scale
         v, lim = result.residuals.values[name][i], result.residuals.limits[name][i]
         m = v / lim
         peak = float(m[free].max()) if free.any() else float("nan")

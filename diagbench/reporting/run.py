@@ -24,14 +24,16 @@ import numpy as np
 
 from diagbench.reporting.outputs import atomic_output_dir  # noqa: F401  (part of this module's API)
 from diagbench.reporting.outputs_check import check_output  # noqa: F401  (part of this module's API)
+from diagbench.core.signals import DISPLAY_UNITS
 from diagbench.diagnosis.residuals import DECISIONS, SENSORS
 from diagbench.diagnosis.validity import validity_report
 
 __all__ = ["summary_dict", "write_run_outputs", "sensors_plot", "signatures_plot", "plant_vs_linear_plot",
            "residual_margin_plot", "trajectory_plot", "atomic_output_dir", "check_output", "fit_margins"]
 
-LABEL = {"ay": "a_y [m/s²]", "yaw_rate": "yaw rate [deg/s]", "roll_rate": "roll rate [deg/s]"}
-SCALE = {"ay": 1.0, "yaw_rate": 180 / np.pi, "roll_rate": 180 / np.pi}
+#: the y label of each sensor's axes: its name and display unit
+LABEL = {s: f"{name} [{DISPLAY_UNITS[s].unit}]" for s, name in (("ay", "a_y"), ("yaw_rate", "yaw rate"),
+                                                                 ("roll_rate", "roll rate"))}
 OBS = {"ay": "a_y-based", "yaw_rate": "yaw-rate-based", "roll_rate": "roll-rate-based"}
 # matplotlib writes its version and a date into PNG metadata by default; drop them for reproducible files
 PNG_META = {"Software": None}
@@ -117,11 +119,11 @@ def sensors_plot(result, i: int = 0, axes=None):
     t = result.t
     for j, s in enumerate(SENSORS):
         ax = axes[j]
-        ax.plot(t, result.measured[s][i] * SCALE[s], "k-", lw=1.0, label=f"{s} sensor")
+        ax.plot(t, result.measured[s][i] * DISPLAY_UNITS[s].scale, "k-", lw=1.0, label=f"{s} sensor")
         styles = iter([":", "--"])
         for a, obs in enumerate(SENSORS):
             if a != j:
-                ax.plot(t, result.estimates[i, :, a, j] * SCALE[s], next(styles), lw=1.3, label=f"{OBS[obs]} observer")
+                ax.plot(t, result.estimates[i, :, a, j] * DISPLAY_UNITS[s].scale, next(styles), lw=1.3, label=f"{OBS[obs]} observer")
         _shade_faults(ax, result)
         ax.set_ylabel(LABEL[s])
         ax.legend(**OUTSIDE)
@@ -195,9 +197,9 @@ def plant_vs_linear_plot(result, i: int = 0, axes=None):
         _, axes = _pyplot().subplots(3, 1, figsize=(9, 7.5), sharex=True)
     t = result.t
     for ax, s in zip(axes, SENSORS):
-        ax.plot(t, result.true[s][i] * SCALE[s], "k-", lw=1.0, label="plant (nonlinear)")
+        ax.plot(t, result.true[s][i] * DISPLAY_UNITS[s].scale, "k-", lw=1.0, label="plant (nonlinear)")
         if result.linear is not None:
-            ax.plot(t, result.linear[s][i] * SCALE[s], ":", color="tab:blue", lw=1.5, label="linear 3-DOF model")
+            ax.plot(t, result.linear[s][i] * DISPLAY_UNITS[s].scale, ":", color="tab:blue", lw=1.5, label="linear 3-DOF model")
         ax.set_ylabel(LABEL[s])
         ax.legend(**OUTSIDE)
         ax.grid(alpha=0.3)
@@ -658,7 +660,7 @@ def _threshold_text(sensor: str, value: float) -> str:
     """A threshold as stored (SI) and, for angular rates, in deg/s: ``0.07 rad/s (4.01 deg/s)``."""
     if sensor == "ay":
         return f"{value:.3g} m/s²"
-    return f"{value:.3g} rad/s ({value * SCALE[sensor]:.3g} deg/s)"
+    return f"{value:.3g} rad/s ({value * DISPLAY_UNITS[sensor].scale:.3g} deg/s)"
 
 
 def _fmt(x, unit):

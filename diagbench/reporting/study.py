@@ -17,8 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from diagbench.reporting.run import PNG_META  # noqa: E402
-from diagbench.core.signals import SENSORS  # noqa: E402
-from diagbench.studies.tune import DISPLAY_UNITS  # noqa: E402
+from diagbench.core.signals import DISPLAY_UNITS, SENSORS  # noqa: E402
 
 __all__ = ["roc_plot", "delay_plot", "false_alarms_plot", "thresholds_yaml", "report_markdown",
            "write_tune_outputs", "FIGURES"]
@@ -87,7 +86,7 @@ def roc_plot(result: dict, axes=None):
     for ax, s in zip(axs, SENSORS):
         sen = result["sensors"][s]
         x = _floats(sen["false_alarm_rate_per_hour"])
-        unit, scale = DISPLAY_UNITS[s]
+        unit, scale = DISPLAY_UNITS[s].ascii, DISPLAY_UNITS[s].to_si
         for e in sen["detection"]:
             ax.plot(x, e["probability_within"], lw=1.2, label=f"{e['kind']} {e['magnitude'] / scale:.3g} {unit}")
         thr = np.asarray(sen["thresholds"])
@@ -132,7 +131,7 @@ def delay_plot(result: dict, axes=None):
     """
     fig, axs = _axes(axes, len(SENSORS))
     for ax, s in zip(axs, SENSORS):
-        unit, scale = DISPLAY_UNITS[s]
+        unit, scale = DISPLAY_UNITS[s].ascii, DISPLAY_UNITS[s].to_si
         for kind in sorted({e["kind"] for e in result["sensors"][s]["at_recommended"]}):
             es = [e for e in result["sensors"][s]["at_recommended"] if e["kind"] == kind and e["median_delay"] is not None]
             m = [e["magnitude"] / scale for e in es]
@@ -286,7 +285,7 @@ def report_markdown(result: dict) -> str:
             "## Detection at the recommended thresholds", ""]
     for s in SENSORS:
         sen = result["sensors"][s]
-        unit, scale = DISPLAY_UNITS[s]
+        unit, scale = DISPLAY_UNITS[s].ascii, DISPLAY_UNITS[s].to_si
         if not sen["at_recommended"]:
             continue
         mdf = ", ".join(f"{k} {v / scale:.3g} {unit}" if v is not None else f"{k}: none in the study"

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from diagbench.core.signals import SENSORS
+from diagbench.core.signals import DISPLAY_UNITS, SENSORS
 
 from diagbench.reporting.validation_plots import binned_error_plot, correlation_plot, error_plot, new_axes, overlay_plot, ranking_plot
 from diagbench.reporting.explain import explain_sections, fit_sections
-from diagbench.reporting.validation_sections import SIGNAL_UNITS, common_sections, compare_sections, legend_label, vehicle_labels
+from diagbench.reporting.validation_sections import common_sections, compare_sections, legend_label, vehicle_labels
 
 __all__ = ["compare_report", "fit_report", "explain_report"]
 
@@ -44,7 +44,7 @@ def _fig_overlay(out: Path, doc: dict, t, y, sims, window) -> list[str]:
     for name, sel in (("fig_overlay.png", slice(None)), ("fig_overlay_zoom.png", (t >= lo) & (t <= hi))):
         axes = new_axes(len(SENSORS), figsize=(9, 2.6))
         for ax, (i, k) in zip(axes, enumerate(SENSORS)):
-            u, sc = SIGNAL_UNITS[k]
+            u, sc = DISPLAY_UNITS[k].unit, DISPLAY_UNITS[k].scale
             models = {legend_label(doc, key): sim[k][sel] * sc for key, sim in sims.items()}
             overlay_plot(t[sel], y[sel, i] * sc, models, ax=ax, ylabel=f"{k} [{u}]")
         _save(axes, out / name)
@@ -55,7 +55,7 @@ def _fig_overlay(out: Path, doc: dict, t, y, sims, window) -> list[str]:
 def _fig_error(out: Path, doc: dict, t, y, sims) -> list[str]:
     axes = new_axes(len(SENSORS), figsize=(9, 2.4))
     for ax, (i, k) in zip(axes, enumerate(SENSORS)):
-        u, s = SIGNAL_UNITS[k]
+        u, s = DISPLAY_UNITS[k].unit, DISPLAY_UNITS[k].scale
         w = doc["where_it_fails"][k]
         ivs = [{**iv, "peak_abs_error": (iv.get("peak_abs_error") or 0) * s,
                 "peak_error": (iv.get("peak_error", iv.get("peak_abs_error")) or 0) * s} for iv in w["intervals"]]
@@ -69,7 +69,7 @@ def _fig_error(out: Path, doc: dict, t, y, sims) -> list[str]:
 def _fig_binned(out: Path, doc: dict) -> list[str]:
     axes = new_axes(len(SENSORS), figsize=(9, 2.4))
     for ax, k in zip(axes, SENSORS):
-        u, s = SIGNAL_UNITS[k]
+        u, s = DISPLAY_UNITS[k].unit, DISPLAY_UNITS[k].scale
         binned_error_plot(doc["where_it_fails"][k]["by_operating_point"], ax=ax, name="abs_ay",
                           xlabel="|a_y| [m/s²]", scale=s, ylabel=f"RMSE [{u}]")
         ax.set_title(f"{k}: error by |a_y|", fontsize=9)

@@ -1,6 +1,6 @@
 """Markdown sections of the ``compare`` / ``fit`` / ``explain`` reports (text only).
 
-This module holds the units, the vehicle labels, the sections every report shows
+This module holds the parameters' SI units, the vehicle labels, the sections every report shows
 and those of ``compare``; :mod:`.report_explain` those of ``fit`` and ``explain``.
 
 Every function reads a result document (the dict written to ``compare.json``,
@@ -10,7 +10,7 @@ carry gives no section (or a ``-`` cell), so documents written before a key exis
 still render.
 
 Units: the documents hold SI; the tables show display units (m/s² for a_y, deg/s for
-rates, s for times, km/h next to speeds) and every column names its unit in
+rates: :data:`~diagbench.core.signals.DISPLAY_UNITS`; s for times, km/h next to speeds) and every column names its unit in
 brackets: ``[-]`` dimensionless, ``[%]``, ``[count]``, or ``[unit]`` = the unit in
 the row's ``unit`` column (signals differ).  Text columns (signal, parameter,
 effect, ...) carry none.  Parameters are shown in their SI unit.
@@ -20,17 +20,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
-
-from diagbench.core.signals import SENSORS
+from diagbench.core.signals import DISPLAY_UNITS, SENSORS
 
 from diagbench.validation.metrics import severity_order
 
-__all__ = ["SIGNAL_UNITS", "SI_UNITS", "MAX_INTERVALS", "cell", "per_log", "md_table", "vehicle_labels", "legend_label",
+__all__ = ["SI_UNITS", "MAX_INTERVALS", "cell", "per_log", "md_table", "vehicle_labels", "legend_label",
            "param_unit", "common_sections", "data_section", "compare_sections"]
 
-#: display unit and factor from SI of each sensor signal
-SIGNAL_UNITS = {"ay": ("m/s²", 1.0), "yaw_rate": ("deg/s", 180 / np.pi), "roll_rate": ("deg/s", 180 / np.pi)}
 #: SI unit of each named dimension (:data:`diagbench.core.units.DIMENSIONS`)
 SI_UNITS = {
     "dimensionless": "-", "length": "m", "mass": "kg", "time": "s", "frequency": "Hz", "speed": "m/s",
@@ -339,7 +335,7 @@ def _fit_table(doc: dict) -> list[str]:
         s = doc["signals"].get(k)
         if s is None:
             continue
-        u, sc = SIGNAL_UNITS[k]
+        u, sc = DISPLAY_UNITS[k].unit, DISPLAY_UNITS[k].scale
         lag = cell(s.get("lag"), "+.3f") + (" (search limit)" if s.get("lag_at_limit") else "")
         rows.append((k, u, cell(s.get("fit_percent"), ".1f"), cell(s.get("nrmse")), cell(s.get("rmse"), ".3g", sc),
                      cell(s.get("max_abs_error"), ".3g", sc), cell(s.get("bias"), ".3g", sc), lag))
@@ -377,7 +373,7 @@ def _side_by_side(doc: dict) -> list[str]:
     for k in SENSORS:
         if k not in doc["signals"] or k not in b["signals"]:
             continue
-        u, sc = SIGNAL_UNITS[k]
+        u, sc = DISPLAY_UNITS[k].unit, DISPLAY_UNITS[k].scale
         sm, sb = doc["signals"][k], b["signals"][k]
         rows.append((k, u, cell(sm.get("nrmse")), cell(sb.get("nrmse")), cell(sm.get("rmse"), ".3g", sc),
                      cell(sb.get("rmse"), ".3g", sc)))
@@ -401,7 +397,7 @@ def _worst_first(w: dict) -> list[dict]:
 
 def _signal_bullets(doc: dict, k: str, worst: list[dict]) -> list[str]:
     w = doc["where_it_fails"][k]
-    u, s = SIGNAL_UNITS[k]
+    u, s = DISPLAY_UNITS[k].unit, DISPLAY_UNITS[k].scale
     head = f"- **{k}** (tolerance {cell(w.get('tolerance'), '.3g', s)} {u}): {len(worst)} interval(s) above tolerance"
     if worst:
         head += (f", the worst peaks at {cell(worst[0].get('peak_abs_error'), '.3g', s)} {u} "
@@ -434,7 +430,7 @@ def _where_it_fails(doc: dict) -> list[str]:
         out += _signal_bullets(doc, k, worst[k])
     rows = []
     for k in keys:
-        u, s = SIGNAL_UNITS[k]
+        u, s = DISPLAY_UNITS[k].unit, DISPLAY_UNITS[k].scale
         rows += [(k, u, iv["rank"], cell(iv.get("peak_abs_error"), ".3g", s), cell(iv.get("duration"), ".2f"),
                   cell(iv.get("start"), ".2f"), cell(iv.get("end"), ".2f"), cell(iv.get("peak_time"), ".2f"))
                  for iv in worst[k][:MAX_INTERVALS]]

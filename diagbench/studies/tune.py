@@ -33,14 +33,12 @@ import numpy as np
 from diagbench.core.errors import ConfigError
 from diagbench.diagnosis.residuals import SUMS
 from diagbench.diagnosis.adaptive import ROBUST_FIELDS
-from diagbench.core.signals import SENSORS
+from diagbench.core.signals import DISPLAY_UNITS, SENSORS
 from diagbench.studies.batches import RESIDUAL_NAMES
 
 __all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_threshold", "check_tunable", "tune", "false_alarms_by",
-           "threshold_units", "base_thresholds", "DISPLAY_UNITS", "GRID_POINTS", "K_SIGMA_MIN"]
+           "threshold_units", "base_thresholds", "GRID_POINTS", "K_SIGMA_MIN"]
 
-#: sensor -> (unit text, SI per unit) for reports and the YAML snippet
-DISPLAY_UNITS = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", math.pi / 180), "roll_rate": ("deg/s", math.pi / 180)}
 GRID_POINTS = 120
 #: the smallest k_sigma_<sensor> a scenario accepts (from :data:`diagbench.diagnosis.adaptive.ROBUST_FIELDS`)
 K_SIGMA_MIN = ROBUST_FIELDS["k_sigma_ay"].minimum
@@ -234,7 +232,7 @@ def check_tunable(study) -> None:
 def threshold_units(study) -> dict:
     """Sensor -> (unit text, SI per unit) of the quantity ``tune`` recommends.
 
-    The paper's thresholds in :data:`DISPLAY_UNITS`; the robust method's
+    The paper's thresholds in :data:`~diagbench.core.signals.DISPLAY_UNITS` (ASCII); the robust method's
     ``k_sigma`` in standard deviations (``sigma``, dimensionless).
 
     Parameters
@@ -247,7 +245,7 @@ def threshold_units(study) -> dict:
     """
     if _method(study) == "robust":
         return {s: ("sigma", 1.0) for s in SENSORS}
-    return dict(DISPLAY_UNITS)
+    return {s: (DISPLAY_UNITS[s].ascii, DISPLAY_UNITS[s].to_si) for s in SENSORS}
 
 
 def base_thresholds(study) -> dict:

@@ -209,12 +209,12 @@ def _limits_axes(result):
 
 
 def test_adaptive_limits_y_range_excludes_the_start_up_spike_and_says_so():
+    from diagbench.core.signals import DISPLAY_UNITS
     from diagbench.reporting import robust as report_robust
-    _UNIT = report_robust._UNIT
     res = _robust_result()
     late = res.t >= getattr(report_robust, "SETTLE", 1.0)  # the start-up: the first second
     for ax, s in zip(_limits_axes(res), SENSORS):
-        scale, unit = _UNIT[s]
+        scale, unit = DISPLAY_UNITS[s].scale, DISPLAY_UNITS[s].unit
         curves = [res.residuals.values[n][0] * scale for n in SUMS[s]] + [res.residuals.limits[n][0] * scale
                                                                           for n in SUMS[s]]
         after = max(c[late].max() for c in curves)
@@ -231,10 +231,10 @@ def test_adaptive_limits_keep_a_fault_in_view_and_add_no_note_without_a_spike():
     for name in res.residuals.values:  # no start-up transient: nothing is clipped
         res.residuals.values[name] = res.residuals.values[name] * (res.t >= 0.5)
         res.residuals.limits[name] = np.minimum(res.residuals.limits[name], 0.02)
-    from diagbench.reporting.robust import _UNIT
+    from diagbench.core.signals import DISPLAY_UNITS
 
     for ax, s in zip(_limits_axes(res), SENSORS):
-        scale = _UNIT[s][0]
+        scale = DISPLAY_UNITS[s].scale
         peak = max(res.residuals.values[n][0].max() for n in SUMS[s]) * scale
         assert ax.get_ylim()[1] >= peak  # the fault's residual is not clipped
         assert not [x for x in ax.texts if "start-up" in x.get_text()]
