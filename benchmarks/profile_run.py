@@ -66,7 +66,7 @@ for obj, name, key in [(B, "preflight", "  observer bank design (preflight)"),
                        (I, "_recorded_outputs", "    plant outputs at the ECU samples"),
                        (B, "run_diagnosis", "  sensors' diagnosis: observers, residuals (run_diagnosis)"),
                        (B, "replay_linear", "  linear model replay (with_linear)"),
-                       (R, "_save", "  figures (fit_margins + savefig)")]:
+                       (R, "save_figure", "  figures (fit_margins + savefig)")]:
     wrap(obj, name, key)
 scenario, duration, n, out = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 c0 = time.process_time(); sc = diagbench.simulation.scenario.load_scenario(scenario).replace(duration=duration)

@@ -19,10 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
+from diagbench.core.signals import G, SENSORS
 from diagbench.diagnosis.metrics import run_metrics
 from diagbench.diagnosis.residuals import DECISIONS
-from diagbench.core.signals import G, SENSORS
+from diagbench.reporting import run_plots
+from diagbench.reporting.figures import new_figure, save_figure
 from diagbench.reporting.loader_doc import loader_doc
+from diagbench.reporting.outputs import atomic_output_dir
+from diagbench.reporting.run import threshold_text
+from diagbench.reporting.signals_csv import csv_text, named_decisions
 
 __all__ = ["log_metrics", "data_doc", "diagnose_summary", "terminal_lines", "log_view", "write_diagnose_outputs"]
 
@@ -316,14 +321,12 @@ def _outcome(s: dict) -> list:
 
 
 def _markdown(s: dict, figs: dict) -> str:
-    from diagbench.reporting.run import _threshold_text
-
     d = s["settings"]["diagnosis"]
     lines = [f"# diagbench diagnose: {s['scenario']}", "",
              f"- vehicle: **{s['vehicle']}** (`{s['vehicle_file']}`); effects: "
              + (", ".join(s["settings"]["effects"]) or "none"),
              f"- method: **{s['method']}**; ECU {d['ecu_rate']:g} Hz; persistence {d['persistence']}; thresholds: "
-             + ", ".join(f"{k} {_threshold_text(k, d['thresholds'][k])}" for k in SENSORS),
+             + ", ".join(f"{k} {threshold_text(k, d['thresholds'][k])}" for k in SENSORS),
              f"- logs: " + ", ".join(f"`{p}`" for p in s["settings"]["data_files"])
              + f"; {len(s['segments'])} piece(s) diagnosed, "
              f"{sum(x['duration'] for x in s['segments']):.2f} s in all (observers restart after each gap)", "",
@@ -410,7 +413,7 @@ def write_diagnose_outputs(res, summary: dict, out, force: bool = False) -> None
     summary : dict
         From :func:`diagnose_summary`.
     out : str or Path
-        Output folder (:func:`~diagbench.reporting.run.atomic_output_dir`).
+        Output folder (:class:`~diagbench.reporting.outputs.atomic_output_dir`).
     force : bool
         Replace an existing non-empty ``out`` whole.
 
@@ -419,22 +422,19 @@ def write_diagnose_outputs(res, summary: dict, out, force: bool = False) -> None
     ConfigError
         ``out`` cannot be written.
     """
-    from diagbench.reporting import run as report
-    from diagbench.reporting.run import _csv_text, _figure, _named_decisions, _save, atomic_output_dir
-
     many = len(res.logs) > 1
     figs = {}
     with atomic_output_dir(out, force=force) as tmp:
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n", encoding="utf-8")
-        (tmp / "signals.csv").write_text(_csv_text(_named_decisions(_signals(res))), encoding="utf-8")
+        (tmp / "signals.csv").write_text(csv_text(named_decisions(_signals(res))), encoding="utf-8")
         for k, log in enumerate(res.logs):
             view = log_view(res, k)
             for title, stem, func, grid, size in FIGURES:
                 name = f"{stem}_{k + 1}.png" if many else f"{stem}.png"
-                fig, axes = _figure(*(grid or (1, 1)), figsize=size, sharex=True)  # outside pyplot
-                getattr(report, func)(view, 0, axes)
+                fig, axes = new_figure(*(grid or (1, 1)), figsize=size, sharex=True)  # outside pyplot
+                getattr(run_plots, func)(view, 0, axes)
                 if many:
                     fig.suptitle(Path(log).name, fontsize=9)
-                _save(fig, tmp / name)
+                save_figure(fig, tmp / name)
                 figs[f"{title}: {Path(log).name}" if many else title] = name
         (tmp / "report.md").write_text(_markdown(summary, figs), encoding="utf-8")

@@ -5,6 +5,8 @@ import numpy as np
 
 from diagbench.core.signals import DISPLAY_UNITS, SENSORS
 from diagbench.diagnosis.residuals import RESIDUALS, SUMS
+from diagbench.reporting.figures import pyplot
+from diagbench.reporting.run_plots import OUTSIDE, shade_faults
 
 __all__ = ["limits_plot", "robust_lines", "SETTLE"]
 
@@ -57,10 +59,8 @@ def limits_plot(result, i: int = 0, axes=None):
     -------
     sequence of matplotlib Axes
     """
-    from diagbench.reporting.run import OUTSIDE, _pyplot, _shade_faults
-
     if axes is None:
-        _, axes = _pyplot().subplots(3, 1, figsize=(9, 7.5), sharex=True)
+        _, axes = pyplot().subplots(3, 1, figsize=(9, 7.5), sharex=True)
     lim = result.residuals.limits
     for ax, sensor in zip(axes, SENSORS):
         unit, scale = DISPLAY_UNITS[sensor].unit, DISPLAY_UNITS[sensor].scale
@@ -70,7 +70,7 @@ def limits_plot(result, i: int = 0, axes=None):
             ax.plot(result.t, v, color=color, lw=1.0, label=name)
             ax.plot(result.t, li, color=color, lw=1.0, ls="--", label=f"{name} limit")
             curves += [v, li]
-        _shade_faults(ax, result)
+        shade_faults(ax, result)
         top, peak, skip = _settled_top(result.t, curves)
         if top is not None:
             ax.set_ylim(-0.03 * top, top)

@@ -2,22 +2,22 @@
 
 Computing is apart from drawing: every ``*_plot(result, ..., ax=None)`` draws
 from the :func:`~diagbench.studies.tune.tune` mapping; :func:`write_tune_outputs`
-writes ``tune.json``, ``thresholds.yaml``, ``report.md`` and the figures.
+writes ``tune.json``, ``thresholds.yaml``, ``report.md`` and the figures, each file atomic
+(:func:`~diagbench.reporting.outputs_write.write_atomic`).  The ``*_plot`` functions called without
+axes open a pyplot figure (:func:`~diagbench.reporting.figures.pyplot`) laid out by
+:func:`~diagbench.reporting.figures.fit_margins`; fault magnitudes are shown in
+:data:`~diagbench.core.signals.DISPLAY_UNITS` (ASCII).
 """
 from __future__ import annotations
 
-import io
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from diagbench.reporting.run import PNG_META  # noqa: E402
-from diagbench.core.signals import DISPLAY_UNITS, SENSORS  # noqa: E402
+from diagbench.core.signals import DISPLAY_UNITS, SENSORS
+from diagbench.reporting.figures import fit_margins, png_bytes, pyplot
+from diagbench.reporting.outputs_write import write_atomic
 
 __all__ = ["roc_plot", "delay_plot", "false_alarms_plot", "thresholds_yaml", "report_markdown",
            "write_tune_outputs", "FIGURES"]
@@ -30,7 +30,7 @@ FIGURES = {"roc": "fig_roc.png", "delay": "fig_delay_vs_magnitude.png",
 def _axes(axes, n, height: float = 3.6):
     if axes is not None:
         return None, list(np.atleast_1d(axes))
-    fig, ax = plt.subplots(1, n, figsize=(4.2 * n, height), squeeze=False)
+    fig, ax = pyplot().subplots(1, n, figsize=(4.2 * n, height), squeeze=False)
     return fig, list(ax[0])
 
 
@@ -112,7 +112,7 @@ def roc_plot(result: dict, axes=None):
         ax.grid(which="minor", alpha=0.12)
         ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, borderaxespad=0.0)
     if fig is not None:
-        fig.tight_layout()
+        fit_margins(fig)
     return fig
 
 
@@ -147,7 +147,7 @@ def delay_plot(result: dict, axes=None):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
     if fig is not None:
-        fig.tight_layout()
+        fit_margins(fig)
     return fig
 
 
@@ -171,7 +171,7 @@ def false_alarms_plot(result: dict, column: str, ax=None):
     """
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(5.5, 3.6))
+        fig, ax = pyplot().subplots(figsize=(5.5, 3.6))
     scale, xlabel = (3.6, "entry speed [km/h]") if column == "speed" else (1.0, "peak |a_y| [m/s²]")
     by = result["false_alarms_by"][column]
     centers = [np.asarray(by[k]["centers"], dtype=float) * scale for k in ("baseline", "recommended")]
@@ -202,7 +202,7 @@ def false_alarms_plot(result: dict, column: str, ax=None):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.01), ncol=2, borderaxespad=0.0)
     if fig is not None:
-        fig.tight_layout()
+        fit_margins(fig)
     return fig
 
 
@@ -316,19 +316,6 @@ def report_markdown(result: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-def _write(path: Path, data: bytes) -> None:
-    from diagbench.reporting.outputs_write import write_atomic
-
-    write_atomic(path, data)  # synced to disk, then renamed into place
-
-
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, metadata=PNG_META)
-    plt.close(fig)
-    return buf.getvalue()
-
-
 def write_tune_outputs(result: dict, out) -> dict:
     """Write ``tune.json``, ``thresholds.yaml``, ``report.md`` and the figures into ``out`` (each atomic).
 
@@ -346,14 +333,14 @@ def write_tune_outputs(result: dict, out) -> dict:
     """
     out = Path(out)
     files = {"json": out / "tune.json", "yaml": out / "thresholds.yaml", "report": out / "report.md"}
-    _write(files["json"], (json.dumps(_clean(result), indent=1, allow_nan=False) + "\n").encode())
-    _write(files["yaml"], thresholds_yaml(result).encode())
+    write_atomic(files["json"], (json.dumps(_clean(result), indent=1, allow_nan=False) + "\n").encode())
+    write_atomic(files["yaml"], thresholds_yaml(result).encode())
     figs = {"roc": roc_plot(result), "delay": delay_plot(result), "speed": false_alarms_plot(result, "speed"),
             "max_lateral_accel": false_alarms_plot(result, "max_lateral_accel")}
     for k, fig in figs.items():
         files[k] = out / FIGURES[k]
-        _write(files[k], _png(fig))
-    _write(files["report"], report_markdown(result).encode())
+        write_atomic(files[k], png_bytes(fig))
+    write_atomic(files["report"], report_markdown(result).encode())
     return files
 
 

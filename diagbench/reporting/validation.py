@@ -4,8 +4,9 @@ The reports read the result documents (the dicts written to the JSON files) and,
 ``compare``, the measured and simulated arrays; they run no model.  The text sections
 are in :mod:`.report_sections` and :mod:`.report_explain`.  Every figure uses one set
 of display units (m/s² for a_y, deg/s for rates, s for time and lags) named in its
-axis labels; vehicles are labelled by file, the vehicle name in parentheses.  Figures are deterministic (Agg,
-no software or date in the PNG metadata).
+axis labels (:data:`~diagbench.core.signals.DISPLAY_UNITS`); vehicles are labelled by file, the vehicle
+name in parentheses.  Figures are laid out and saved by :func:`~diagbench.reporting.figures.save_figure`
+(deterministic: Agg, no software or date in the PNG metadata).
 """
 from __future__ import annotations
 
@@ -15,19 +16,20 @@ import numpy as np
 
 from diagbench.core.signals import DISPLAY_UNITS, SENSORS
 
+from diagbench.reporting.figures import save_figure
 from diagbench.reporting.validation_plots import binned_error_plot, correlation_plot, error_plot, new_axes, overlay_plot, ranking_plot
 from diagbench.reporting.explain import explain_sections, fit_sections
 from diagbench.reporting.validation_sections import common_sections, compare_sections, legend_label, vehicle_labels
 
 __all__ = ["compare_report", "fit_report", "explain_report"]
 
-META = {"Software": None}
 ZOOM_HALF_WIDTH = 3.0  # [s] either side of the largest yaw-rate error
 
 
 def _save(ax_or_axes, path: Path) -> None:
+    """Save the figure of these axes (:func:`~diagbench.reporting.figures.save_figure`)."""
     ax = ax_or_axes[0] if isinstance(ax_or_axes, (list, tuple)) else ax_or_axes
-    ax.figure.savefig(path, dpi=100, metadata=META)
+    save_figure(ax.figure, path)
 
 
 # ------------------------------------------------------------------ compare figures

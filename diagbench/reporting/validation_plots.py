@@ -1,8 +1,8 @@
 """Plots of the comparison results (drawing only; the numbers come from :mod:`.metrics`).
 
 Every function takes ``ax=None``: without an axes a new :class:`matplotlib.figure.Figure`
-on the Agg canvas is made (no pyplot, no display needed; save with
-``ax.figure.savefig(path)``).  Each returns the axes it drew on.
+on the Agg canvas is made (:func:`new_axes`; no pyplot, no display needed; save with
+:func:`~diagbench.reporting.figures.save_figure`).  Each returns the axes it drew on.
 
 The functions draw the numbers they are given: the caller converts to display
 units (deg/s for rates, m/s² for a_y, s for time) and names the unit in the labels.
@@ -11,8 +11,8 @@ Correlation lags are drawn in seconds.
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+from diagbench.reporting.figures import new_figure
 
 __all__ = ["new_axes", "overlay_plot", "error_plot", "lag_seconds", "correlation_plot", "binned_error_plot",
            "ranking_plot", "OUTSIDE"]
@@ -22,7 +22,7 @@ OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, 
 
 
 def new_axes(nrows: int = 1, figsize=(8.0, 3.0)):
-    """A new Agg figure with ``nrows`` stacked axes (one axes if ``nrows == 1``).
+    """A new Agg figure (:func:`~diagbench.reporting.figures.new_figure`) with ``nrows`` stacked axes.
 
     Parameters
     ----------
@@ -36,9 +36,8 @@ def new_axes(nrows: int = 1, figsize=(8.0, 3.0)):
     matplotlib Axes or list of them
         One axes if ``nrows == 1``, else a list of ``nrows``.
     """
-    fig = Figure(figsize=(figsize[0], figsize[1] * nrows), constrained_layout=True)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, 1, squeeze=False)[:, 0]
+    _, axes = new_figure(nrows, 1, figsize=(figsize[0], figsize[1] * nrows), squeeze=False)
+    axes = axes[:, 0]
     return axes[0] if nrows == 1 else list(axes)
 
 

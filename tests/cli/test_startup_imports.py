@@ -4,7 +4,7 @@ Heavy modules are imported where they are used: ``scipy.signal`` for pole
 placement and filtering, matplotlib when figures are drawn, the ``diagnose``
 and ``validation`` commands' modules only for those commands.  What is loaded
 is read from ``sys.modules`` of a fresh interpreter (no timing).  The figures'
-margins (``diagbench.reporting.run.fit_margins``) are checked against matplotlib's
+margins (``diagbench.reporting.figures.fit_margins``) are checked against matplotlib's
 own extents of what a draw shows.
 """
 import json
@@ -113,9 +113,10 @@ def _drawn_extents(fig):
 @pytest.mark.parametrize("data", ["large", "offset", "decimals", "log"])
 @pytest.mark.parametrize("rows", [1, 3])
 def test_fit_margins_keeps_every_label_inside_the_figure(data, rows):
-    from diagbench.reporting.run import OUTSIDE, _figure, fit_margins
+    from diagbench.reporting.figures import fit_margins, new_figure
+    from diagbench.reporting.run_plots import OUTSIDE
 
-    fig, axes = _figure(rows, 1, figsize=(9, 2.5 * rows), sharex=True)
+    fig, axes = new_figure(rows, 1, figsize=(9, 2.5 * rows), sharex=True)
     axes = np.atleast_1d(axes)
     x = np.linspace(0.0, 600.0, 50)
     for i, ax in enumerate(axes):
@@ -140,7 +141,8 @@ def test_fit_margins_keeps_every_label_inside_the_figure(data, rows):
 def test_run_figures_fit_as_tight_layout_would(tmp_path):
     """Each run figure, laid out by fit_margins, keeps tight_layout's pad from every edge once drawn."""
     from diagbench.simulation.pipeline import simulate
-    from diagbench.reporting.run import _figure, fit_margins, plant_vs_linear_plot, residual_margin_plot, sensors_plot, \
+    from diagbench.reporting.figures import fit_margins, new_figure
+    from diagbench.reporting.run_plots import plant_vs_linear_plot, residual_margin_plot, sensors_plot, \
         signatures_plot, trajectory_plot
     from diagbench.simulation.scenario import load_scenario
 
@@ -149,7 +151,7 @@ def test_run_figures_fit_as_tight_layout_would(tmp_path):
     for plot, grid, size in ((sensors_plot, 3, (9, 7.5)), (signatures_plot, 4, (9, 7)),
                              (plant_vs_linear_plot, 3, (9, 7.5)), (residual_margin_plot, 1, (9, 3.5)),
                              (trajectory_plot, 1, (8, 3))):
-        fig, axes = _figure(grid, 1, figsize=size, sharex=True)
+        fig, axes = new_figure(grid, 1, figsize=size, sharex=True)
         plot(res, 0, axes)
         fit_margins(fig)
         edges, gaps = _drawn_extents(fig)

@@ -200,10 +200,10 @@ def _robust_result(fault_at=None):
 
 
 def _limits_axes(result):
-    from diagbench.reporting.run import _figure
+    from diagbench.reporting.figures import new_figure
     from diagbench.reporting.robust import limits_plot
 
-    fig, axes = _figure(3, 1, figsize=(9, 7.5), sharex=True)
+    fig, axes = new_figure(3, 1, figsize=(9, 7.5), sharex=True)
     limits_plot(result, 0, axes)
     return axes
 

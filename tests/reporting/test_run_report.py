@@ -12,7 +12,8 @@ import yaml  # noqa: E402
 
 from diagbench.simulation.pipeline import simulate  # noqa: E402
 from diagbench.cli.main import build_parser, main  # noqa: E402
-from diagbench.reporting.run import residual_margin_plot, sensors_plot, write_run_outputs  # noqa: E402
+from diagbench.reporting.run import write_run_outputs  # noqa: E402
+from diagbench.reporting.run_plots import residual_margin_plot, sensors_plot  # noqa: E402
 from diagbench.diagnosis.residuals import DECISIONS  # noqa: E402
 from diagbench.simulation.scenario import load_scenario  # noqa: E402
 
