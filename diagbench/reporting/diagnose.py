@@ -8,8 +8,8 @@ signals, so ``validity`` (tyre forces) is not written.  Several logs (``--data``
 several times) are summed up as the worst case: ``false_alarm`` if any log false-alarmed,
 ``detection_delay`` the longest (null if any log missed the fault), ``isolated_sensor``
 only if every log isolated the same sensor.  Times are seconds of log time.  Figures reuse
-the run report's drawing functions on a view of each log, pieces side by side with the
-gaps left blank.
+the run report's drawing functions (:mod:`diagbench.reporting.run_plots`) on a view of each
+log, pieces side by side with the gaps left blank.
 """
 from __future__ import annotations
 

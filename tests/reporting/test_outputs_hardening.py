@@ -293,8 +293,9 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_workers_die_when_the_sweep_is_killed_and_the_sweep_resumes_right(tmp_path, capsys):
+def test_workers_die_when_the_sweep_is_killed_and_the_sweep_resumes_right(tmp_path, capsys, monkeypatch):
     pytest.importorskip("psutil")
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "studies"))  # the sweep tests' module
     from test_studies_parallel import STUDY, assert_same_sweep
 
     from diagbench.studies import load_study, run_sweep

@@ -256,7 +256,8 @@ def test_reduced_peaks_follow_persistence(tmp_path):
 
 
 def test_tune_outputs_are_listed_and_a_busy_folder_is_refused(tmp_path):
-    from diagbench.studies import report, runner
+    from diagbench.reporting import study as report
+    from diagbench.studies import runner
 
     assert set(report.FIGURES.values()) | {"tune.json", "thresholds.yaml", "report.md"} == set(runner.TUNE_OUTPUTS)
     st = load_study(write_study(tmp_path)).with_runs(2)
