@@ -27,7 +27,10 @@ For the robust method these hold the residuals' scores ``(|r| - floor) / std``
 """
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
+import json
 import threading
 from collections import OrderedDict
 
@@ -41,7 +44,7 @@ from diagbench.simulation.sensors import SensorBank
 from diagbench.core.signals import SENSORS
 from diagbench.studies.plant import plant_signals, plant_vehicle
 
-__all__ = ["simulate_batch", "columns", "RESIDUAL_NAMES"]
+__all__ = ["simulate_batch", "batch_result", "columns", "RESIDUAL_NAMES"]
 
 RESIDUAL_NAMES = tuple(RESIDUALS)
 _BANKS: OrderedDict = OrderedDict()
@@ -187,6 +190,48 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
     out = _reduce(scores if scorer is not None else values, active, d.persistence, H, specs, faults, dt)
     out["rows"] = [_row(study, sc, s, faults[j], metrics[j], {r: float(values[r][j].max()) for r in RESIDUAL_NAMES},
                         {r: float(margins[r][j]) for r in RESIDUAL_NAMES}) for j, s in enumerate(specs)]
+    return out
+
+
+def batch_result(study, batch, cols=None) -> tuple:
+    """Simulate one batch (in the sweep's process or in a worker): its CSV lines and reduced arrays.
+
+    Parameters
+    ----------
+    study : Study
+    batch : list of RunSpec
+        Runs with one :attr:`~RunSpec.design_key`.
+    cols : list of str, optional
+        The CSV columns; default :func:`columns` of the study.
+
+    Returns
+    -------
+    tuple
+        ``(lines, arrays)``: one ``results.csv`` line per run (with its newline), and the
+        reduced arrays of :func:`simulate_batch` (``run``, ``ff_peak``, ``ff_time``, ``det``, ``iso``).
+    """
+    res = simulate_batch(study, batch)
+    return _csv_lines(cols or columns(study), res.pop("rows")), res
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return str(bool(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v, default=str)
+    return str(v)
+
+
+def _csv_lines(cols, rows) -> list:
+    out = []
+    for r in rows:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow([_fmt(r.get(c)) for c in cols])
+        out.append(buf.getvalue())
     return out
 
 

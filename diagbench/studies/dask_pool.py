@@ -20,9 +20,9 @@ DASK_HINT = 'pip install "diagbench[dask]"'
 
 
 def _dask_task(study, batch):
-    from diagbench.studies.runner import _batch_result
+    from diagbench.studies.batches import batch_result
 
-    return _batch_result(study, batch)
+    return batch_result(study, batch)
 
 
 class DaskPool:

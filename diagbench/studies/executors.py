@@ -199,11 +199,11 @@ def _die_with_parent(parent: int) -> None:
 
 
 def _local_task(batch):
-    from diagbench.studies.runner import _batch_result
+    from diagbench.studies.batches import batch_result
 
     if _STUDY is None:  # pragma: no cover - _set_study failed (its future says why)
         raise WorkerError("the worker process did not receive the study")
-    return _batch_result(_STUDY, batch)
+    return batch_result(_STUDY, batch)
 
 
 @contextlib.contextmanager

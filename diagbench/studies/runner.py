@@ -42,7 +42,7 @@ import numpy as np
 
 from diagbench.core.errors import ConfigError
 from diagbench.reporting.outputs import MARKER, check_output, claim_output, is_diagbench_output, write_atomic, write_marker
-from diagbench.studies.batches import columns, simulate_batch
+from diagbench.studies.batches import batch_result, columns
 from diagbench.studies.executors import LocalPool, check_workers, resolve_workers, run_batches
 
 __all__ = ["run_sweep", "load_sweep", "plan_batches", "SweepData", "Progress"]
@@ -121,27 +121,6 @@ def plan_batches(study, todo, batch_size: int | None = None) -> list:
         spec = study.run(i)
         groups.setdefault(spec.design_key, []).append(spec)
     return [g[a:a + size] for g in groups.values() for a in range(0, len(g), size)]
-
-
-def _fmt(v) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, (bool, np.bool_)):
-        return str(bool(v))
-    if isinstance(v, (float, np.floating)):
-        return repr(float(v))
-    if isinstance(v, (list, tuple, dict)):
-        return json.dumps(v, default=str)
-    return str(v)
-
-
-def _csv_lines(cols, rows) -> list:
-    out = []
-    for r in rows:
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow([_fmt(r.get(c)) for c in cols])
-        out.append(buf.getvalue())
-    return out
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -326,7 +305,7 @@ def _sweep(study, out: Path, batch_size, progress, workers, pool) -> dict:
 
         if pool is None and n == 1:
             for batch in batches:
-                keep(batch, _batch_result(study, batch, cols))
+                keep(batch, batch_result(study, batch, cols))
         elif batches:
             run_batches(pool or LocalPool(study, n), batches, lambda b: study.cache_key(b[0]), keep)
     _write_results(out, cols, parts, study.runs)
@@ -334,12 +313,6 @@ def _sweep(study, out: Path, batch_size, progress, workers, pool) -> dict:
     _atomic_write(out / SUMMARY, (json.dumps(summary, indent=2, sort_keys=False) + "\n").encode())
     summary["simulated"] = len(todo)
     return summary
-
-
-def _batch_result(study, batch, cols=None) -> tuple:
-    """Simulate one batch (here or in a worker): its CSV lines and reduced arrays."""
-    res = simulate_batch(study, batch)
-    return _csv_lines(cols or columns(study), res.pop("rows")), res
 
 
 def _summary(study, data, simulated) -> dict:

@@ -37,14 +37,16 @@ from diagbench.core.errors import ConfigError, DiagbenchError
 from diagbench.core.schema import Field
 from diagbench.studies.axes import Axis
 
-__all__ = ["Study", "RunSpec", "STUDY_KEYS", "AXIS_NAMES", "TUNE_FIELDS"]
+__all__ = ["Study", "RunSpec", "STUDY_KEYS", "AXIS_NAMES", "FIXED_AXES", "TUNE_FIELDS"]
 
 STUDY_KEYS = ("name", "description", "scenario", "runs", "seed", "batch_size", "axes", "tune")
 #: axis names (``<x>`` = a maneuver parameter, sensor or vehicle parameter)
 AXIS_NAMES = ("speed", "duration", "maneuver", "maneuver.<parameter>", "poles.<sensor>", "thresholds.<sensor>",
               "fault.sensor", "fault.kind", "fault.magnitude", "fault.start", "fault.end", "vehicle.<parameter>",
               "seed")
-_FIXED = ("speed", "duration", "maneuver", "fault.sensor", "fault.kind", "fault.magnitude", "fault.start",
+#: the axis names given whole (the others are ``maneuver.<parameter>``, ``poles.<sensor>``,
+#: ``thresholds.<sensor>`` and ``vehicle.<parameter>``)
+FIXED_AXES = ("speed", "duration", "maneuver", "fault.sensor", "fault.kind", "fault.magnitude", "fault.start",
           "fault.end", "seed")
 TUNE_FIELDS = {
     "false_alarm_rate": Field("frequency", default=0.1 / 3600, positive=True,

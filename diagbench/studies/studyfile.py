@@ -13,7 +13,7 @@ from diagbench.core.errors import ConfigError, closest
 from diagbench.core.schema import check_keys, load_yaml, read_mapping
 from diagbench.core.signals import SENSORS
 from diagbench.studies.axes import parse_axis_spec
-from diagbench.studies.study import _FIXED, AXIS_NAMES, STUDY_KEYS, TUNE_FIELDS, Study
+from diagbench.studies.study import AXIS_NAMES, FIXED_AXES, STUDY_KEYS, TUNE_FIELDS, Study
 
 __all__ = ["study_from_dict", "load_study"]
 
@@ -22,7 +22,7 @@ def _check_axis_name(name: str, where: str, vehicle) -> None:
     from vehicle_models.params import VEHICLE_FIELDS
 
     head, _, tail = str(name).partition(".")
-    ok = name in _FIXED or (head == "maneuver" and tail and tail != "kind") \
+    ok = name in FIXED_AXES or (head == "maneuver" and tail and tail != "kind") \
         or (head in ("poles", "thresholds") and tail in SENSORS) \
         or (head == "vehicle" and tail in VEHICLE_FIELDS and VEHICLE_FIELDS[tail].dimension not in (None,))
     if not ok:
@@ -33,7 +33,7 @@ def _check_axis_name(name: str, where: str, vehicle) -> None:
             raise ConfigError(f"{where}: unknown vehicle parameter '{tail}'{closest(tail, numeric)}")
         if name == "maneuver.kind":
             raise ConfigError(f"{where}: to vary the maneuver kind, give whole maneuvers as a 'maneuver' axis")
-        raise ConfigError(f"{where}: unknown axis '{name}'{closest(name, _FIXED)}; expected one of {list(AXIS_NAMES)}")
+        raise ConfigError(f"{where}: unknown axis '{name}'{closest(name, FIXED_AXES)}; expected one of {list(AXIS_NAMES)}")
 
 
 def study_from_dict(data: dict, where: str = "study", base_dir: Path | None = None) -> Study:

@@ -86,13 +86,13 @@ def test_interrupted_and_resumed_equals_uninterrupted(swept, tmp_path, monkeypat
             raise KeyboardInterrupt
         return real(study, specs, *a, **k)
 
-    monkeypatch.setattr("diagbench.studies.runner.simulate_batch", dying)
+    monkeypatch.setattr("diagbench.studies.batches.simulate_batch", dying)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(st, out, batch_size=5)
     partial = load_sweep(out)
     assert len(partial.rows) == 10  # two batches of 5 kept, the one in flight lost
     assert not (out / "sweep.json").exists()
-    monkeypatch.setattr("diagbench.studies.runner.simulate_batch", real)
+    monkeypatch.setattr("diagbench.studies.batches.simulate_batch", real)
     batches_mod._PLANTS.clear()  # as in a new process: plants and observers designed again
     batches_mod._BANKS.clear()
     s = run_sweep(st, out, batch_size=7)  # another batch size: the same table
@@ -189,7 +189,7 @@ def test_cli_ctrl_c_keeps_finished_batches(tmp_path, capsys, monkeypatch):
             raise KeyboardInterrupt
         return real(study, specs, *a, **k)
 
-    monkeypatch.setattr("diagbench.studies.runner.simulate_batch", dying)
+    monkeypatch.setattr("diagbench.studies.batches.simulate_batch", dying)
     code, _, err = run_cli(["sweep", p, "--out", tmp_path / "o", "--batch-size", 4], capsys)
     assert code == 130 and "interrupted after 4 of 24 runs" in err and "run the same command again" in err
 
@@ -256,7 +256,8 @@ def test_reduced_peaks_follow_persistence(tmp_path):
 
 
 def test_tune_outputs_are_listed_and_a_busy_folder_is_refused(tmp_path):
-    from diagbench.studies import report, runner
+    from diagbench.reporting import study as report
+    from diagbench.studies import runner
 
     assert set(report.FIGURES.values()) | {"tune.json", "thresholds.yaml", "report.md"} == set(runner.TUNE_OUTPUTS)
     st = load_study(write_study(tmp_path)).with_runs(2)
