@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import diagbench as db
-from diagbench.studies.tune import rate_per_hour, upper_bound
+from diagbench.studies.confidence import rate_per_hour, upper_bound
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = [

@@ -35,8 +35,10 @@ from diagbench.diagnosis.residuals import SUMS
 from diagbench.diagnosis.adaptive import ROBUST_FIELDS
 from diagbench.core.signals import SENSORS
 from diagbench.studies.batches import RESIDUAL_NAMES
+from diagbench.studies.confidence import clopper_pearson, per_run_probability, rate_per_hour, upper_bound
+from diagbench.studies.detection import detection_curves, first_onset
 
-__all__ = ["clopper_pearson", "upper_bound", "rate_per_hour", "recommend_threshold", "check_tunable", "tune", "false_alarms_by",
+__all__ = ["recommend_threshold", "check_tunable", "tune", "false_alarms_by",
            "threshold_units", "base_thresholds", "DISPLAY_UNITS", "GRID_POINTS", "K_SIGMA_MIN"]
 
 #: sensor -> (unit text, SI per unit) for reports and the YAML snippet
@@ -44,85 +46,6 @@ DISPLAY_UNITS = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", math.pi / 180), "ro
 GRID_POINTS = 120
 #: the smallest k_sigma_<sensor> a scenario accepts (from :data:`diagbench.diagnosis.adaptive.ROBUST_FIELDS`)
 K_SIGMA_MIN = ROBUST_FIELDS["k_sigma_ay"].minimum
-MAX_LEVELS = 12
-
-
-def clopper_pearson(k, n, confidence: float = 0.95):
-    """Two-sided Clopper-Pearson (exact binomial) interval of a proportion.
-
-    Parameters
-    ----------
-    k : int or array of int
-        Successes.
-    n : int or array of int
-        Trials (> 0).
-    confidence : float
-        Confidence level, e.g. 0.95.
-
-    Returns
-    -------
-    lo, hi : float or ndarray
-        Bounds of ``k / n``; 0 when ``k = 0`` and 1 when ``k = n``.
-
-    Examples
-    --------
-    >>> lo, hi = clopper_pearson(0, 100)
-    >>> round(float(hi), 4)
-    0.0362
-    """
-    from scipy.stats import beta
-
-    k, n = np.asarray(k, dtype=float), np.asarray(n, dtype=float)
-    a = 1.0 - confidence
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lo = np.where(k > 0, beta.ppf(a / 2, k, n - k + 1), 0.0)
-        hi = np.where(k < n, beta.ppf(1 - a / 2, k + 1, n - k), 1.0)
-    return (float(lo), float(hi)) if lo.ndim == 0 else (lo, hi)
-
-
-def rate_per_hour(p, run_time: float):
-    """Events per hour from a per-run probability (Poisson: ``p = 1 - exp(-rate T)``).
-
-    Parameters
-    ----------
-    p : float or ndarray
-        Probability of at least one event in a run.
-    run_time : float
-        Run length ``T`` [s].
-
-    Returns
-    -------
-    float or ndarray
-        Rate [1/h]; ``inf`` for ``p = 1``.
-    """
-    with np.errstate(divide="ignore"):
-        return -np.log1p(-np.asarray(p, dtype=float)) / run_time * 3600.0
-
-
-def _per_run(rate_si: float, run_time: float) -> float:
-    return float(-np.expm1(-rate_si * run_time))
-
-
-def upper_bound(k, n, confidence: float = 0.95):
-    """One-sided Clopper-Pearson upper bound of a proportion (``k`` of ``n``) at ``confidence``.
-
-    Parameters
-    ----------
-    k : int or array of int
-    n : int or array of int
-    confidence : float
-
-    Returns
-    -------
-    float or ndarray
-        1 when ``k = n``.
-    """
-    from scipy.stats import beta
-
-    k, n = np.asarray(k, dtype=float), np.asarray(n, dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        hi = np.where(k < n, beta.ppf(confidence, k + 1, n - k), 1.0)
-    return float(hi) if hi.ndim == 0 else hi
 
 
 def recommend_threshold(peaks, p_max: float, confidence: float = 0.95) -> dict:
@@ -188,21 +111,6 @@ def _round_up(value_si: float, unit_scale):
         return 0.0, unit
     e = math.floor(math.log10(v)) - 2
     return float(f"{math.ceil(v / 10.0 ** e - 1e-9) * 10.0 ** e:.12g}"), unit
-
-
-def _levels(mag: np.ndarray):
-    """Group labels for magnitudes: the values themselves, or 6 equal-count bins (median label)."""
-    vals = np.unique(mag)
-    if vals.size <= MAX_LEVELS:
-        return mag.copy()
-    edges = np.quantile(mag, np.linspace(0, 1, 7))
-    b = np.clip(np.searchsorted(edges, mag, side="right") - 1, 0, 5)
-    labels = np.array([np.median(mag[b == i]) if np.any(b == i) else np.nan for i in range(6)])
-    return labels[b]
-
-
-def _first_onset(start, rate):
-    return np.ceil((start - 1e-9) * rate - 1e-6)
 
 
 def _method(study) -> str:
@@ -321,17 +229,10 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
         No fault-free run, or a deadline beyond the stored horizon.
     """
     check_tunable(study)
-    cfg = dict(study.tune)
-    for k, v in (("false_alarm_rate", false_alarm_rate), ("confidence", confidence),
-                 ("detect_within", detect_within), ("detection_probability", detection_probability)):
-        if v is not None:
-            cfg[k] = float(v)
+    cfg = _targets(study, data.det.shape[1], false_alarm_rate=false_alarm_rate, confidence=confidence,
+                   detect_within=detect_within, detection_probability=detection_probability)
     conf = cfg["confidence"]
     rate = study.base.diagnosis.ecu_rate
-    H = data.det.shape[1]
-    if cfg["detect_within"] > (H - 1) / rate + 1e-9:
-        raise ConfigError(f"--detect-within: {cfg['detect_within']:g} s is beyond the horizon the sweep kept "
-                          f"({(H - 1) / rate:g} s, the study's tune.horizon)")
     sensor_col = data.column("fault_sensor", numeric=False)
     ff = sensor_col == ""
     n_ff = int(ff.sum())
@@ -339,7 +240,7 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
         raise ConfigError(f"{study.source}: the study has no fault-free run: tune needs some "
                           "(add none to the fault.sensor choices)")
     T = float(np.mean(data.ff_time[ff]))
-    p_target = _per_run(cfg["false_alarm_rate"], T)
+    p_target = per_run_probability(cfg["false_alarm_rate"], T)
     idx = {r: i for i, r in enumerate(RESIDUAL_NAMES)}
     M = {s: np.maximum(data.ff_peak[:, idx[a]], data.ff_peak[:, idx[b]]) for s, (a, b) in SUMS.items()}
 
@@ -371,7 +272,7 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
     start = data.column("fault_start")
     mag = data.column("fault_magnitude")
     kind = data.column("fault_kind", numeric=False)
-    onset = _first_onset(start, rate)
+    onset = first_onset(start, rate)
     sensors = {}
     for s in SENSORS:
         a, b = SUMS[s]
@@ -381,7 +282,7 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
         k_grid = np.array([int(np.sum(M[s][ff] > g)) for g in grid])
         sensors[s] = {"thresholds": grid.tolist(), "false_alarm_probability": (k_grid / n_ff).tolist(),
                       "false_alarm_rate_per_hour": rate_per_hour(k_grid / n_ff, T).tolist(),
-                      **_detection(data, sensor_col == s, kind, mag, start, onset, rate, grid, thr_rec[s], cfg)}
+                      **detection_curves(data, sensor_col == s, kind, mag, start, onset, rate, grid, thr_rec[s], cfg)}
     residuals = {}
     for r in RESIDUAL_NAMES:
         s = next(x for x, pair in SUMS.items() if r in pair)
@@ -399,6 +300,19 @@ def tune(data, study, false_alarm_rate: float | None = None, confidence: float |
             "demonstrated": rec["demonstrated"], "runs_needed": rec["runs_needed"],
             "recommended": recommended, "system": system(thr_rec), "baseline": system(base_thr),
             "sensors": sensors, "residuals": residuals, "false_alarms_by": by}
+
+
+def _targets(study, horizon_steps: int, **overrides) -> dict:
+    """The study's ``tune`` section with the given targets (not None) put in; the deadline checked against the horizon."""
+    cfg = dict(study.tune)
+    for k, v in overrides.items():
+        if v is not None:
+            cfg[k] = float(v)
+    rate, H = study.base.diagnosis.ecu_rate, horizon_steps
+    if cfg["detect_within"] > (H - 1) / rate + 1e-9:
+        raise ConfigError(f"--detect-within: {cfg['detect_within']:g} s is beyond the horizon the sweep kept "
+                          f"({(H - 1) / rate:g} s, the study's tune.horizon)")
+    return cfg
 
 
 def _snippet(study, recommended: dict) -> dict:
@@ -462,56 +376,3 @@ def false_alarms_by(data, ff, M, thresholds, column: str, confidence: float = 0.
     return {"column": column, "centers": np.asarray(centers)[keep].tolist(), "runs": runs[keep].tolist(),
             "false_alarm_runs": k[keep].tolist(), "probability": (k[keep] / runs[keep]).tolist(),
             "ci_low": np.atleast_1d(lo).tolist(), "ci_high": np.atleast_1d(hi).tolist()}
-
-
-def _detection(data, sel, kind, mag, start, onset, rate, grid, thr, cfg) -> dict:
-    """Detection curves of the faults on one sensor, per fault kind and magnitude level."""
-    out, at_rec = [], []
-    rows = np.flatnonzero(sel)
-    if rows.size == 0:
-        return {"detection": [], "at_recommended": [], "minimal_detectable": None}
-    levels = _levels(mag[rows])
-    H = data.det.shape[1]
-    conf = cfg["confidence"]
-    for kd in sorted(set(kind[rows])):
-        for lv in sorted(set(levels[kind[rows] == kd].tolist()), key=abs):
-            idx = rows[(kind[rows] == kd) & (levels == lv)]
-            det = data.det[idx]
-            # last step index (after the onset) that is still within the deadline, per run
-            jmax = np.floor((start[idx] + cfg["detect_within"]) * rate + 1e-6) - onset[idx]
-            jmax = np.clip(jmax, 0, H - 1).astype(int)
-            within = det[np.arange(idx.size), jmax]
-            p_grid = [float(np.mean(within > g)) for g in grid]
-            delays = _delays(det, thr, onset[idx], start[idx], rate)
-            k = int(np.sum(within > thr))
-            lo, hi = clopper_pearson(k, idx.size, conf)
-            iso_within = data.iso[idx][np.arange(idx.size), jmax]
-            med = [np.median(_delays(det, g, onset[idx], start[idx], rate)) for g in grid]
-            out.append({"kind": kd, "magnitude": float(lv), "runs": int(idx.size), "probability_within": p_grid,
-                        "median_delay": [float(m) if np.isfinite(m) else None for m in med]})
-            fin = delays[np.isfinite(delays)]
-            at_rec.append({"kind": kd, "magnitude": float(lv), "runs": int(idx.size), "detected_within": k,
-                           "probability": k / idx.size, "ci": [lo, hi],
-                           "isolated_within": int(np.sum(iso_within > thr)),
-                           "median_delay": float(np.median(fin)) if fin.size else None,
-                           "p90_delay": float(np.quantile(fin, 0.9)) if fin.size else None,
-                           "detected_in_horizon": int(fin.size)})
-    minimal = {}
-    for kd in sorted({e["kind"] for e in at_rec}):
-        entries = [e for e in at_rec if e["kind"] == kd]
-        best = None
-        for e in reversed(entries):  # from the largest magnitude down
-            if e["probability"] >= cfg["detection_probability"]:
-                best = e["magnitude"]
-            else:
-                break
-        minimal[kd] = best
-    return {"detection": out, "at_recommended": at_rec, "minimal_detectable": minimal}
-
-
-def _delays(det, thr, onset, start, rate):
-    """Detection delay [s] of each run at threshold ``thr`` (inf when not within the horizon)."""
-    hit = det > thr
-    first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
-    d = (onset + first) / rate - start
-    return np.where(first >= 0, np.maximum(d, 0.0), np.inf)

@@ -12,7 +12,8 @@ from scipy import stats
 from diagbench.core.errors import ConfigError
 from diagbench.studies import load_study
 from diagbench.studies.runner import SweepData
-from diagbench.studies.tune import clopper_pearson, rate_per_hour, recommend_threshold, tune, upper_bound
+from diagbench.studies.confidence import clopper_pearson, rate_per_hour, upper_bound
+from diagbench.studies.tune import recommend_threshold, tune
 
 ROOT = Path(__file__).resolve().parents[2]
 BASE = str(ROOT / "fault_scenarios" / "paper_dlc_85kmh.yaml")

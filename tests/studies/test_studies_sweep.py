@@ -58,12 +58,12 @@ def test_a_plain_study_gives_the_runs_of_simulate(tmp_path):
     det = load_sweep(tmp_path / "out").det  # the base scenario's fault (3 s): reduced from its start on
     assert np.all(det[:, 0] > 0.07) and np.all(np.isfinite(det[:, :101])) and np.all(np.isnan(det[:, 101:]))
     # delays at any threshold from the reduced maxima = the first crossing in the full residual traces
-    from diagbench.studies.tune import _delays, _first_onset
+    from diagbench.studies.detection import detection_delays, first_onset
 
     res = db.simulate(db.load_scenario(SCEN / "paper_yaw_rate_fault.yaml").replace(duration="4 s"), 4)
     pair = np.maximum(res.residuals.values["Y1"], res.residuals.values["Y2"])
     for thr in (0.05, 0.15, 0.2, 0.3):
-        got = _delays(det, thr, _first_onset(np.full(4, 3.0), 100.0), np.full(4, 3.0), 100.0)
+        got = detection_delays(det, thr, first_onset(np.full(4, 3.0), 100.0), np.full(4, 3.0), 100.0)
         for i in range(4):
             k = np.flatnonzero((res.t >= 3.0 - 1e-9) & (pair[i] > thr))
             assert got[i] == (res.t[k[0]] - 3.0 if k.size else np.inf)

@@ -142,7 +142,7 @@ def test_a_robust_sweep_folder_is_not_resumed_as_a_paper_sweep(tmp_path):
 
 def test_the_shipped_robust_study_expands_and_can_demonstrate_its_target():
     from diagbench.studies import load_study
-    from diagbench.studies.tune import upper_bound
+    from diagbench.studies.confidence import upper_bound
 
     st = load_study(ROOT / "fault_scenarios" / "study_robust_tuning.yaml")
     st.check()
