@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from diagbench.core.errors import ConfigError, closest
+from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSORS
 
 __all__ = [
@@ -31,9 +31,10 @@ __all__ = [
     "DECISIONS",
     "ThresholdEvaluator",
     "ResidualResult",
-    "EVALUATORS",
     "signature_matches",
+    "residual_values",
     "residuals_against",
+    "persistent",
 ]
 
 #: residual name -> (measured sensor, observer whose estimate it is compared with)
@@ -177,7 +178,7 @@ class ThresholdEvaluator:
         """
         return {"kind": self.name, "thresholds": dict(self.thresholds), "persistence": self.persistence}
 
-    def evaluate(self, measured: np.ndarray, estimates: np.ndarray) -> ResidualResult:
+    def evaluate(self, measured: np.ndarray, estimates: np.ndarray, std: np.ndarray | None = None) -> ResidualResult:
         """Evaluate residuals.
 
         Parameters
@@ -186,6 +187,8 @@ class ThresholdEvaluator:
             Sensor values in :data:`SENSORS` order.
         estimates : (n, T, 3, 3) array
             ``estimates[..., i, j]``: observer driven by sensor i, estimate of output j.
+        std : (n, T, 3, 3) array, optional
+            Unused (fixed thresholds need no standard deviation).
 
         Returns
         -------
@@ -194,6 +197,23 @@ class ThresholdEvaluator:
         """
         limits = {name: self.thresholds[sensor] for name, (sensor, _) in RESIDUALS.items()}
         return residuals_against(measured, estimates, limits, self.persistence, self.thresholds)
+
+    def scores(self, values: dict, std: np.ndarray | None = None) -> dict:
+        """Each residual's score: its value ``|r|``, above a sensor's threshold exactly when the raw bit is set.
+
+        Parameters
+        ----------
+        values : dict name -> ndarray (n, T)
+            Residual values [SI] (:func:`residual_values`).
+        std : ndarray, optional
+            Unused.
+
+        Returns
+        -------
+        dict name -> ndarray (n, T)
+            ``values`` (the same arrays).
+        """
+        return dict(values)
 
 
 def residuals_against(measured: np.ndarray, estimates: np.ndarray, limits: dict, persistence: int,
@@ -219,50 +239,57 @@ def residuals_against(measured: np.ndarray, estimates: np.ndarray, limits: dict,
     -------
     ResidualResult
     """
-    idx = {s: i for i, s in enumerate(SENSORS)}
-    values, bits = {}, {}
-    for name, (sensor, observer) in RESIDUALS.items():
-        j, i = idx[sensor], idx[observer]
-        r = np.abs(measured[..., j] - estimates[..., i, j])
-        values[name] = r
-        raw = (r > limits[name]).astype(np.int32)
-        bits[name] = raw if persistence == 1 else _persist(raw, persistence)
+    values = residual_values(measured, estimates)
+    bits = {name: persistent((r > limits[name]).astype(np.int32), persistence, fill=0) for name, r in values.items()}
     sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
     return ResidualResult(values, bits, sums, signature_matches(sums), dict(thresholds),
                           limits=dict(limits) if time_varying else None)
 
 
-def _persist(raw: np.ndarray, k: int) -> np.ndarray:
-    """1 where the last ``k`` samples (along axis 1) were all 1."""
-    c = np.cumsum(raw, axis=1)
-    shifted = np.concatenate([np.zeros_like(c[:, :k]), c[:, :-k]], axis=1)
-    return ((c - shifted) >= k).astype(np.int32)
-
-
-EVALUATORS = {ThresholdEvaluator.name: ThresholdEvaluator}
-
-
-def make_evaluator(kind: str, **kwargs):
-    """Registry lookup of a residual evaluator by name.
+def residual_values(measured: np.ndarray, estimates: np.ndarray) -> dict:
+    """The absolute residual of each name of :data:`RESIDUALS`.
 
     Parameters
     ----------
-    kind : str
-        A key of :data:`EVALUATORS`.
-    **kwargs
-        Arguments of the evaluator's constructor.
+    measured : (n, T, 3) array
+        Sensor values in :data:`SENSORS` order.
+    estimates : (n, T, 3, 3) array
+        ``estimates[..., i, j]``: observer driven by sensor i, estimate of output j.
 
     Returns
     -------
-    ThresholdEvaluator
-        Or another evaluator of :data:`EVALUATORS`.
-
-    Raises
-    ------
-    ConfigError
-        Unknown ``kind``.
+    dict name -> ndarray (n, T)
+        ``|measured sensor - its estimate by the other observer|`` [SI].
     """
-    if kind not in EVALUATORS:
-        raise ConfigError(f"diagnosis.evaluator: unknown kind '{kind}'{closest(kind, EVALUATORS)}; "
-                          f"known: {sorted(EVALUATORS)}")
-    return EVALUATORS[kind](**kwargs)
+    idx = {s: i for i, s in enumerate(SENSORS)}
+    return {name: np.abs(measured[..., idx[sensor]] - estimates[..., idx[observer], idx[sensor]])
+            for name, (sensor, observer) in RESIDUALS.items()}
+
+
+def persistent(x: np.ndarray, k: int, fill=-np.inf) -> np.ndarray:
+    """Persistence over ``k`` ECU steps: the smallest of the last ``k`` samples along axis 1.
+
+    A residual bit with persistence ``k`` is set where the raw bits (0/1) were 1
+    for ``k`` consecutive steps, ``persistent(raw, k, fill=0)``; it is set at a
+    fixed threshold exactly where ``persistent(values, k)`` exceeds the threshold
+    (what a sweep keeps to answer every threshold, :mod:`~diagbench.studies.batches`).
+
+    Parameters
+    ----------
+    x : (n, T) array
+    k : int
+        Consecutive samples (1 = no persistence: ``x`` itself).
+    fill : scalar
+        The value of the first ``k - 1`` samples, which have fewer than ``k`` behind them.
+
+    Returns
+    -------
+    (n, T) array
+        Of the dtype of ``x``.
+    """
+    if k <= 1:
+        return x
+    w = np.full_like(x, fill)
+    if k <= x.shape[1]:
+        w[:, k - 1:] = np.lib.stride_tricks.sliding_window_view(x, k, axis=1).min(axis=-1)
+    return w

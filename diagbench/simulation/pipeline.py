@@ -121,7 +121,7 @@ class BatchResult:
             Sensor -> threshold, SI numbers or quantities (``"6 deg/s"``); sensors
             not named keep the scenario's value.
         evaluator : str or object, optional
-            A registered evaluator name (:data:`diagbench.diagnosis.residuals.EVALUATORS`)
+            A registered evaluator name (:data:`diagbench.diagnosis.methods.NAMED_EVALUATORS`)
             or an object with ``evaluate(measured, estimates) -> ResidualResult``;
             default the scenario's.
         persistence : int, optional

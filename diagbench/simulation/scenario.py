@@ -89,13 +89,12 @@ def _read_diagnosis(data, where: str) -> Diagnosis:
     pers = data.get("persistence", 1)
     if isinstance(pers, bool) or not isinstance(pers, int) or pers < 1:
         raise ConfigError(f"{where}.persistence: expected an integer >= 1 (ECU steps), got {pers!r}")
-    from diagbench.diagnosis.residuals import EVALUATORS
+    from diagbench.diagnosis.methods import METHODS, NAMED_EVALUATORS
 
-    ev = choice(data.get("evaluator", "threshold"), tuple(EVALUATORS), f"{where}.evaluator")
-    from diagbench.diagnosis.methods import METHODS
+    ev = choice(data.get("evaluator", "threshold"), NAMED_EVALUATORS, f"{where}.evaluator")
     from diagbench.diagnosis.adaptive import read_robust
 
-    method = choice(data.get("method", "paper"), METHODS, f"{where}.method")
+    method = choice(data.get("method", "paper"), tuple(METHODS), f"{where}.method")
     if data.get("robust") is not None and method != "robust":
         raise ConfigError(f"{where}.robust: settings of the robust method, but method is '{method}'; "
                           "add 'method: robust' or remove them")

@@ -28,7 +28,6 @@ For the robust method these hold the residuals' scores ``(|r| - floor) / std``
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import json
 import threading
@@ -38,8 +37,8 @@ import numpy as np
 
 from diagbench.simulation.faults import fault_active_mask
 from diagbench.diagnosis.metrics import run_metrics
-from diagbench.diagnosis.methods import evaluate
-from diagbench.diagnosis.residuals import RESIDUALS, SUMS
+from diagbench.diagnosis.methods import run_diagnosis
+from diagbench.diagnosis.residuals import RESIDUALS, SUMS, persistent
 from diagbench.simulation.sensors import SensorBank
 from diagbench.core.signals import SENSORS
 from diagbench.studies.plant import plant_signals, plant_vehicle
@@ -110,15 +109,6 @@ def _nominal_plant(key, scenario):
     return _cached(_PLANTS, key, lambda: plant_signals(scenario))
 
 
-def _windowed(r: np.ndarray, k: int) -> np.ndarray:
-    """min over the last k steps (axis 1), -inf for the first k-1 steps (a bit needs k steps)."""
-    if k <= 1:
-        return r
-    w = np.full_like(r, -np.inf)
-    w[:, k - 1:] = np.lib.stride_tricks.sliding_window_view(r, k, axis=1).min(axis=-1)
-    return w
-
-
 def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
     """Simulate runs of one design and reduce them.
 
@@ -159,35 +149,22 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
         y[j] = np.stack([m[k][0] for k in SENSORS], axis=-1)
         faults.append(f)
         active[j] = fault_active_mask(f, t)
-    steer, speed = rec["steer"][row_of], rec["speed"][row_of]
-    out = bank.run(y, steer, speed)
-    est, std = out if isinstance(out, tuple) else (out, None)  # the robust method's EKF bank gives both
+    # each run with its own thresholds; the scores (|r|, or the robust method's (|r| - floor) / std) answer every
+    # threshold (or k_sigma) at once for tune
+    diag = run_diagnosis(sc.vehicle, sc.diagnosis, rec["steer"][row_of], rec["speed"][row_of], y, bank=bank,
+                         thresholds=[s.thresholds for s in specs], scores=True)
     max_ay = np.max(np.abs(rec["ay"]), axis=1)[row_of]
-    d = sc.diagnosis
-    scorer = None
-    if std is not None:  # robust method: reduce the scores (|r| - floor) / std, so tune answers every k_sigma
-        from diagbench.diagnosis.adaptive import AdaptiveEvaluator
-
-        scorer = AdaptiveEvaluator(d.thresholds, d.persistence, d.robust)
-    values, margins, scores = {}, {}, {}
+    values, margins = {}, {}
     metrics = [None] * n
-    groups: dict = {}
-    for j, s in enumerate(specs):
-        groups.setdefault(tuple(s.thresholds[k] for k in SENSORS), []).append(j)
-    for thr, idx in groups.items():
-        res = evaluate(dataclasses.replace(d, thresholds=dict(zip(SENSORS, thr))), y[idx], est[idx],
-                       None if std is None else std[idx])
+    for idx, res in diag.groups:
         for a, j in enumerate(idx):
             metrics[j] = run_metrics(t, res.decision[a], {k: res.sums[k][a] for k in SENSORS}, faults[j], active[j],
                                      float(max_ay[j]))
         for r, v in res.values.items():
             values.setdefault(r, np.empty((n, T)))[idx] = v
-        if scorer is not None:
-            for r, v in scorer.scores(res.values, std[idx]).items():
-                scores.setdefault(r, np.empty((n, T)))[idx] = v
         for r, v in res.margin().items():
             margins.setdefault(r, np.empty(n))[idx] = v.max(axis=1)
-    out = _reduce(scores if scorer is not None else values, active, d.persistence, H, specs, faults, dt)
+    out = _reduce(diag.scores, active, sc.diagnosis.persistence, H, specs, faults, dt)
     out["rows"] = [_row(study, sc, s, faults[j], metrics[j], {r: float(values[r][j].max()) for r in RESIDUAL_NAMES},
                         {r: float(margins[r][j]) for r in RESIDUAL_NAMES}) for j, s in enumerate(specs)]
     return out
@@ -237,7 +214,7 @@ def _csv_lines(cols, rows) -> list:
 
 def _reduce(values, active, persistence, H, specs, faults, dt) -> dict:
     n = active.shape[0]
-    w = {r: _windowed(v, persistence) for r, v in values.items()}
+    w = {r: persistent(v, persistence) for r, v in values.items()}  # -inf for the first k-1 steps
     ff_peak = np.stack([np.where(~active, w[r], -np.inf).max(axis=1) for r in RESIDUAL_NAMES], axis=1)
     ff_peak = np.maximum(ff_peak, 0.0)  # a run without fault-free steps
     det = np.full((n, H), np.nan)

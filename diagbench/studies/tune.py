@@ -33,6 +33,7 @@ import numpy as np
 from diagbench.core.errors import ConfigError
 from diagbench.diagnosis.residuals import SUMS
 from diagbench.diagnosis.adaptive import ROBUST_FIELDS
+from diagbench.diagnosis.methods import METHODS, evaluator_of
 from diagbench.core.signals import SENSORS
 from diagbench.studies.batches import RESIDUAL_NAMES
 from diagbench.studies.confidence import clopper_pearson, per_run_probability, rate_per_hour, upper_bound
@@ -135,7 +136,7 @@ def check_tunable(study) -> None:
         A diagnosis method other than ``paper`` and ``robust``.
     """
     method = _method(study)
-    if method not in ("paper", "robust"):
+    if method not in tuple(METHODS):
         raise ConfigError(f"{study.source}: tune knows the methods paper and robust, not '{method}'")
 
 
@@ -171,9 +172,7 @@ def base_thresholds(study) -> dict:
     """
     d = study.base.diagnosis
     if _method(study) == "robust":
-        from diagbench.diagnosis.adaptive import AdaptiveEvaluator
-
-        return dict(AdaptiveEvaluator(d.thresholds, d.persistence, d.robust).k)
+        return dict(evaluator_of(d).k)
     return dict(d.thresholds)
 
 

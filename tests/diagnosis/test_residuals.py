@@ -5,7 +5,8 @@ import pytest
 
 from diagbench.core.errors import ConfigError
 from diagbench.diagnosis.metrics import run_metrics
-from diagbench.diagnosis.residuals import DECISIONS, SENSORS, ThresholdEvaluator, make_evaluator, signature_matches
+from diagbench.diagnosis.methods import make_evaluator
+from diagbench.diagnosis.residuals import DECISIONS, SENSORS, ThresholdEvaluator, signature_matches
 
 
 def table2(Y, R, L):
