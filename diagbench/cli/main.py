@@ -143,7 +143,8 @@ def _sweep(args):
 
     from diagbench.core.errors import ConfigError
     from diagbench.studies import load_study
-    from diagbench.studies.runner import Progress, run_sweep
+    from diagbench.cli.progress import Progress
+    from diagbench.studies.runner import run_sweep
 
     study = load_study(args.study, runs=args.runs)
     if args.scheduler is not None and args.workers is not None:

@@ -10,19 +10,18 @@ terminal (quiet when not a TTY).
 from __future__ import annotations
 
 import json
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from diagbench.cli.progress import Progress
 from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSOR_DIMENSIONS, SENSORS
 
 from diagbench.validation.loop import DEFAULT_TOLERANCE
 
-__all__ = ["add_commands", "load_inputs", "Progress"]
+__all__ = ["add_commands", "load_inputs"]
 
 
 def _parse_tolerance(text: str | None) -> dict:
@@ -43,45 +42,6 @@ def _parse_tolerance(text: str | None) -> dict:
         if tol[k] <= 0:
             raise ConfigError(f"--tolerance {k}: must be > 0")
     return tol
-
-
-class Progress:
-    """A one-line progress display on a terminal (stage, item, elapsed and remaining time).
-
-    Parameters
-    ----------
-    stage : str
-        What runs (``explain``).
-    stream : file, optional
-        Default ``sys.stderr``; nothing is written unless it is a TTY.
-    """
-
-    def __init__(self, stage: str, stream=None):
-        self.stage, self.stream = stage, stream or sys.stderr
-        self.active = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.t0 = time.monotonic()
-
-    def say(self, text: str) -> None:
-        """Show a stage message (a terminal only).
-
-        Parameters
-        ----------
-        text : str
-        """
-        if self.active:
-            self.stream.write(f"\r\033[K{self.stage}: {text}")
-            self.stream.flush()
-
-    def __call__(self, done: int, total: int, label: str) -> None:
-        el = time.monotonic() - self.t0
-        left = el / max(done, 1) * max(total - done, 0)
-        self.say(f"{label} ({done}/{total}, {el:.0f} s, about {left:.0f} s left)")
-
-    def close(self) -> None:
-        """Clear the line."""
-        if self.active:
-            self.stream.write("\r\033[K")
-            self.stream.flush()
 
 
 def _mappings(data, mapping):
@@ -181,7 +141,7 @@ def _files(args) -> dict:
 
 
 def _load(args, stage: str):
-    prog = Progress(stage)
+    prog = Progress(stage=stage)
     from dataclasses import replace
 
     v, ms, inp = load_inputs(args.vehicle, args.data, args.mapping, args.start, args.end, args.keep_held, prog)

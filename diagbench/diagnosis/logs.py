@@ -413,7 +413,8 @@ def command(args) -> int:
     """
     from diagbench.reporting.diagnose import data_doc, diagnose_summary, terminal_lines, write_diagnose_outputs
     from diagbench.reporting.run import check_output
-    from diagbench.cli.validation import Progress, _outputs
+    from diagbench.cli.progress import Progress
+    from diagbench.cli.validation import _outputs
     from diagbench.validation.loop import checks
 
     check_output(args.out, _input_files(args), force=args.force)  # before any work
@@ -422,7 +423,7 @@ def command(args) -> int:
     if not 0 <= settle <= 60:
         raise ConfigError(f"--settle: expected 0 to 60 s, got {args.settle!r}")
     faults = read_faults_file(args.faults) if args.faults else []
-    prog = Progress("diagnose")
+    prog = Progress(stage="diagnose")
     v, ms, inps = load_logs(args.vehicle, args.data, args.mapping, args.start, args.end, args.keep_held, prog)
     notes = [n for inp in inps for n in check_faults(faults, inp, str(args.faults))]
     prog.say(f"diagnosing ({diagnosis.method})")

@@ -123,8 +123,8 @@ class DiagnosisOutput:
     bank : object
         The observer bank that ran.
     groups : tuple of (list of int, ResidualResult)
-        The runs evaluated together (one group per distinct thresholds) and their residuals;
-        one group of every run without per-run thresholds.
+        With per-run thresholds: the runs evaluated together (one group per distinct
+        thresholds, in the order of their first run) and their residuals; else empty.
     scores : dict name -> ndarray (n, T), or None
         Each residual's score, the statistic whose crossing of a sensor's threshold (paper) or
         ``k_sigma`` (robust) sets the raw bit: ``|r|`` or ``(|r| - floor) / std``
@@ -265,11 +265,10 @@ def run_diagnosis(vehicle, diagnosis, steer, speed, measured, bank=None, thresho
         bank = make_bank(vehicle, diagnosis, (float(np.min(speed)), float(np.max(speed))))
     out = bank.run(y, steer, speed)
     est, std = (out if isinstance(out, tuple) else (out, None))
+    res, groups = None, ()
     if thresholds is None:
         res = evaluate(diagnosis, y, est, std)
-        groups = ((list(range(y.shape[0])), res),)
     else:
-        res = None
         groups = tuple((idx, evaluate(d, y[idx], est[idx], None if std is None else std[idx]))
                        for d, idx in _groups(diagnosis, thresholds))
     z = evaluator_of(diagnosis).scores(residual_values(y, est), std) if scores else None

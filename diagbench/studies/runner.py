@@ -31,10 +31,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import shutil
-import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,58 +42,12 @@ from diagbench.reporting.outputs import MARKER, check_output, claim_output, is_d
 from diagbench.studies.batches import batch_result, columns
 from diagbench.studies.executors import LocalPool, check_workers, resolve_workers, run_batches
 
-__all__ = ["run_sweep", "load_sweep", "plan_batches", "SweepData", "Progress"]
+__all__ = ["run_sweep", "load_sweep", "plan_batches", "SweepData"]
 
 MANIFEST, PARTS, RESULTS, SUMMARY, LOCK = "study.json", "parts", "results.csv", "sweep.json", ".lock"
 #: files ``tune`` writes into a sweep folder; a sweep that adds runs removes them (they would be stale)
 TUNE_OUTPUTS = ("tune.json", "thresholds.yaml", "report.md", "fig_roc.png", "fig_delay_vs_magnitude.png",
                 "fig_false_alarms_vs_speed.png", "fig_false_alarms_vs_lateral_accel.png")
-
-
-class Progress:
-    """Runs done, rate and time left on one terminal line (silent unless the stream is a TTY).
-
-    Parameters
-    ----------
-    total : int
-        Runs of the sweep.
-    done : int
-        Runs already done (a resumed sweep).
-    stream : file, optional
-        Default ``sys.stderr``.
-    """
-
-    def __init__(self, total: int, done: int = 0, stream=None):
-        self.stream = stream or sys.stderr
-        self.active = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.total, self.first, self.done = total, done, done
-        self.t0 = time.monotonic()
-
-    def __call__(self, done: int) -> None:
-        """Show ``done`` runs of :attr:`total`.
-
-        Parameters
-        ----------
-        done : int
-        """
-        self.done = done
-        if not self.active:
-            return
-        el = time.monotonic() - self.t0
-        rate = (done - self.first) / el if el > 0 else 0.0
-        left = (self.total - done) / rate if rate > 0 else float("nan")
-        width = 24
-        fill = int(width * done / max(self.total, 1))
-        eta = "?" if left != left else f"{int(left) // 60}:{int(left) % 60:02d}"
-        self.stream.write(f"\r\033[Ksweep [{'#' * fill}{'.' * (width - fill)}] {done}/{self.total} runs, "
-                          f"{rate:.1f} runs/s, {eta} left")
-        self.stream.flush()
-
-    def close(self) -> None:
-        """Clear the line."""
-        if self.active:
-            self.stream.write("\r\033[K")
-            self.stream.flush()
 
 
 def plan_batches(study, todo, batch_size: int | None = None) -> list:
@@ -202,7 +153,8 @@ def run_sweep(study, out, force: bool = False, batch_size: int | None = None, pr
         Runs simulated at once; default ``study.batch_size``.  The results do
         not depend on it.
     progress : callable, optional
-        Called as ``progress(done)`` after each batch (e.g. :class:`Progress`).
+        Called as ``progress(done)`` (runs done) before the first batch and after each one
+        (the CLI's :class:`~diagbench.cli.progress.Progress`).
     workers : int or "auto"
         Local worker processes (:class:`~diagbench.studies.executors.LocalPool`);
         1 (default) simulates in this process; ``"auto"``:

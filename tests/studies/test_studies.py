@@ -225,7 +225,7 @@ class _Tty:
 
 
 def test_progress_shows_runs_rate_and_time_left_on_a_terminal_only():
-    from diagbench.studies.runner import Progress
+    from diagbench.cli.progress import Progress
 
     term, pipe = _Tty(True), _Tty(False)
     for stream in (term, pipe):
