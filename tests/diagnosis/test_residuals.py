@@ -81,3 +81,60 @@ def test_run_metrics_definitions():
     none = run_metrics(t, np.zeros(10, int), sums, [], np.zeros(10, bool), 1.0)
     assert none["alarms"] == [] and none["isolation_correct"] is None and none["false_alarm"] is False
     assert none["detection_delay"] is None and none["first_alarm_time"] is None
+
+
+def test_one_persistence_for_bits_and_for_values():
+    """``persistent`` debounces bits (k ones in a row) and, on values, answers every threshold at once."""
+    from diagbench.diagnosis.residuals import persistent
+
+    rng = np.random.default_rng(4)
+    r = rng.random((3, 40))
+    for k in (1, 2, 3, 7, 40, 41):
+        for thr in (0.2, 0.5, 0.8):
+            raw = (r > thr).astype(np.int32)
+            c = np.cumsum(raw, axis=1)  # k consecutive ones: the count over the last k samples is k
+            want = ((c - np.concatenate([np.zeros_like(c[:, :k]), c[:, :-k]], axis=1)) >= k).astype(np.int32)
+            np.testing.assert_array_equal(persistent(raw, k, fill=0), want)
+            np.testing.assert_array_equal(persistent(r, k) > thr, want.astype(bool))
+
+
+def test_the_method_registry_names_both_evaluators_and_builds_each_methods():
+    from diagbench.diagnosis.adaptive import AdaptiveEvaluator
+    from diagbench.diagnosis.methods import EVALUATORS, METHODS, NAMED_EVALUATORS, evaluator_of
+    from diagbench.simulation.scenario import load_scenario
+    from pathlib import Path
+
+    assert EVALUATORS == {"threshold": ThresholdEvaluator, "adaptive": AdaptiveEvaluator}
+    assert tuple(METHODS) == ("paper", "robust") and NAMED_EVALUATORS == ("threshold",)
+    sc = load_scenario(Path(__file__).resolve().parents[2] / "fault_scenarios" / "paper_dlc_100kmh.yaml")
+    assert isinstance(evaluator_of(sc.diagnosis), ThresholdEvaluator)
+    assert isinstance(evaluator_of(sc.replace(method="robust").diagnosis), AdaptiveEvaluator)
+
+
+def test_run_diagnosis_evaluates_each_run_at_its_own_thresholds():
+    """A study's batch: one observer run, each run's residuals at its own thresholds, scores for every threshold."""
+    import dataclasses
+    from pathlib import Path
+
+    from diagbench.diagnosis.methods import evaluate, run_diagnosis
+    from diagbench.simulation.scenario import load_scenario
+
+    d = load_scenario(Path(__file__).resolve().parents[2] / "fault_scenarios" / "paper_dlc_100kmh.yaml").diagnosis
+    rng = np.random.default_rng(1)
+    y, est = rng.normal(size=(4, 30, 3)) * 0.1, rng.normal(size=(4, 30, 3, 3)) * 0.1
+
+    class Bank:
+        def run(self, measured, steer, speed):
+            return est
+
+    thr = [{"ay": 0.1, "yaw_rate": 0.1, "roll_rate": 0.1}, {"ay": 0.2, "yaw_rate": 0.1, "roll_rate": 0.1}] * 2
+    out = run_diagnosis(None, d, np.zeros((4, 30)), np.full((4, 30), 20.0), y, bank=Bank(), thresholds=thr,
+                        scores=True)
+    assert out.residuals is None and [idx for idx, _ in out.groups] == [[0, 2], [1, 3]]
+    for idx, res in out.groups:
+        want = evaluate(dataclasses.replace(d, thresholds=thr[idx[0]]), y[idx], est[idx])
+        np.testing.assert_array_equal(res.decision, want.decision)
+    whole = run_diagnosis(None, d, np.zeros((4, 30)), np.full((4, 30), 20.0), y, bank=Bank())
+    assert whole.groups == () and whole.scores is None
+    for name, v in whole.residuals.values.items():
+        np.testing.assert_array_equal(out.scores[name], v)  # the paper's score is the residual itself
