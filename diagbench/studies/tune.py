@@ -2,7 +2,8 @@
 
 No run is simulated again: residual values do not depend on thresholds, so
 each run's reduced residuals (:mod:`~diagbench.studies.batches`) answer
-every threshold at once.  Definitions:
+every threshold at once.  The statistics are in :mod:`~diagbench.studies.confidence`,
+the detection curves in :mod:`~diagbench.studies.detection`.  Definitions:
 
 * A fault-free run raises a false alarm on sensor ``s`` at threshold ``thr``
   when the fault-free peak of one of its two residuals exceeds ``thr``; on the
