@@ -42,7 +42,7 @@ _API = {
     "ExplainResult": "diagbench.validation.explain",
     "EffectChain": "vehicle_models.effects",
     "EFFECTS": "vehicle_models.effects",
-    "EVALUATORS": "diagbench.diagnosis.residuals",
+    "EVALUATORS": "diagbench.diagnosis.methods",
     "SENSORS": "diagbench.core.signals",
     "DiagbenchError": "diagbench.core.errors",
     "ConfigError": "diagbench.core.errors",
