@@ -1,26 +1,33 @@
 """diagbench: testbench for model-based diagnostics of vehicle inertial sensors.
 
 The public API for scripts (``import diagbench as db``); every name is
-documented where it is defined::
+documented where it is defined.  From the repository root:
 
-    sc = db.load_scenario("fault_scenarios/dlc_100kmh_no_fault.yaml")
-    res = db.simulate(sc.replace(speed="90 km/h"), n_runs=500)    # a BatchResult
-    strict = res.reevaluate(thresholds={"yaw_rate": "5 deg/s"})   # residuals only, no new simulation
-    rows = strict.table()                                          # one row per run
+>>> import diagbench as db
+>>> sc = db.load_scenario("fault_scenarios/paper_yaw_rate_fault.yaml")
+>>> res = db.simulate(sc.replace(duration="5 s"), n_runs=2)           # a BatchResult
+>>> [m["isolated_sensor"] for m in res.metrics]
+['yaw_rate', 'yaw_rate']
+>>> strict = res.reevaluate(thresholds={"yaw_rate": "20 deg/s"})      # residuals only, no new simulation
+>>> [m["isolated_sensor"] for m in strict.metrics]                    # a 12 deg/s bias is below 20 deg/s
+[None, None]
 
-    v = db.load_vehicle("sedan")
-    m = db.load_measurement("examples/track_log.csv")
-    db.compare(v, m).fit_percent(); db.fit(v, m, ["izz"]); db.explain(v, m).verdict
+Measurements (``db.load_measurement``, ``db.compare``, ``db.fit``, ``db.explain``),
+the diagnosis of recorded logs (``db.diagnose``) and studies (``db.load_study``,
+``db.sweep``, ``db.load_sweep``, ``db.tune``) work the same way; the
+documentation's Python API page has an example of each.
 
 Names are imported on first use (PEP 562), so ``import diagbench.core.errors`` from
-the physics packages stays cheap and free of import cycles.  Every function
-here checks its arguments first: a wrong type or value raises
+the physics packages stays cheap and free of import cycles; the ``TYPE_CHECKING``
+block below names them for IDEs and type checkers.  Every function here checks
+its arguments first: a wrong type or value raises
 :class:`~diagbench.core.errors.ArgumentError` naming the argument and what was
 expected.
 """
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
@@ -40,6 +47,12 @@ _API = {
     "FitResult": "diagbench.validation.fit",
     "explain": "diagbench.validation.loop",
     "ExplainResult": "diagbench.validation.explain",
+    "load_study": "diagbench.studies.studyfile",
+    "Study": "diagbench.studies.study",
+    "sweep": "diagbench.studies.runner",
+    "load_sweep": "diagbench.studies.runner",
+    "SweepData": "diagbench.studies.runner",
+    "tune": "diagbench.studies.tune",
     "EffectChain": "vehicle_models.effects",
     "EFFECTS": "vehicle_models.effects",
     "EVALUATORS": "diagbench.diagnosis.methods",
@@ -51,6 +64,24 @@ _API = {
 }
 
 __all__ = sorted(_API) + ["__version__"]
+
+if TYPE_CHECKING:  # what IDEs and type checkers see; at run time each name is imported on first use
+    from diagbench.core.errors import ArgumentError, ConfigError, DataError, DiagbenchError
+    from diagbench.core.signals import SENSORS
+    from diagbench.diagnosis.methods import EVALUATORS
+    from diagbench.measurements import Measurement, load_measurement
+    from diagbench.simulation.batch_result import BatchResult
+    from diagbench.simulation.pipeline import simulate
+    from diagbench.simulation.scenario import Scenario, load_scenario
+    from diagbench.studies.runner import SweepData, load_sweep, sweep
+    from diagbench.studies.study import Study
+    from diagbench.studies.studyfile import load_study
+    from diagbench.studies.tune import tune
+    from diagbench.validation.explain import ExplainResult
+    from diagbench.validation.fit import FitResult
+    from diagbench.validation.loop import CompareResult, compare, explain, fit
+    from vehicle_models.effects import EFFECTS, EffectChain
+    from vehicle_models.params import VehicleParams, load_vehicle
 
 
 # --------------------------------------------------------------------------- arguments checked at the boundary
@@ -146,8 +177,37 @@ def _check_explain(a):
         raise ArgumentError("steps", f"expected an integer >= 1, got {steps!r:.60}")
 
 
+def _instance_arg(args: dict, key: str, module: str, cls: str, made_by: str) -> None:
+    kind = getattr(importlib.import_module(module), cls)
+    if not isinstance(args.get(key), kind):
+        _fail(key, f"a {cls} ({made_by})", args.get(key))
+
+
+def _check_load_study(a):
+    if not _is_path(a.get("path")):
+        _fail("path", "the path of a study YAML file (a str or pathlib.Path)", a.get("path"))
+
+
+def _check_sweep(a):
+    _instance_arg(a, "study", "diagbench.studies.study", "Study", "diagbench.load_study")
+    if not _is_path(a.get("out")):
+        _fail("out", "the sweep folder (a str or pathlib.Path)", a.get("out"))
+
+
+def _check_load_sweep(a):
+    if not _is_path(a.get("out")):
+        _fail("out", "a sweep folder written by diagbench.sweep (a str or pathlib.Path)", a.get("out"))
+
+
+def _check_tune(a):
+    _instance_arg(a, "data", "diagbench.studies.runner", "SweepData", "diagbench.load_sweep")
+    _instance_arg(a, "study", "diagbench.studies.study", "Study", "diagbench.load_study")
+
+
 _CHECKS = {"load_vehicle": _check_load_vehicle, "load_measurement": _check_load_measurement,
-           "compare": _check_compare, "fit": _check_fit, "explain": _check_explain}
+           "compare": _check_compare, "fit": _check_fit, "explain": _check_explain,
+           "load_study": _check_load_study, "sweep": _check_sweep, "load_sweep": _check_load_sweep,
+           "tune": _check_tune}
 
 
 def _checked(func, check):

@@ -105,3 +105,18 @@ def test_validation_calls_return_result_objects(tmp_path):
     assert e.verdict_params["dead_time"] == pytest.approx(0.07, abs=0.01)
     with pytest.raises(db.ArgumentError, match="names"):
         db.fit(v, inp, [])
+
+
+def test_type_checkers_see_every_public_name_where_it_is_defined():
+    """The ``TYPE_CHECKING`` block of diagbench/__init__.py imports each public name from the module that
+    defines it (what an IDE resolves), and the studies and diagnosis entry points are public."""
+    import ast
+
+    tree = ast.parse((ROOT / "diagbench" / "__init__.py").read_text())
+    block = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    seen = {a.name: node.module for node in block.body for a in node.names}
+    from diagbench import _API
+
+    assert seen == {k: v for k, v in _API.items()}, set(seen) ^ set(_API)
+    assert {"load_study", "sweep", "load_sweep", "tune", "EVALUATORS"} <= set(db.__all__)
+    assert set(db.EVALUATORS) == {"threshold", "adaptive"}  # both methods' evaluators

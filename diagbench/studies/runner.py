@@ -45,7 +45,7 @@ from diagbench.reporting.outputs_write import write_atomic
 from diagbench.studies.batches import batch_result, columns
 from diagbench.studies.executors import LocalPool, check_workers, resolve_workers, run_batches
 
-__all__ = ["run_sweep", "load_sweep", "plan_batches", "SweepData"]
+__all__ = ["sweep", "run_sweep", "load_sweep", "plan_batches", "SweepData"]
 
 MANIFEST, PARTS, RESULTS, SUMMARY, LOCK = "study.json", "parts", "results.csv", "sweep.json", ".lock"
 #: files ``tune`` writes into a sweep folder; a sweep that adds runs removes them (they would be stale)
@@ -139,7 +139,7 @@ def _write_results(out: Path, cols, parts, n_runs: int) -> None:
     _atomic_write(out / RESULTS, text.encode())
 
 
-def run_sweep(study, out, force: bool = False, batch_size: int | None = None, progress=None, workers=1,
+def sweep(study, out, force: bool = False, batch_size: int | None = None, progress=None, workers=1,
               scheduler=None) -> dict:
     """Run (or resume) a study's sweep into ``out``.
 
@@ -227,6 +227,10 @@ class _locked:
     def __exit__(self, *exc):
         self.fh.close()
         return False
+
+
+#: :func:`sweep` under the name the CLI and earlier scripts use
+run_sweep = sweep
 
 
 def _sweep(study, out: Path, batch_size, progress, workers, pool) -> dict:
