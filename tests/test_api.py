@@ -8,8 +8,8 @@ import pytest
 
 import diagbench as db
 from diagbench.core.errors import ConfigError
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 DLC100 = ROOT / "fault_scenarios" / "paper_dlc_100kmh.yaml"
 YAW = ROOT / "fault_scenarios" / "paper_yaw_rate_fault.yaml"
 

@@ -7,8 +7,8 @@ import pytest
 
 import diagbench as db
 from diagbench.core.errors import ArgumentError, ConfigError
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "fault_scenarios"
 LOG = ROOT / "examples" / "track_log.csv"
 

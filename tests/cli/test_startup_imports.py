@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 SCEN = ROOT / "fault_scenarios"
 FIGURES = {  # file -> figure size [inches] in write_run_outputs
     "fig_sensors_observers.png": (9, 7.5), "fig_signatures.png": (9, 7), "fig_plant_vs_linear.png": (9, 7.5),

@@ -9,8 +9,8 @@ import pytest
 import diagbench as db
 from diagbench.core.errors import ConfigError
 from observers.ekf import N_BODY, EKFBank
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 SCEN = ROOT / "fault_scenarios"
 
 

@@ -6,8 +6,8 @@ import pytest
 
 import diagbench as db
 from diagbench.diagnosis.detectability import minimal_detectable_bias
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("method", ["paper", "robust"])

@@ -7,6 +7,7 @@ from diagbench.core.errors import ConfigError
 from diagbench.diagnosis.metrics import run_metrics
 from diagbench.diagnosis.methods import make_evaluator
 from diagbench.diagnosis.residuals import DECISIONS, SENSORS, ThresholdEvaluator, signature_matches
+from tests.paths import SCENARIOS
 
 
 def table2(Y, R, L):
@@ -106,7 +107,7 @@ def test_the_method_registry_names_both_evaluators_and_builds_each_methods():
 
     assert EVALUATORS == {"threshold": ThresholdEvaluator, "adaptive": AdaptiveEvaluator}
     assert tuple(METHODS) == ("paper", "robust") and NAMED_EVALUATORS == ("threshold",)
-    sc = load_scenario(Path(__file__).resolve().parents[2] / "fault_scenarios" / "paper_dlc_100kmh.yaml")
+    sc = load_scenario(SCENARIOS / "paper_dlc_100kmh.yaml")
     assert isinstance(evaluator_of(sc.diagnosis), ThresholdEvaluator)
     assert isinstance(evaluator_of(sc.replace(method="robust").diagnosis), AdaptiveEvaluator)
 
@@ -119,7 +120,7 @@ def test_run_diagnosis_evaluates_each_run_at_its_own_thresholds():
     from diagbench.diagnosis.methods import evaluate, run_diagnosis
     from diagbench.simulation.scenario import load_scenario
 
-    d = load_scenario(Path(__file__).resolve().parents[2] / "fault_scenarios" / "paper_dlc_100kmh.yaml").diagnosis
+    d = load_scenario(SCENARIOS / "paper_dlc_100kmh.yaml").diagnosis
     rng = np.random.default_rng(1)
     y, est = rng.normal(size=(4, 30, 3)) * 0.1, rng.normal(size=(4, 30, 3, 3)) * 0.1
 

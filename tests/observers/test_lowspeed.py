@@ -16,8 +16,8 @@ import pytest
 
 import diagbench as db
 from diagbench.diagnosis.validity import validity_report
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 BASE = db.load_scenario(ROOT / "fault_scenarios" / "paper_yaw_rate_fault.yaml")
 
 

@@ -23,10 +23,6 @@ DT = 0.01
 POLES = np.array([-15.0, -18.0, -21.0, -24.0], dtype=complex)
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 @pytest.fixture(scope="module")
 def bank(sedan):

@@ -29,10 +29,6 @@ EXACT = {
 ALL_EXACT = {k: v for e in EXACT.values() for k, v in e.items()}
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 @pytest.fixture(scope="module")
 def plain(sedan):

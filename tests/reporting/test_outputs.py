@@ -6,8 +6,8 @@ import pytest
 import yaml
 
 from diagbench.cli.main import main
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 LOG = ROOT / "examples" / "track_log.csv"
 
 

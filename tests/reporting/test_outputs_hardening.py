@@ -16,8 +16,8 @@ import pytest
 import yaml
 
 from diagbench.cli.main import main
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 SCEN = ROOT / "fault_scenarios"
 BUSY = "is being written by another diagbench process (pid "
 

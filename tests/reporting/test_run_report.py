@@ -16,8 +16,8 @@ from diagbench.reporting.run import write_run_outputs  # noqa: E402
 from diagbench.reporting.run_plots import residual_margin_plot, sensors_plot  # noqa: E402
 from diagbench.diagnosis.residuals import DECISIONS  # noqa: E402
 from diagbench.simulation.scenario import load_scenario  # noqa: E402
+from tests.paths import SCENARIOS as SCEN
 
-SCEN = Path(__file__).resolve().parents[2] / "fault_scenarios"
 
 
 @pytest.fixture(scope="module")

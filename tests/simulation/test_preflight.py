@@ -7,8 +7,8 @@ import diagbench as db
 from diagbench.simulation.pipeline import preflight
 from diagbench.core.errors import ConfigError, DiagbenchError
 from vehicle_models.params import load_vehicle, vehicle_from_dict
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 DLC85 = db.load_scenario(ROOT / "fault_scenarios" / "paper_dlc_85kmh.yaml")
 
 

@@ -8,8 +8,8 @@ import pytest
 from diagbench.reporting.run import summary_dict
 from diagbench.simulation.scenario import load_scenario
 from diagbench.simulation.pipeline import simulate
+from tests.paths import SCENARIOS as SCEN
 
-SCEN = Path(__file__).resolve().parents[2] / "fault_scenarios"
 ECU_DT = 0.01
 
 

@@ -18,8 +18,9 @@ from diagbench.simulation.scenario import load_scenario
 from observers.bank import ObserverBank
 from observers.grid import interpolate
 from vehicle_models.params import load_vehicle
+from tests.paths import SCENARIOS as SCENARIOS_DIR
 
-SCENARIOS = sorted(p for p in (Path(__file__).resolve().parents[2] / "fault_scenarios").glob("*.yaml")
+SCENARIOS = sorted(p for p in SCENARIOS_DIR.glob("*.yaml")
                    if not p.name.startswith("study_"))  # the scenarios (studies are other files)
 
 

@@ -14,8 +14,8 @@ from diagbench.studies import load_study
 from diagbench.studies.runner import SweepData
 from diagbench.studies.confidence import clopper_pearson, rate_per_hour, upper_bound
 from diagbench.studies.tune import recommend_threshold, tune
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 BASE = str(ROOT / "fault_scenarios" / "paper_dlc_85kmh.yaml")
 
 

@@ -17,8 +17,8 @@ from diagbench.cli.main import main
 from diagbench.studies import load_study, load_sweep, run_sweep
 from diagbench.studies.executors import SMALL_SWEEP_S, THREAD_ENV, resolve_workers, run_batches
 from diagbench.studies.runner import plan_batches
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 SCEN = ROOT / "fault_scenarios"
 
 #: 120 runs of 2 s at two speeds (two designs), 20 batches of 6: random faults, fault-free runs, thresholds

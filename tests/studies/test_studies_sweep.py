@@ -13,8 +13,8 @@ from diagbench.core.signals import SENSORS
 from diagbench.studies import load_study, load_sweep, run_sweep
 from diagbench.studies import batches as batches_mod
 from diagbench.studies.batches import RESIDUAL_NAMES
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 SCEN = ROOT / "fault_scenarios"
 
 #: 3 s runs at two speeds, random faults on every sensor, fault-free runs, two noise seeds

@@ -16,8 +16,8 @@ from diagbench.core.errors import ConfigError
 from diagbench.diagnosis.residuals import RESIDUALS, SUMS
 from diagbench.diagnosis.adaptive import AdaptiveEvaluator, read_robust
 from diagbench.core.signals import SENSORS
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 
 BASE = """name: robust_nofloor
 vehicle: sedan

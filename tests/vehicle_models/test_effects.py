@@ -9,10 +9,6 @@ from vehicle_models.linear import linear_matrices
 from vehicle_models.params import G, load_vehicle, vehicle_from_dict
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 @pytest.mark.parametrize("name", sorted(EFFECTS))
 def test_registry_contract(name):

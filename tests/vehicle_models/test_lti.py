@@ -12,10 +12,6 @@ from vehicle_models.params import load_vehicle
 RNG = np.random.default_rng(7)
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 @pytest.mark.parametrize("n", [0, 1, 150])
 def test_dead_time_delays_by_exactly_n_samples(n):
