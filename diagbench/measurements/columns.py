@@ -9,7 +9,7 @@ import numpy as np
 
 from diagbench.core.errors import DataError, UnitError, closest
 from diagbench.core.units import convert_to_si, parse_quantity
-from diagbench.measurements.mapping import CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, _as_mapping
+from diagbench.measurements.mapping import CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, as_mapping
 from diagbench.measurements.readers import READERS, RawTable, npy_channels, parse_hhmmss
 
 __all__ = ["SUFFIX_FORMATS", "read_table", "resolve_columns", "columns_to_si", "check_time"]
@@ -45,14 +45,14 @@ def read_table(path, mapping) -> tuple[Path, ColumnMapping, RawTable]:
     """
     path = Path(path)
     if path.is_dir():
-        m = _as_mapping(mapping)
+        m = as_mapping(mapping)
         if m.format in (None, "npy") and npy_channels(path):
             return path, m, READERS["npy"](path, m)
         raise DataError(f"{path}: is a directory, not a measurement file; give a file in it{_listing(path)}, or a "
                         "folder of per-channel arrays (NAME.npy with its time base NAME_t.npy)")
     if not path.is_file():
         raise DataError(f"{path}: measurement file not found")
-    m = _as_mapping(mapping)
+    m = as_mapping(mapping)
     if m.format == "npy":
         raise DataError(f"{path}: format npy is a folder of per-channel arrays (NAME.npy with NAME_t.npy); give "
                         "the folder, not a file")

@@ -15,7 +15,7 @@ from diagbench.core.schema import check_keys, load_yaml, quantity
 from diagbench.core.units import convert_to_si
 
 __all__ = ["CANONICAL", "REQUIRED", "SIGNALS", "FORMATS", "ColumnSpec", "ColumnMapping",
-           "mapping_from_dict", "read_mapping_file", "unit_factor"]
+           "mapping_from_dict", "read_mapping_file", "unit_factor", "as_mapping"]
 
 #: canonical signal -> (dimension, SI unit label)
 CANONICAL: dict[str, tuple[str, str]] = {
@@ -268,7 +268,23 @@ def read_mapping_file(path) -> ColumnMapping:
     return mapping_from_dict(load_yaml(path, "mapping file"), str(path))
 
 
-def _as_mapping(mapping) -> ColumnMapping:
+def as_mapping(mapping) -> ColumnMapping:
+    """A :class:`ColumnMapping` from what a caller gives: none, a mapping, a dict or a YAML file.
+
+    Parameters
+    ----------
+    mapping : None, ColumnMapping, dict, str or Path
+
+    Returns
+    -------
+    ColumnMapping
+        The empty mapping for None.
+
+    Raises
+    ------
+    ConfigError
+        Another type, or what :func:`mapping_from_dict` / :func:`read_mapping_file` refuse.
+    """
     if mapping is None:
         return ColumnMapping()
     if isinstance(mapping, ColumnMapping):

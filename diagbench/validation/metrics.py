@@ -39,7 +39,9 @@ from diagbench.core.signals import SENSORS
 from diagbench.validation.metrics_failure import (
     DEFAULT_BANDS, band_errors, binned_errors, default_operating_points, failure_intervals, severity_order,
 )
-from diagbench.validation.metrics_signal import Z99, _same_length, _vec, estimate_lag, resid_correlation, signal_metrics
+from diagbench.validation.metrics_signal import (
+    Z99, as_signal, check_same_length, estimate_lag, resid_correlation, signal_metrics,
+)
 
 __all__ = [
     "DEFAULT_BANDS",
@@ -140,7 +142,7 @@ def compare_summary(signals_meas: dict, signals_model: dict, t, inputs: dict, to
     ConfigError
         ``tolerance`` misses a model signal or names an unknown one, or a bad option.
     """
-    t = _vec(t, "time")
+    t = as_signal(t, "time")
     dt_all = np.diff(t)
     if t.size < 3 or not np.all(np.isfinite(t)) or np.any(dt_all <= 0):
         raise DataError("time: expected at least 3 finite, strictly increasing samples")
@@ -159,9 +161,9 @@ def compare_summary(signals_meas: dict, signals_model: dict, t, inputs: dict, to
         operating_point = default_operating_points(t, signals_meas, inputs)
     res = {"signals": {}, "overall_nrmse": None, "where_it_fails": {}, "residual_analysis": {}}
     for name, model in signals_model.items():
-        y, yhat = _vec(signals_meas[name], name), _vec(model, name)
-        _same_length(y, t, name)
-        _same_length(yhat, t, name)
+        y, yhat = as_signal(signals_meas[name], name), as_signal(model, name)
+        check_same_length(y, t, name)
+        check_same_length(yhat, t, name)
         err = y - yhat
         res["signals"][name] = signal_metrics(y, yhat, dt, max_lag, name)
         ivs = failure_intervals(t, err, tolerance[name], min_duration, merge_gap)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from diagbench.core.errors import ConfigError, DataError, closest
-from diagbench.validation.metrics_signal import _same_length, _vec
+from diagbench.validation.metrics_signal import as_signal, check_same_length
 
 __all__ = [
     "DEFAULT_BANDS", "failure_intervals", "severity_order", "binned_errors", "band_errors",
@@ -61,8 +61,8 @@ def failure_intervals(t, err, tolerance, min_duration: float = 0.0, merge_gap: f
     >>> [(round(i["start"], 3), round(i["end"], 3), i["n_samples"]) for i in iv]
     [(1.5, 3.667, 2)]
     """
-    t, err = _vec(t, "failure_intervals t"), _vec(err, "failure_intervals err")
-    _same_length(t, err, "failure_intervals")
+    t, err = as_signal(t, "failure_intervals t"), as_signal(err, "failure_intervals err")
+    check_same_length(t, err, "failure_intervals")
     tol = np.broadcast_to(np.asarray(tolerance, dtype=float), err.shape)
     if np.any(~np.isfinite(tol)) or np.any(tol < 0):
         raise ConfigError(f"tolerance: expected a finite value >= 0, got {tolerance!r}")
@@ -159,7 +159,7 @@ def binned_errors(err, operating_point: dict, bins: dict | None = None, n_defaul
     DataError
         A variable is not a 1-D signal of the length of ``err``.
     """
-    err = _vec(err, "binned_errors err")
+    err = as_signal(err, "binned_errors err")
     bins = dict(bins or {})
     for key in bins:
         if key not in operating_point:
@@ -167,8 +167,8 @@ def binned_errors(err, operating_point: dict, bins: dict | None = None, n_defaul
                               f"expected one of {sorted(operating_point)}")
     out = {}
     for name, x in operating_point.items():
-        x = _vec(x, f"operating point '{name}'")
-        _same_length(x, err, f"operating point '{name}'")
+        x = as_signal(x, f"operating point '{name}'")
+        check_same_length(x, err, f"operating point '{name}'")
         ok = np.isfinite(x) & np.isfinite(err)
         if name in bins:
             edges = np.asarray(bins[name], dtype=float)
@@ -223,7 +223,7 @@ def band_errors(err, dt: float, bands=DEFAULT_BANDS) -> dict:
     DataError
         The error is not 1-D or has no finite sample.
     """
-    e = _vec(err, "band_errors err")
+    e = as_signal(err, "band_errors err")
     ok = np.isfinite(e)
     if not ok.any():
         raise DataError("band_errors: the error has no finite sample")
@@ -268,13 +268,13 @@ def default_operating_points(t, meas: dict, inputs: dict) -> dict:
         Name -> (N,) array, only for the variables that can be formed:
         ``abs_ay`` [m/s^2], ``speed`` [m/s], ``abs_steer_rate`` [rad/s].
     """
-    t = _vec(t, "time")
+    t = as_signal(t, "time")
     src = {**meas, **inputs}
     op = {}
     if "ay" in meas:
-        op["abs_ay"] = np.abs(_vec(meas["ay"], "ay"))
+        op["abs_ay"] = np.abs(as_signal(meas["ay"], "ay"))
     if "speed" in src:
-        op["speed"] = _vec(src["speed"], "speed")
+        op["speed"] = as_signal(src["speed"], "speed")
     if "steer" in src:
-        op["abs_steer_rate"] = np.abs(np.gradient(_vec(src["steer"], "steer"), t))
+        op["abs_steer_rate"] = np.abs(np.gradient(as_signal(src["steer"], "steer"), t))
     return op

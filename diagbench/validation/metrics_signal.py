@@ -13,13 +13,30 @@ from scipy import stats
 
 from diagbench.core.errors import ConfigError, DataError
 
-__all__ = ["Z99", "estimate_lag", "signal_metrics", "resid_correlation"]
+__all__ = ["Z99", "estimate_lag", "signal_metrics", "resid_correlation", "as_signal", "check_same_length"]
 
 Z99 = 2.58  # two-sided 99 % normal quantile, as MATLAB resid
 
 
-def _vec(x, where: str) -> np.ndarray:
-    """1-D float array; a leading batch axis of one is dropped."""
+def as_signal(x, where: str) -> np.ndarray:
+    """1-D float array; a leading batch axis of one is dropped.
+
+    Parameters
+    ----------
+    x : array_like
+        A signal (T,) or a batch of one (1, T).
+    where : str
+        Prefix of the error message.
+
+    Returns
+    -------
+    ndarray (T,)
+
+    Raises
+    ------
+    DataError
+        Not a non-empty 1-D signal (or a batch of one).
+    """
     a = np.asarray(x, dtype=float)
     if a.ndim == 2 and a.shape[0] == 1:
         a = a[0]
@@ -28,7 +45,21 @@ def _vec(x, where: str) -> np.ndarray:
     return a
 
 
-def _same_length(a: np.ndarray, b: np.ndarray, where: str) -> None:
+def check_same_length(a: np.ndarray, b: np.ndarray, where: str) -> None:
+    """Refuse two signals of different shapes.
+
+    Parameters
+    ----------
+    a, b : ndarray
+        The signals.
+    where : str
+        Prefix of the error message.
+
+    Raises
+    ------
+    DataError
+        The shapes differ (the message gives both lengths).
+    """
     if a.shape != b.shape:
         raise DataError(f"{where}: signals have different lengths ({a.size} and {b.size})")
 
@@ -75,7 +106,7 @@ def estimate_lag(y, yhat, dt: float, max_lag: float = 0.5) -> tuple[float, bool]
     >>> round(lag, 3), at_limit
     (0.1, False)
     """
-    y, yhat = _vec(y, "lag"), _vec(yhat, "lag")
+    y, yhat = as_signal(y, "lag"), as_signal(yhat, "lag")
     n = y.size
     m = int(min(math.floor(max_lag / dt + 1e-9), n - 2))
     my, mh = np.isfinite(y), np.isfinite(yhat)
@@ -131,8 +162,8 @@ def signal_metrics(y, yhat, dt: float, max_lag: float = 0.5, name: str = "signal
     DataError
         Not 1-D, different lengths, or no sample where both are finite.
     """
-    y, yhat = _vec(y, name), _vec(yhat, name)
-    _same_length(y, yhat, name)
+    y, yhat = as_signal(y, name), as_signal(yhat, name)
+    check_same_length(y, yhat, name)
     ok = np.isfinite(y) & np.isfinite(yhat)
     n = int(ok.sum())
     if n == 0:
@@ -212,7 +243,7 @@ def resid_correlation(e, u: dict, dt: float, max_lag_samples: int = 25) -> dict:
     DataError
         Too few finite samples (``<= M + 1``), or an input of another length.
     """
-    e = _vec(e, "resid e")
+    e = as_signal(e, "resid e")
     m = int(max_lag_samples)
     if m < 1:
         raise ConfigError(f"max_lag_samples: expected an integer >= 1, got {max_lag_samples!r}")
@@ -229,8 +260,8 @@ def resid_correlation(e, u: dict, dt: float, max_lag_samples: int = 25) -> dict:
     cross, cband, cout = {}, {}, {}
     independent = True
     for name, x in u.items():
-        x = _vec(x, f"resid input '{name}'")
-        _same_length(x, e, f"resid input '{name}'")
+        x = as_signal(x, f"resid input '{name}'")
+        check_same_length(x, e, f"resid input '{name}'")
         ok = ok_e & np.isfinite(x)
         nj = int(ok.sum())
         if nj <= m + 1:
