@@ -6,6 +6,10 @@ band-limited random steer and a slowly varying speed, and adds white
 measurement noise.  It returns the noisy measurement and its noise-free truth,
 so a test can compute the noise floor (NRMSE of the noisy data against the
 truth) exactly.
+
+The drive formulas (:func:`slow_speed`, :func:`band_limited_steer`,
+:func:`steer_for_peak_ay`) are shared with the realistic test-track logs of
+:mod:`~diagbench.validation.tracklog`.
 """
 from __future__ import annotations
 
@@ -18,7 +22,8 @@ from vehicle_models.effects import effects_of
 
 from vehicle_models.response import OUT, simulate_models
 
-__all__ = ["SynthData", "make_measurement", "DEFAULT_NOISE", "CATALOGUE_CASES"]
+__all__ = ["SynthData", "make_measurement", "DEFAULT_NOISE", "CATALOGUE_CASES", "slow_speed", "band_limited_steer",
+           "steer_for_peak_ay"]
 
 #: one hidden-effect dataset per catalogue effect: effect -> (hidden parameters, make_measurement options);
 #: used by the tests and by ``benchmarks/hidden_effects.py``
@@ -43,6 +48,70 @@ CATALOGUE_CASES = {
 
 #: white-noise standard deviations, SI (typical ESC-cluster sensors)
 DEFAULT_NOISE = {"ay": 0.05, "yaw_rate": np.deg2rad(0.15), "roll_rate": np.deg2rad(0.15)}
+
+
+def slow_speed(t, duration: float, lo: float, hi: float) -> np.ndarray:
+    """A speed that varies slowly between ``lo`` and ``hi``: one cosine period over ``duration``, from ``lo``.
+
+    Parameters
+    ----------
+    t : ndarray
+        Times [s].
+    duration : float
+        The period [s].
+    lo, hi : float
+        Lowest and highest speed [m/s].
+
+    Returns
+    -------
+    ndarray
+        ``lo + (hi - lo) * (1 - cos(2 pi t / duration)) / 2`` [m/s].
+    """
+    return lo + (hi - lo) * 0.5 * (1 - np.cos(2 * np.pi * t / duration))
+
+
+def band_limited_steer(rng, n: int, band, dt: float, btype: str = "low") -> np.ndarray:
+    """Band-limited random steer: white noise through a zero-phase 4th-order Butterworth filter.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Draws ``n`` standard normal samples.
+    n : int
+        Number of samples.
+    band : float or (float, float)
+        Cut-off [Hz] (``btype="low"``) or the pass band (``btype="band"``).
+    dt : float
+        Sample period [s].
+    btype : {"low", "band"}
+        Filter type (:func:`scipy.signal.butter`).
+
+    Returns
+    -------
+    ndarray (n,)
+        Not normalised.
+    """
+    return sosfiltfilt(butter(4, band, btype=btype, fs=1.0 / dt, output="sos"), rng.standard_normal(n))
+
+
+def steer_for_peak_ay(vehicle, t, steer, speed, peak_ay: float) -> np.ndarray:
+    """``steer`` scaled so that the *linear* model (no effects) peaks at ``peak_ay``.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    t, steer, speed : ndarray (T,)
+        Times [s], the steer shape [rad], the speed [m/s].
+    peak_ay : float
+        Target peak |a_y| of the linear model [m/s^2].
+
+    Returns
+    -------
+    ndarray (T,)
+        The scaled steer [rad].
+    """
+    lin = simulate_models([(vehicle, [])], t, steer, speed)[0, :, 0]
+    return steer * peak_ay / np.max(np.abs(lin))
 
 
 @dataclass
@@ -164,15 +233,12 @@ def make_measurement(vehicle, hidden: dict | None = None, duration: float = 40.0
     hidden = dict(hidden or {})
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))
     t = np.arange(int(round(duration / dt)) + 1) * dt
-    sos = butter(4, bandwidth, fs=1.0 / dt, output="sos")
-    raw = sosfiltfilt(sos, rng.standard_normal(t.size))
+    raw = band_limited_steer(rng, t.size, bandwidth, dt)
     ramp = np.clip(t / 1.0, 0, 1)  # start from straight running
     steer = raw / np.max(np.abs(raw)) * ramp
     lo, hi = speed
-    spd = lo + (hi - lo) * 0.5 * (1 - np.cos(2 * np.pi * t / duration))
-    # scale the steer so that the linear model peaks at peak_ay
-    y_unit = simulate_models([(vehicle, [])], t, steer, spd)[0]
-    steer = steer * peak_ay / np.max(np.abs(y_unit[:, 0]))
+    spd = slow_speed(t, duration, lo, hi)
+    steer = steer_for_peak_ay(vehicle, t, steer, spd, peak_ay)
     effs = dict(hidden)
     effs.setdefault("tire_saturation", {"friction": vehicle.friction})
     truth = simulate_models([(vehicle, effects_of(effs))], t, steer, spd)[0]

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from scipy.signal import butter, sosfiltfilt
 
 from diagbench.core.errors import ConfigError, closest
 from diagbench.core.signals import G
@@ -25,7 +24,7 @@ from vehicle_models.lti import DeadTime
 from vehicle_models.params import load_vehicle
 from vehicle_models.response import OUT, simulate_models
 
-from diagbench.validation.synth import DEFAULT_NOISE
+from diagbench.validation.synth import DEFAULT_NOISE, band_limited_steer, slow_speed, steer_for_peak_ay
 
 __all__ = ["TrackLog", "make_track_log", "make_track_day", "MANEUVERS", "MAPPING_ERRORS", "ERROR_CODE"]
 
@@ -197,7 +196,7 @@ def _smooth(x) -> np.ndarray:
 
 def _speed(te, duration, speed, brake_from) -> np.ndarray:
     lo, hi = (float(speed),) * 2 if np.ndim(speed) == 0 else (float(x) for x in speed)
-    v = lo + (hi - lo) * 0.5 * (1 - np.cos(2 * np.pi * np.clip(te, 0, None) / duration))
+    v = slow_speed(np.clip(te, 0, None), duration, lo, hi)
     if brake_from is not None:
         vb = float(np.interp(brake_from, te, v))
         after = vb - np.cumsum(BRAKE_DECEL * _smooth((te - brake_from) / 0.3)) * (te[1] - te[0])
@@ -213,7 +212,7 @@ def _shape(maneuver, te, duration, rng, dt) -> np.ndarray:
         tt = np.clip(te, 0, None)
         x = np.sin(2 * np.pi * (SWEEP[0] * tt + (SWEEP[1] - SWEEP[0]) * tt ** 2 / (2 * duration)))
     else:
-        x = sosfiltfilt(butter(4, BAND, btype="band", fs=1.0 / dt, output="sos"), rng.standard_normal(te.size))
+        x = band_limited_steer(rng, te.size, BAND, dt, btype="band")
     return x / np.max(np.abs(x[te >= 0])) * _smooth(te / 2.0)
 
 
@@ -221,8 +220,7 @@ def _steer(vehicle, maneuver, te, v, duration, peak_ay, start_in_turn, rng, dt):
     """Road-wheel steer on the extended grid, and the turn steer (0 if none)."""
     shape = _shape(maneuver, te, duration, rng, dt)
     gentle = GENTLE_AY if maneuver == "step_steer" else peak_ay
-    lin = simulate_models([(vehicle, [])], te, shape, v)[0, :, 0]
-    steer = shape * gentle / np.max(np.abs(lin))
+    steer = steer_for_peak_ay(vehicle, te, shape, v, gentle)
     if maneuver == "step_steer":
         t_on, hold = 0.4 * duration, float(np.clip(0.2 * duration, 2.0, 5.0))
         vs = float(np.interp(t_on, te, v))
