@@ -93,7 +93,7 @@ def test_validation_calls_return_result_objects(tmp_path):
 
     v = db.load_vehicle("sedan")
     d = make_measurement(v, {"steering_dead_time": {"dead_time": 0.07}}, duration=15.0, seed=2)
-    from diagbench.validation.loop import ModelInputs
+    from diagbench.measurements.inputs import ModelInputs
 
     inp = ModelInputs(d.t, d.steer, d.speed, d.y, source="synthetic")
     c = db.compare(v, inp)

@@ -269,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``diagbench`` argument parser.
 
     Sub-commands ``run``, ``check``, ``vehicles``, ``sweep`` and ``tune``, plus ``diagnose``
-    (:mod:`diagbench.diagnosis.logs`) and ``compare``, ``fit`` and ``explain`` from
+    (:mod:`diagbench.cli.diagnose`) and ``compare``, ``fit`` and ``explain`` from
     :mod:`diagbench.cli.validation` when that package imports.  Each
     sub-command sets ``func``, the handler :func:`main` calls.
 
@@ -337,7 +337,7 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
         w.set_defaults(func=func)
     if not extras:
         return p
-    from diagbench.diagnosis.logs import add_parser as add_diagnose
+    from diagbench.cli.diagnose import add_parser as add_diagnose
 
     add_diagnose(sub)
     try:

@@ -1,8 +1,8 @@
 """``diagbench compare | fit | explain``: the model-validation loop on measurements.
 
 Thin layers over :mod:`diagbench.validation.loop`: load the vehicle and the
-log(s) (``--data`` may be given several times; ``--start``/``--end`` cut each
-log in seconds of log time), say on the terminal what was done to the data and
+log(s) (:func:`diagbench.measurements.logs.load_inputs`; ``--data`` may be given
+several times; ``--start``/``--end`` cut each log in seconds of log time), say on the terminal what was done to the data and
 every warning, run the library call, write the JSON, the report and (``fit``,
 ``explain``) the new vehicle file.  Long runs show their progress on a
 terminal (quiet when not a TTY).
@@ -22,7 +22,7 @@ from diagbench.core.signals import SENSOR_DIMENSIONS, SENSORS
 
 from diagbench.validation.loop import DEFAULT_TOLERANCE
 
-__all__ = ["add_commands", "load_inputs", "Progress"]
+__all__ = ["add_commands", "Progress"]
 
 
 def _parse_tolerance(text: str | None) -> dict:
@@ -84,53 +84,6 @@ class Progress:
             self.stream.flush()
 
 
-def _mappings(data, mapping):
-    maps = list(mapping or [])
-    if len(maps) not in (0, 1, len(data)):
-        raise ConfigError(f"--mapping: give one mapping for all {len(data)} logs or one per --data, got {len(maps)}")
-    return maps * len(data) if len(maps) == 1 else (maps or [None] * len(data))
-
-
-def load_inputs(vehicle_path, data_paths, mapping=None, start=None, end=None, keep_held=False, progress=None):
-    """Vehicle, measurement(s) and the checked model inputs of a CLI call.
-
-    Parameters
-    ----------
-    vehicle_path : str or Path
-        Vehicle file or shipped name.
-    data_paths : str, Path or list of them
-        Measurement file(s).
-    mapping : str, Path or list of them, optional
-        Column mapping file(s): one for all logs or one per log.
-    start, end : float, optional
-        Cut each log to ``[start, end]`` seconds of log time.
-    keep_held : bool
-        Keep sample-and-hold channels raw instead of rebuilding them.
-    progress : Progress, optional
-        Stage messages while loading.
-
-    Returns
-    -------
-    tuple
-        ``(VehicleParams, [Measurement, ...], ModelInputs)``.
-    """
-    from diagbench.measurements import load_measurement
-    from vehicle_models.params import load_vehicle
-
-    from diagbench.validation.loop import ModelInputs, model_inputs
-
-    data = list(data_paths) if isinstance(data_paths, (list, tuple)) else [data_paths]
-    maps = mapping if isinstance(mapping, (list, tuple)) else ([mapping] if mapping else [])
-    v = load_vehicle(vehicle_path)
-    ms = []
-    for path, mp in zip(data, _mappings(data, maps)):
-        if progress:
-            progress.say(f"loading {Path(path).name}")
-        ms.append(load_measurement(path, mapping=mp, vehicle=v, start=start, end=end,
-                                   held="keep" if keep_held else "reconstruct"))
-    return v, ms, ModelInputs.concat([model_inputs(m) for m in ms])
-
-
 def _write_vehicle(v, path: Path, header: str) -> None:
     text = "# " + "\n# ".join(header.splitlines()) + "\n" + yaml.safe_dump(v.to_dict(), sort_keys=False)
     path.write_text(text, encoding="utf-8")
@@ -164,14 +117,6 @@ def _num(x, fmt: str = ".3f") -> str:
     return "n/a" if x is None or not np.isfinite(x) else format(x, fmt)
 
 
-def _outputs(inp, vehicle, effects) -> dict:
-    """The model's ``ay, yaw_rate, roll_rate`` on the inputs."""
-    from vehicle_models.effects import effects_of
-
-    y = inp.simulate([(vehicle, effects_of(effects))])[0]
-    return {k: y[:, i] for i, k in enumerate(SENSORS)}
-
-
 def _files(args) -> dict:
     data = [str(d) for d in args.data]
     out = {"vehicle_file": str(args.vehicle), "data_file": data[0] if len(data) == 1 else ", ".join(data)}
@@ -183,6 +128,8 @@ def _files(args) -> dict:
 def _load(args, stage: str):
     prog = Progress(stage)
     from dataclasses import replace
+
+    from diagbench.measurements.logs import load_inputs
 
     v, ms, inp = load_inputs(args.vehicle, args.data, args.mapping, args.start, args.end, args.keep_held, prog)
     return v, ms, replace(inp, intersample=args.intersample), prog
@@ -225,7 +172,7 @@ def _cmd_compare(args) -> int:
 def _cmd_fit(args) -> int:
     from diagbench.reporting.run import atomic_output_dir
 
-    from diagbench.validation.loop import checks, fit
+    from diagbench.validation.loop import checks, fit, model_outputs
     from diagbench.reporting.validation import fit_report
 
     names = [n.strip() for n in args.params.split(",") if n.strip()]
@@ -237,7 +184,7 @@ def _cmd_fit(args) -> int:
 
     doc = {**_files(args), **fr.to_dict(), "data": _data_doc(ms, inp),
            "excitation": excitation(inp.t, inp.steer, inp.speed, inp.y, inp.segments)}
-    doc["warnings"] = checks(fr.vehicle_, inp, _outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
+    doc["warnings"] = checks(fr.vehicle_, inp, model_outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
     vf = fr.vehicle_.replace(effects=fr.effects_)
     with atomic_output_dir(args.out, force=args.force) as tmp:
         (tmp / "fit.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
@@ -261,12 +208,12 @@ def _names(text):
 def _cmd_explain(args) -> int:
     from diagbench.reporting.run import atomic_output_dir
 
-    from diagbench.validation.loop import checks, explain
+    from diagbench.validation.loop import checks, explain, model_outputs
     from diagbench.reporting.validation import explain_report
     from diagbench.validation.sanity import vehicle_info
 
     v, ms, inp, prog = _load(args, "explain")
-    warnings = checks(v, inp, _outputs(inp, v, v.effects), ms)
+    warnings = checks(v, inp, model_outputs(inp, v, v.effects), ms)
     res = explain(v, inp, candidates=_names(args.candidates) or None, steps=args.steps, fit=_names(args.fit),
                   progress=prog, initial=args.initial, intersample=args.intersample)
     prog.close()

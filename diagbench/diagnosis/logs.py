@@ -1,17 +1,17 @@
-"""``diagbench diagnose``: the observer bank, residuals and decision on *measured* logs.
+"""The diagnosis (observer bank, residuals, decision) on *measured* logs: the library of ``diagbench diagnose``.
 
-The logs load exactly as for ``compare`` (:func:`load_logs`, the steps of
-:func:`diagbench.cli.validation.load_inputs` for each log on its own:
-``--data`` repeatable, ``--mapping``, ``--start``/``--end``, gaps, held channels, units);
-the measured steer is the road-wheel angle.  Each gap-free piece of a log
-(:attr:`~diagbench.validation.loop.ModelInputs.segments`) is put on the ECU grid
+The logs load as for ``compare`` (:func:`diagbench.measurements.logs.load_logs`: each
+log on its own; ``--data`` repeatable, ``--mapping``, ``--start``/``--end``, gaps, held
+channels, units); the measured steer is the road-wheel angle.  Each gap-free piece of a log
+(:attr:`~diagbench.measurements.inputs.ModelInputs.segments`) is put on the ECU grid
 (``diagnosis.ecu_rate``; linear interpolation when the log has another rate) and
 diagnosed on its own: the observers restart after a gap.  Faults (``--faults``, a YAML
 list in the scenario's ``faults:`` format, times in seconds of log time) are injected
 onto the logged signals in SI; the files are never modified.  One observer bank,
 designed over the speeds every log reaches, runs through
 :func:`diagbench.diagnosis.methods.run_diagnosis`, the same call as ``run``; ``--method robust``
-selects the robust method there.  Outputs: :mod:`diagbench.reporting.diagnose`.
+selects the robust method there.  The command: :mod:`diagbench.cli.diagnose`; outputs:
+:mod:`diagbench.reporting.diagnose`.
 """
 from __future__ import annotations
 
@@ -23,8 +23,8 @@ import numpy as np
 from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSORS
 
-__all__ = ["add_parser", "command", "read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs",
-           "load_logs", "SegmentDiagnosis", "LogDiagnosis", "SETTLE"]
+__all__ = ["read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs", "SegmentDiagnosis",
+           "LogDiagnosis", "SETTLE"]
 
 #: seconds without decisions after each (re)start of the observers (``--settle``): restarted mid-manoeuvre
 #: on examples/track_log.csv, the calibrated sedan's observers cross a threshold for up to 0.39 s
@@ -83,7 +83,7 @@ def read_diagnosis_file(path=None, method=None):
     ConfigError
         Missing file, unknown key or bad value (named ``FILE.key``).
     """
-    from diagbench.simulation.scenario import _read_diagnosis
+    from diagbench.simulation.scenario import read_diagnosis
     from diagbench.core.schema import load_yaml
 
     data, where = {}, "diagnosis"
@@ -96,7 +96,7 @@ def read_diagnosis_file(path=None, method=None):
     if method is not None:
         data = {**data, "method": method}
         where = f"{where} (--method {method})" if path is not None else "--method"
-    return _read_diagnosis(dict(data), where)
+    return read_diagnosis(dict(data), where)
 
 
 def check_faults(faults, inp, where: str = "faults") -> list:
@@ -226,7 +226,7 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
     vehicle : VehicleParams
         The observers' model.
     inputs : ModelInputs or list of ModelInputs
-        From :func:`~diagbench.validation.loop.model_inputs`, one per log (logs may have
+        From :func:`~diagbench.measurements.inputs.model_inputs`, one per log (logs may have
         different rates: each is put on the ECU grid).
     diagnosis : Diagnosis
         Method, thresholds, poles, ECU rate, ...
@@ -287,156 +287,3 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
         findings.append(f"observers restarted at the start of each of the {len(segs)} piece(s): no decision in "
                         f"the first {settle:g} s of each while they settle (--settle)")
     return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle))
-
-
-def load_logs(vehicle, data, mapping=None, start=None, end=None, keep_held=False, progress=None):
-    """Load each log as ``compare`` does, each on its own (logs of different rates may be mixed).
-
-    Parameters
-    ----------
-    vehicle : str or Path
-        Vehicle file or shipped name.
-    data, mapping : list of str or Path
-        Measurement files; no mapping, one for all logs or one per log.
-    start, end : float, optional
-        Cut each log to ``[start, end]`` seconds of log time.
-    keep_held : bool
-        Keep sample-and-hold channels raw.
-    progress : Progress, optional
-
-    Returns
-    -------
-    tuple
-        ``(VehicleParams, [Measurement, ...], [ModelInputs, ...])``.
-
-    """
-    from vehicle_models.params import load_vehicle
-
-    from diagbench.measurements import load_measurement
-    from diagbench.cli.validation import _mappings
-    from diagbench.validation.loop import model_inputs
-
-    v = load_vehicle(vehicle)
-    ms, inps = [], []
-    for path, mp in zip(data, _mappings(data, mapping or [])):
-        if progress:
-            progress.say(f"loading {Path(path).name}")
-        ms.append(load_measurement(path, mapping=mp, vehicle=v, start=start, end=end,
-                                   held="keep" if keep_held else "reconstruct"))
-        inps.append(model_inputs(ms[-1]))
-    return v, ms, inps
-
-
-# ------------------------------------------------------------------ CLI
-def add_parser(subparsers):
-    """Add the ``diagnose`` sub-command to the ``diagbench`` parser.
-
-    Parameters
-    ----------
-    subparsers : argparse._SubParsersAction
-        The subparsers of the ``diagbench`` parser.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The sub-command's parser (``func`` is :func:`command`).
-    """
-    p = subparsers.add_parser("diagnose", help="run the diagnosis (observers, residuals, decision) on measured logs, "
-                                                "optionally with faults injected; writes summary.json and report.md")
-    opts = {
-        "vehicle": dict(required=True, help="vehicle YAML file (or a shipped vehicle name): the observers' model, "
-                                            "e.g. one calibrated by fit or explain"),
-        "data": dict(required=True, action="append", help="measurement file (CSV, VBO, MAT, MDF); give it several "
-                                                          "times for several logs (a fleet)"),
-        "mapping": dict(action="append", help="column mapping YAML (names, units, signs, offsets): one for all logs "
-                                              "or one per --data"),
-        "method": dict(choices=("paper", "robust"), help="diagnosis method (default: the --diagnosis file's, else "
-                                                         "paper)"),
-        "diagnosis": dict(help="YAML with the scenario's diagnosis: settings (thresholds, poles, persistence, method, "
-                               "robust, ecu_rate), or a scenario file"),
-        "faults": dict(help="YAML list of faults in the scenario's faults: format, injected onto the logged signals "
-                            "(times in s of log time)"),
-        "seed": dict(type=int, default=0, help="seed of injected noise faults (default 0)"),
-        "settle": dict(help="no decision this long after each (re)start of the observers (log start, each gap), "
-                            f"seconds or e.g. '300 ms' (default {SETTLE:g} s)"),
-        "start": dict(type=float, help="use the log from this time on [s of log time]"),
-        "end": dict(type=float, help="use the log up to this time [s of log time]"),
-        "keep-held": dict(action="store_true", help="keep sample-and-hold channels as logged (default: rebuild them)"),
-        "out": dict(required=True, help="output folder (written whole or not at all)"),
-        "force": dict(action="store_true", help="replace an existing non-empty --out folder whole"),
-    }
-    for name, kw in opts.items():
-        p.add_argument(f"--{name}", **kw)
-    p.set_defaults(func=command)
-    return p
-
-
-def _input_files(args) -> list:
-    from vehicle_models.params import resolve_vehicle_path
-
-    from diagbench.core.errors import DiagbenchError
-
-    out = [*args.data, *(args.mapping or []), args.faults, args.diagnosis]
-    try:
-        out.append(resolve_vehicle_path(str(args.vehicle)))
-    except DiagbenchError:
-        pass  # reported when the vehicle loads
-    return [p for p in out if p]
-
-
-def _seconds(text: str, option: str) -> float:
-    """A bare number (seconds, as ``--start``) or a time quantity such as ``'300 ms'``."""
-    from diagbench.core.schema import quantity
-
-    try:
-        return float(text)
-    except ValueError:
-        return quantity(text, "time", option)
-
-
-def command(args) -> int:
-    """Run ``diagbench diagnose`` (parsed by :func:`add_parser`).
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-
-    Returns
-    -------
-    int
-        0 when the diagnosis ran (whether or not it raised alarms).
-
-    Raises
-    ------
-    DiagbenchError
-        A user mistake (bad file, key, value, log); the CLI prints it on one line.
-    """
-    from diagbench.reporting.diagnose import data_doc, diagnose_summary, terminal_lines, write_diagnose_outputs
-    from diagbench.reporting.run import check_output
-    from diagbench.cli.validation import Progress, _outputs
-    from diagbench.validation.loop import checks
-
-    check_output(args.out, _input_files(args), force=args.force)  # before any work
-    diagnosis = read_diagnosis_file(args.diagnosis, args.method)
-    settle = SETTLE if args.settle is None else _seconds(args.settle, "--settle")
-    if not 0 <= settle <= 60:
-        raise ConfigError(f"--settle: expected 0 to 60 s, got {args.settle!r}")
-    faults = read_faults_file(args.faults) if args.faults else []
-    prog = Progress("diagnose")
-    v, ms, inps = load_logs(args.vehicle, args.data, args.mapping, args.start, args.end, args.keep_held, prog)
-    notes = [n for inp in inps for n in check_faults(faults, inp, str(args.faults))]
-    prog.say(f"diagnosing ({diagnosis.method})")
-    res = diagnose_inputs(v, inps, diagnosis, faults, seed=args.seed, settle=settle)
-    res.findings += notes
-    prog.say("checking the model against the logs")
-    pre = [f"{Path(m.source).name}: " if len(ms) > 1 else "" for m in ms]
-    warnings = [p + w for p, m, inp in zip(pre, ms, inps) for w in checks(v, inp, _outputs(inp, v, v.effects), [m])]
-    prog.close()
-    files = {"vehicle_file": str(args.vehicle), "data_files": [str(d) for d in args.data],
-             "mapping_files": [str(m) for m in args.mapping or []], "faults_file": args.faults,
-             "diagnosis_file": args.diagnosis, "start": args.start, "end": args.end, "keep_held": bool(args.keep_held),
-             "seed": int(args.seed), "settle": settle}
-    s = diagnose_summary(res, files, data=data_doc(ms, inps), warnings=warnings)
-    write_diagnose_outputs(res, s, args.out, force=args.force)
-    print("\n".join(terminal_lines(s, args.out)))
-    return 0

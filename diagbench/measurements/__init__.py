@@ -47,14 +47,17 @@ kept and what was left out, and ``quality`` describes the file as read (after th
 Submodules: :mod:`.mapping` (mapping schema), :mod:`.readers` (file formats), :mod:`.multirate`
 (channels on their own time bases), :mod:`.quality` (quality report), :mod:`.loader` (the steps),
 :mod:`.segments`, :mod:`.held`, :mod:`.cleaning`,
-:mod:`.plausibility` (unit checks), :mod:`.records` and :mod:`.measurement`; their public
+:mod:`.plausibility` (unit checks), :mod:`.records`, :mod:`.measurement`, :mod:`.inputs` (the
+model's inputs from a log) and :mod:`.logs` (the log loader of the commands); their public
 names are re-exported here.
 """
 from __future__ import annotations
 
 from diagbench.measurements.cleaning import BRIDGE_MAX_S, LIMITS, find_spikes
 from diagbench.measurements.held import detect_held, reconstruct_held
+from diagbench.measurements.inputs import MIN_MODEL_SPEED, MIN_PIECE, ModelInputs, model_inputs
 from diagbench.measurements.loader import load_measurement
+from diagbench.measurements.logs import load_inputs, load_logs, log_mappings
 from diagbench.measurements.mapping import (
     CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, mapping_from_dict, read_mapping_file,
 )
@@ -72,4 +75,5 @@ __all__ = [
     "find_spikes", "GAP_FACTOR", "IRREGULAR_TOL", "MAX_LISTED", "SPIKE_K", "SPIKE_WINDOW",
     "LIMITS", "BRIDGE_MAX_S", "detect_held", "reconstruct_held",
     "Finding", "Segment", "DroppedSegment", "HeldChannel",
+    "ModelInputs", "model_inputs", "MIN_MODEL_SPEED", "MIN_PIECE", "load_logs", "load_inputs", "log_mappings",
 ]

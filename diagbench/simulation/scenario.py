@@ -73,7 +73,7 @@ def _pole_out(p):
     return p.real if p.imag == 0 else f"{p.real:g}{p.imag:+g}j"
 
 
-def _read_diagnosis(data, where: str) -> Diagnosis:
+def read_diagnosis(data, where: str) -> Diagnosis:
     data = data or {}
     check_keys(data, _DIAG_KEYS, where)
     rate = read_mapping({"ecu_rate": data.get("ecu_rate")},
@@ -321,7 +321,7 @@ def scenario_from_dict(data: dict, where: str = "scenario", base_dir: Path | Non
         if f.start >= duration:
             raise ConfigError(f"{where}.faults: a {f.kind} fault on {f.sensor} starts at {f.start:g} s, "
                               f"after the end of the run ({duration:g} s)")
-    diagnosis = _read_diagnosis(data.get("diagnosis"), f"{where}.diagnosis")
+    diagnosis = read_diagnosis(data.get("diagnosis"), f"{where}.diagnosis")
     ratio = plant["rate"] / driver.rate
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         raise ConfigError(f"{where}.driver.rate: the plant rate ({plant['rate']:g} Hz) must be a whole multiple of "

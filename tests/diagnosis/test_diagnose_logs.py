@@ -8,7 +8,7 @@ injected at known log times and sizes.
 
 The command is reached through :func:`diagbench.cli.main.main`.  Until ``diagbench/cli/main.py``
 registers it, the ``cli`` fixture wraps :func:`diagbench.cli.main.build_parser` to add it
-(:func:`diagbench.diagnosis.logs.add_parser`); once cli.py does, the wrapper finds the command
+(:func:`diagbench.cli.diagnose.add_parser`); once cli.py does, the wrapper finds the command
 already there and adds nothing, so the tests run unchanged.
 """
 import argparse
@@ -21,7 +21,9 @@ import pytest
 import yaml
 
 import diagbench.cli.main as cli_module
-from diagbench.diagnosis.logs import add_parser, diagnose_inputs, load_logs, read_diagnosis_file, read_faults_file
+from diagbench.cli.diagnose import add_parser
+from diagbench.diagnosis.logs import diagnose_inputs, read_diagnosis_file, read_faults_file
+from diagbench.measurements.logs import load_logs
 
 ROOT = Path(__file__).resolve().parents[2]
 LOG = ROOT / "examples" / "track_log.csv"

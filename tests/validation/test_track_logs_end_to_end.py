@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from diagbench.cli.main import main
-from diagbench.cli.validation import load_inputs
+from diagbench.measurements.logs import load_inputs
 from diagbench.validation.tracklog import make_track_day, make_track_log
 from vehicle_models.params import load_vehicle
 
