@@ -2,10 +2,10 @@
 
 Thin layers over :mod:`diagbench.validation.loop`: load the vehicle and the
 log(s) (:func:`diagbench.measurements.logs.load_inputs`; ``--data`` may be given
-several times; ``--start``/``--end`` cut each log in seconds of log time), say on the terminal what was done to the data and
-every warning, run the library call, write the JSON, the report and (``fit``,
-``explain``) the new vehicle file.  Long runs show their progress on a
-terminal (quiet when not a TTY).
+several times; ``--start``/``--end`` cut each log in seconds of log time), say
+on the terminal what was done to the data and every warning, run the library
+call, write the JSON, the report and (``fit``, ``explain``) the new vehicle
+file.  Long runs show their progress on a terminal (quiet when not a TTY).
 """
 from __future__ import annotations
 

@@ -62,7 +62,7 @@ def _cand(effect, n_params, overall, blocks):
 def test_ties_go_to_fewer_parameters_by_the_one_standard_error_rule():
     """A simpler candidate wins when the best one's advantage is within one standard error of the paired block
     differences (computed here by hand), and not when it is consistently beyond it."""
-    from diagbench.validation.explain import TIE_SE, _pick
+    from diagbench.validation.explain_ranking import TIE_SE, pick as _pick
 
     rng = np.random.default_rng(0)
     base = 1.0 + 0.1 * rng.random(12)
