@@ -44,7 +44,8 @@ Nothing is dropped silently: ``Measurement.findings`` says what was done, ``raw`
 whole file in SI, ``valid`` marks the bridged samples, ``segments``/``dropped`` say what was
 kept and what was left out, and ``quality`` describes the file as read (after the cut).
 
-Submodules: :mod:`.mapping` (mapping schema), :mod:`.readers` (file formats), :mod:`.multirate`
+Submodules: :mod:`.mapping` (mapping schema), :mod:`.readers` (the readers by format: :mod:`.text_formats`,
+:mod:`.binary_formats`, returning a :mod:`.raw_table`), :mod:`.multirate`
 (channels on their own time bases), :mod:`.quality` (quality report), :mod:`.loader` (the steps),
 :mod:`.segments`, :mod:`.held`, :mod:`.cleaning`,
 :mod:`.plausibility` (unit checks), :mod:`.records`, :mod:`.measurement`, :mod:`.inputs` (the
@@ -53,6 +54,7 @@ names are re-exported here.
 """
 from __future__ import annotations
 
+from diagbench.measurements.binary_formats import read_mat_table, read_mdf_table
 from diagbench.measurements.cleaning import BRIDGE_MAX_S, LIMITS, find_spikes
 from diagbench.measurements.held import detect_held, reconstruct_held
 from diagbench.measurements.inputs import MIN_MODEL_SPEED, MIN_PIECE, ModelInputs, model_inputs
@@ -63,10 +65,10 @@ from diagbench.measurements.mapping import (
 )
 from diagbench.measurements.measurement import Measurement
 from diagbench.measurements.quality import GAP_FACTOR, IRREGULAR_TOL, MAX_LISTED, SPIKE_K, SPIKE_WINDOW, QualityReport, quality_report
-from diagbench.measurements.readers import (
-    READERS, RawTable, parse_hhmmss, read_csv_table, read_mat_table, read_mdf_table, read_vbo_table, split_header,
-)
+from diagbench.measurements.raw_table import RawTable
+from diagbench.measurements.readers import READERS
 from diagbench.measurements.records import DroppedSegment, Finding, HeldChannel, Segment
+from diagbench.measurements.text_formats import parse_hhmmss, read_csv_table, read_vbo_table, split_header
 
 __all__ = [
     "CANONICAL", "REQUIRED", "SIGNALS", "FORMATS", "ColumnSpec", "ColumnMapping", "Measurement", "QualityReport",

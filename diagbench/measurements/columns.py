@@ -9,8 +9,11 @@ import numpy as np
 
 from diagbench.core.errors import DataError, UnitError, closest
 from diagbench.core.units import convert_to_si, parse_quantity
+from diagbench.measurements.binary_formats import npy_channels
 from diagbench.measurements.mapping import CANONICAL, FORMATS, REQUIRED, SIGNALS, ColumnMapping, ColumnSpec, as_mapping
-from diagbench.measurements.readers import READERS, RawTable, npy_channels, parse_hhmmss
+from diagbench.measurements.raw_table import RawTable
+from diagbench.measurements.readers import READERS
+from diagbench.measurements.text_formats import parse_hhmmss
 
 __all__ = ["SUFFIX_FORMATS", "read_table", "resolve_columns", "columns_to_si", "check_time"]
 

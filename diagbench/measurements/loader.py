@@ -16,7 +16,7 @@ from diagbench.measurements.mapping import REQUIRED, SIGNALS
 from diagbench.measurements.measurement import Measurement
 from diagbench.measurements.plausibility import check_channel_unit, check_kinematics, check_time_unit
 from diagbench.measurements.quality import quality_report
-from diagbench.measurements.readers import RawTable
+from diagbench.measurements.raw_table import RawTable
 from diagbench.measurements.records import FINDING_KINDS, Finding, HeldChannel
 from diagbench.measurements.segments import MAX_REPORTED, Removal, assemble, keep_pieces, split_pieces, time_pieces, trim_pieces
 

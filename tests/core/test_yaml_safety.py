@@ -17,7 +17,7 @@ import yaml
 from diagbench.cli.main import main
 from diagbench.core.errors import ConfigError, DataError
 from diagbench.measurements import load_measurement
-from diagbench.measurements import readers
+from diagbench.measurements import raw_table
 from diagbench.measurements.mapping import read_mapping_file
 from diagbench.simulation.scenario import load_scenario
 from diagbench.core.schema import MAX_YAML_BYTES, MAX_YAML_DEPTH, load_yaml
@@ -213,10 +213,10 @@ def test_measurement_option_integer_too_large():
 def test_measurement_file_size_limit(tmp_path, monkeypatch):
     path = tmp_path / "log.csv"
     shutil.copy(DATA / "canonical.csv", path)
-    monkeypatch.setattr(readers, "MAX_MEASUREMENT_BYTES", 1000)
+    monkeypatch.setattr(raw_table, "MAX_MEASUREMENT_BYTES", 1000)
     with pytest.raises(DataError, match=r"log.csv: measurement file is \d+ bytes, larger than the 1000 bytes limit"):
         load_measurement(path)
-    assert readers.MAX_MEASUREMENT_BYTES == 1000
+    assert raw_table.MAX_MEASUREMENT_BYTES == 1000
 
 
 def test_measurement_size_limit_is_2_gib(tmp_path):

@@ -605,7 +605,7 @@ def test_fuzz_npy_folder(work, folder, mapping):
 
     def every_channel():  # the grid of all channels, whatever the mapping names
         from diagbench.measurements.mapping import ColumnMapping
-        from diagbench.measurements.readers import read_npy_dir
+        from diagbench.measurements.binary_formats import read_npy_dir
 
         table = read_npy_dir(d, ColumnMapping())
         got = table.load(list(table.columns))

@@ -20,7 +20,7 @@ from diagbench.core.errors import DataError
 from diagbench.measurements import load_measurement
 from diagbench.measurements.mapping import ColumnMapping
 from diagbench.measurements.multirate import resample
-from diagbench.measurements.readers import read_npy_dir
+from diagbench.measurements.binary_formats import read_npy_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 COMMA = ROOT.parent / "shared" / "data" / "comma2k19-example"
@@ -179,7 +179,7 @@ def test_mdf_channel_groups_on_different_rasters(tmp_path, monkeypatch, chans):
 
     monkeypatch.setitem(sys.modules, "asammdf", types.SimpleNamespace(MDF=MDF))
     (tmp_path / "x.mf4").write_bytes(b"")
-    from diagbench.measurements.readers import read_mdf_table
+    from diagbench.measurements.binary_formats import read_mdf_table
 
     table = read_mdf_table(tmp_path / "x.mf4", ColumnMapping())
     got = table.load(["time", "Speed", "IMU_y"])
