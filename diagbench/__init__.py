@@ -114,7 +114,7 @@ def _measurement_arg(args: dict, key: str = "measurement") -> None:
     from pathlib import Path
 
     from diagbench.measurements import Measurement
-    from diagbench.validation.loop import ModelInputs
+    from diagbench.measurements.inputs import ModelInputs
 
     v = args.get(key)
     items = list(v) if isinstance(v, (list, tuple)) else [v]
