@@ -47,6 +47,8 @@ _API = {
     "FitResult": "diagbench.validation.fit",
     "explain": "diagbench.validation.loop",
     "ExplainResult": "diagbench.validation.explain",
+    "diagnose": "diagbench.diagnosis.logs",
+    "LogDiagnosis": "diagbench.diagnosis.logs",
     "load_study": "diagbench.studies.studyfile",
     "Study": "diagbench.studies.study",
     "sweep": "diagbench.studies.runner",
@@ -68,6 +70,7 @@ __all__ = sorted(_API) + ["__version__"]
 if TYPE_CHECKING:  # what IDEs and type checkers see; at run time each name is imported on first use
     from diagbench.core.errors import ArgumentError, ConfigError, DataError, DiagbenchError
     from diagbench.core.signals import SENSORS
+    from diagbench.diagnosis.logs import LogDiagnosis, diagnose
     from diagbench.diagnosis.methods import EVALUATORS
     from diagbench.measurements import Measurement, load_measurement
     from diagbench.simulation.batch_result import BatchResult
@@ -183,6 +186,11 @@ def _instance_arg(args: dict, key: str, module: str, cls: str, made_by: str) -> 
         _fail(key, f"a {cls} ({made_by})", args.get(key))
 
 
+def _check_diagnose(a):
+    _vehicle_arg(a, "vehicle")
+    _measurement_arg(a, "data")
+
+
 def _check_load_study(a):
     if not _is_path(a.get("path")):
         _fail("path", "the path of a study YAML file (a str or pathlib.Path)", a.get("path"))
@@ -206,7 +214,7 @@ def _check_tune(a):
 
 _CHECKS = {"load_vehicle": _check_load_vehicle, "load_measurement": _check_load_measurement,
            "compare": _check_compare, "fit": _check_fit, "explain": _check_explain,
-           "load_study": _check_load_study, "sweep": _check_sweep, "load_sweep": _check_load_sweep,
+           "diagnose": _check_diagnose, "load_study": _check_load_study, "sweep": _check_sweep, "load_sweep": _check_load_sweep,
            "tune": _check_tune}
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSORS
 
-__all__ = ["read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs", "SegmentDiagnosis",
+__all__ = ["diagnose", "read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs", "SegmentDiagnosis",
            "LogDiagnosis", "SETTLE"]
 
 #: seconds without decisions after each (re)start of the observers (``--settle``): restarted mid-manoeuvre
@@ -287,3 +287,70 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
         findings.append(f"observers restarted at the start of each of the {len(segs)} piece(s): no decision in "
                         f"the first {settle:g} s of each while they settle (--settle)")
     return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle))
+
+
+def diagnose(vehicle, data, mapping=None, method=None, diagnosis=None, faults=None, seed: int = 0,
+             settle: float = SETTLE, start=None, end=None, keep_held: bool = False) -> LogDiagnosis:
+    """Diagnose recorded logs: what ``diagbench diagnose`` computes, without writing anything.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, str or Path
+        The observers' model: a loaded vehicle, a vehicle file or a shipped name.
+    data : Measurement, ModelInputs, str, Path or a list of them
+        The logs (loaded, or files and folders loaded as ``compare`` does).
+    mapping : str, Path, dict or a list of them, optional
+        Column mapping(s) of the files: none, one for all or one per log.
+    method : str, optional
+        ``paper`` (default) or ``robust``; overrides the ``diagnosis`` file's ``method``.
+    diagnosis : str or Path, optional
+        A YAML file of the scenario's ``diagnosis:`` keys, or a scenario file.
+    faults : str, Path or list of Fault, optional
+        Faults injected onto the logged signals (a YAML file in the scenario's ``faults:``
+        format, times in seconds of log time).
+    seed : int
+        Seed of ``noise`` faults.
+    settle : float
+        Seconds without decisions after each (re)start of the observers [s].
+    start, end : float, optional
+        Cut each file to ``[start, end]`` seconds of log time.
+    keep_held : bool
+        Keep sample-and-hold channels raw instead of rebuilding them.
+
+    Returns
+    -------
+    LogDiagnosis
+        One :class:`SegmentDiagnosis` per gap-free piece; ``findings`` says what was done
+        to the logs (and which faults fall outside them).
+
+    Examples
+    --------
+    >>> import diagbench as db
+    >>> from diagbench.diagnosis.residuals import DECISIONS
+    >>> res = db.diagnose("sedan", "examples/track_log.csv", faults="examples/faults_yaw_bias.yaml")
+    >>> yaw = [s.t[s.output.residuals.decision[0] == DECISIONS.index("yaw_rate")] for s in res.segments]
+    >>> round(float(min(t[0] for t in yaw if t.size)), 2)    # the 5 deg/s bias starts at 20 s of log time
+    20.0
+    """
+    from vehicle_models.params import VehicleParams, load_vehicle
+
+    from diagbench.measurements.inputs import ModelInputs, model_inputs
+    from diagbench.measurements.loader import load_measurement
+    from diagbench.measurements.logs import log_mappings
+    from diagbench.measurements.measurement import Measurement
+
+    v = vehicle if isinstance(vehicle, VehicleParams) else load_vehicle(vehicle)
+    items = list(data) if isinstance(data, (list, tuple)) else [data]
+    maps = mapping if isinstance(mapping, (list, tuple)) else ([mapping] if mapping is not None else [])
+    inputs = []
+    for item, mp in zip(items, log_mappings(items, maps)):
+        if not isinstance(item, (Measurement, ModelInputs)):
+            item = load_measurement(item, mapping=mp, vehicle=v, start=start, end=end,
+                                    held="keep" if keep_held else "reconstruct")
+        inputs.append(item if isinstance(item, ModelInputs) else model_inputs(item))
+    where = str(faults) if isinstance(faults, (str, Path)) else "faults"
+    faults = read_faults_file(faults) if isinstance(faults, (str, Path)) else list(faults or [])
+    notes = [n for inp in inputs for n in check_faults(faults, inp, where)]
+    res = diagnose_inputs(v, inputs, read_diagnosis_file(diagnosis, method), faults, seed=seed, settle=settle)
+    res.findings += notes
+    return res
