@@ -10,8 +10,8 @@ import yaml
 from diagbench.cli.main import main
 from diagbench.validation.synth import make_measurement
 from vehicle_models.params import load_vehicle
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

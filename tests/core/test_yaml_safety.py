@@ -22,10 +22,9 @@ from diagbench.measurements.mapping import read_mapping_file
 from diagbench.simulation.scenario import load_scenario
 from diagbench.core.schema import MAX_YAML_BYTES, MAX_YAML_DEPTH, load_yaml
 from vehicle_models.params import load_vehicle, shipped_vehicles
-from tests.paths import ROOT
+from tests.paths import DATA, ROOT
 
 SCEN = ROOT / "fault_scenarios" / "paper_yaw_rate_fault.yaml"
-DATA = ROOT / "tests" / "data"
 
 
 def bomb(levels: int = 9, key: str = "lol") -> str:

@@ -24,8 +24,8 @@ import diagbench.cli.main as cli_module
 from diagbench.cli.diagnose import add_parser
 from diagbench.diagnosis.logs import diagnose_inputs, read_diagnosis_file, read_faults_file
 from diagbench.measurements.logs import load_logs
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 LOG = ROOT / "examples" / "track_log.csv"
 FAULTS_5 = ROOT / "examples" / "faults_yaw_bias.yaml"
 HIDDEN = {"steering_dead_time": {"dead_time": 0.06}, "roll_gravity": {}}  # examples/make_track_log.py

@@ -51,9 +51,8 @@ from diagbench.measurements import load_measurement  # noqa: E402
 from diagbench.measurements.mapping import CANONICAL, mapping_from_dict, read_mapping_file  # noqa: E402
 from diagbench.simulation.scenario import SCENARIO_KEYS, load_scenario, scenario_from_dict  # noqa: E402
 from vehicle_models.params import VEHICLE_FIELDS, load_vehicle, shipped_vehicles  # noqa: E402
+from tests.paths import DATA, ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
-DATA = ROOT / "tests" / "data"
 
 _COMMON = dict(deadline=None, database=None, print_blob=True,
                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,

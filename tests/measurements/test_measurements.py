@@ -16,9 +16,8 @@ from diagbench.measurements import (
 )
 from vehicle_models.component_params import SteeringParams
 from vehicle_models.params import load_vehicle
+from tests.paths import DATA, ROOT
 
-DATA = Path(__file__).resolve().parents[1] / "data"
-ROOT = Path(__file__).resolve().parents[2]
 CANON = DATA / "canonical.csv"
 NAMES = ["time", "speed", "steer", "ay", "yaw_rate", "roll_rate", "roll"]
 G0 = 9.80665

@@ -21,8 +21,8 @@ from diagbench.measurements import load_measurement
 from diagbench.measurements.mapping import ColumnMapping
 from diagbench.measurements.multirate import resample
 from diagbench.measurements.binary_formats import read_npy_dir
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 COMMA = ROOT.parent / "shared" / "data" / "comma2k19-example"
 MAPPING = ROOT / "examples" / "mappings" / "comma2k19.yaml"
 

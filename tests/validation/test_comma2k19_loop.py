@@ -17,8 +17,8 @@ import pytest
 
 import diagbench
 from diagbench.measurements import load_measurement
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data" / "comma2k19-example"
 MAPPING = ROOT / "examples" / "mappings" / "comma2k19.yaml"
 VEHICLE = "suv"  # the closest shipped vehicle to the logged Toyota RAV4 (not the RAV4's own data)

@@ -9,10 +9,6 @@ from vehicle_models.params import load_vehicle
 MOUNT = {"yaw": np.deg2rad(3.0), "pitch": np.deg2rad(4.0), "roll": np.deg2rad(2.0)}
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 def test_mounting_yaw_needs_longitudinal_acceleration(sedan):
     """a_y reads -yaw a_x: at constant speed the yaw angle is not identifiable, with a_x it is fitted."""

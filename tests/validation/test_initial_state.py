@@ -18,14 +18,10 @@ from vehicle_models.effects import effects_of
 from vehicle_models.params import load_vehicle
 from vehicle_models.initial_estimate import INITIAL_WINDOW, estimate_initial_state
 from vehicle_models.response import simulate_models
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 DT = 0.01
 
-
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
 
 
 def _log(vehicle, effects, cut=3.0, gain=1.0, seed=1):

@@ -22,10 +22,6 @@ from vehicle_models.plant import NonlinearPlant
 from vehicle_models.response import simulate_model, simulate_models
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 def _nrmse(a, b):
     return np.sqrt(np.mean((a - b) ** 2, axis=0)) / np.std(b, axis=0)

@@ -33,10 +33,6 @@ def heldout_floor(d, fit_fraction=0.7):
     return d.noise_floor(fit_fraction)["overall"]
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 @pytest.mark.parametrize("effect", sorted(CASES))
 def test_explain_finds_the_hidden_effect(sedan, effect):

@@ -24,10 +24,6 @@ DEG = np.pi / 180.0
 
 
 # ----------------------------------------------------------------------------- helpers
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 @pytest.fixture(scope="module")
 def sedan_as_truth(sedan, tmp_path_factory):

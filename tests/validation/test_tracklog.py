@@ -15,10 +15,6 @@ from vehicle_models.response import simulate_models
 G0 = 9.80665
 
 
-@pytest.fixture(scope="module")
-def sedan():
-    return load_vehicle("sedan")
-
 
 @pytest.fixture(scope="module")
 def real(sedan):
