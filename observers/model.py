@@ -11,7 +11,6 @@ import numpy as np
 
 from vehicle_models.effects import augmented_matrices
 from vehicle_models.linear import linear_model
-from vehicle_models.lti import discretise
 from vehicle_models.params import VehicleParams
 
 __all__ = ["tabulate_model", "placed_states", "vehicle_modes"]
@@ -67,7 +66,7 @@ def tabulate_model(vehicle: VehicleParams, grid, dt: float, effects=(), extra=No
     g = grid.size
     speeds = grid if extra is None else np.concatenate([grid, np.asarray(extra, dtype=float).reshape(-1)])
     m = augmented_matrices(vehicle, speeds, list(effects), pade=True)
-    Ad, Bd = discretise(m.A, m.B, dt)
+    Ad, Bd = m.discretise(dt)
     tables = {"A": m.A, "B": m.B, "C": m.C, "D": m.D, "Ad": Ad, "Bd": Bd}
     out = {k: v if extra is None else v[:g] for k, v in tables.items()}
     out.update({"offset": np.asarray(m.offset, dtype=float).copy(), "states": tuple(m.states),
