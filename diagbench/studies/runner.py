@@ -77,10 +77,6 @@ def plan_batches(study, todo, batch_size: int | None = None) -> list:
     return [g[a:a + size] for g in groups.values() for a in range(0, len(g), size)]
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    write_atomic(path, data)
-
-
 def _prepare(study, out: Path, force: bool, write: bool = True) -> None:
     """Refuse a folder the sweep must not use; with ``write``, make (or start again) the sweep folder."""
     manifest = json.dumps(study.manifest(), sort_keys=True, default=str)
@@ -110,7 +106,7 @@ def _prepare(study, out: Path, force: bool, write: bool = True) -> None:
                               "changed); choose a new folder, or --force to start again")
         else:  # the same study: continued
             if write and mpath.read_text(encoding="utf-8") != manifest + "\n":  # another --runs
-                _atomic_write(mpath, (manifest + "\n").encode())
+                write_atomic(mpath, (manifest + "\n").encode())
             if write and not (out / MARKER).is_file():  # a sweep folder of an older diagbench
                 write_marker(out)
             return
@@ -118,7 +114,7 @@ def _prepare(study, out: Path, force: bool, write: bool = True) -> None:
         return
     (out / PARTS).mkdir(parents=True, exist_ok=True)
     write_marker(out)
-    _atomic_write(mpath, (manifest + "\n").encode())
+    write_atomic(mpath, (manifest + "\n").encode())
 
 
 def _read_parts(out: Path) -> list:
@@ -136,7 +132,7 @@ def _write_results(out: Path, cols, parts, n_runs: int) -> None:
             if i < n_runs:
                 lines[int(i)] = str(line)
     text = ",".join(cols) + "\n" + "".join(lines[i] for i in sorted(lines))
-    _atomic_write(out / RESULTS, text.encode())
+    write_atomic(out / RESULTS, text.encode())
 
 
 def sweep(study, out, force: bool = False, batch_size: int | None = None, progress=None, workers=1,
@@ -254,7 +250,7 @@ def _sweep(study, out: Path, batch_size, progress, workers, pool) -> dict:
             part = out / PARTS / f"part-{batch[0].index:09d}-{len(batch):06d}.npz"
             buf = io.BytesIO()
             np.savez(buf, rows=np.array(lines), **res)
-            _atomic_write(part, buf.getvalue())
+            write_atomic(part, buf.getvalue())
             fh.write("".join(lines))
             fh.flush()
             parts.append({"rows": np.array(lines), **res})
@@ -269,7 +265,7 @@ def _sweep(study, out: Path, batch_size, progress, workers, pool) -> dict:
             run_batches(pool or LocalPool(study, n), batches, lambda b: study.cache_key(b[0]), keep)
     _write_results(out, cols, parts, study.runs)
     summary = _summary(study, load_sweep(out, study.runs), len(todo))
-    _atomic_write(out / SUMMARY, (json.dumps(summary, indent=2, sort_keys=False) + "\n").encode())
+    write_atomic(out / SUMMARY, (json.dumps(summary, indent=2, sort_keys=False) + "\n").encode())
     summary["simulated"] = len(todo)
     return summary
 
