@@ -1,4 +1,4 @@
-"""Plots of the comparison results (drawing only; the numbers come from :mod:`.metrics`).
+"""Plots of the comparison results (drawing only; the numbers come from :mod:`diagbench.validation.metrics`).
 
 Every function takes ``ax=None``: without an axes a new :class:`matplotlib.figure.Figure`
 on the Agg canvas is made (:func:`new_axes`; no pyplot, no display needed; save with
