@@ -82,6 +82,8 @@ def test_every_command_of_the_page_runs_as_written(page, tmp_path):
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
                MPLBACKEND="Agg")
     for body, shown in blocks:
+        if "../shared" in body and not (ROOT.parent / "shared").is_dir():  # as tests/validation/test_comma2k19_loop
+            pytest.skip(f"{page.name}: a block reads ../shared (the real logs), which is not beside this checkout")
         proc = subprocess.run(["bash", "-e", "-c", body], cwd=work, env=env, capture_output=True, text=True)
         printed = proc.stdout + proc.stderr
         assert proc.returncode == 0, f"{page.name}: this block failed ({proc.returncode}):\n{body}\n{printed[-3000:]}"
