@@ -55,6 +55,14 @@ LAG_NOISE = 1e-3
 UNCERTAINTY = {"cornering_stiffness_front": 0.03, "cornering_stiffness_rear": 0.03, "friction": 0.03, "izz": 0.03}
 #: Correlation time [s] of the model error those uncertainties cause (it is not white).
 MODEL_ERROR_TIME = 0.1
+#: The input-bias states of real driving (``robust.real_driving``): a steer zero offset [rad] (the tyres
+#: see ``steer - offset``) and the road's lateral gravity component [m/s^2] (bank and crown: it drives
+#: ``v_y'`` and the body-fixed accelerometer does not read it).
+BIAS_STATES = ("steer_offset", "bank")
+#: their prior 1-sigma and random-walk density (SI, per sqrt(s)) when not set
+BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.3, 0.05)}
+#: Time constant [s] of the causal low pass on the speed's derivative (the filters' a_x)
+AX_FILTER = 0.1
 #: Relative finite-difference step of the Jacobian.
 FD_STEP = 1e-6
 N_BODY = 4
@@ -105,11 +113,37 @@ class EKFBank:
         q = np.asarray((settings or {}).get("process_noise", PROCESS_NOISE), dtype=float)
         if q.shape != (N_BODY,) or np.any(~np.isfinite(q)) or np.any(q < 0):
             raise ConfigError(f"diagnosis.robust.process_noise: expected 4 densities >= 0 (v_y, r, p, phi), got {q!r}")
-        q = np.concatenate([q, np.full(self.nz - N_BODY, LAG_NOISE)])
-        self.Q = np.diag(q ** 2 * self.dt)
+        cfg = dict(settings or {})
+        self.n_plant = self.nz
+        #: the input-bias states of real driving (a steer zero offset, the road's lateral gravity)
+        self.biases = BIAS_STATES if cfg.get("real_driving") else ()
+        self.nz = self.n_plant + len(self.biases)
+        b_std = [float(cfg.get(f"{b}_std", BIAS_DEFAULTS[b][0])) for b in self.biases]
+        b_drift = [float(cfg.get(f"{b}_drift", BIAS_DEFAULTS[b][1])) for b in self.biases]
+        q = np.concatenate([q, np.full(self.n_plant - N_BODY, LAG_NOISE), b_drift])
+        # per observer (3, nz, nz): the bank is the a_y observer's alone -- from a rate sensor it cannot be told
+        # from a steer offset, and a free bank state would move that observer's a_y estimate by g sin(bank)
+        only_ay = np.array([[1.0 if (b != "bank" or i == 0) else 0.0 for b in self.biases] for i in range(3)])
+        keep = np.concatenate([np.ones((3, self.n_plant)), only_ay], axis=1)
+        self.Q = keep[:, :, None] * np.diag(q ** 2 * self.dt)[None]
+        self._bias_prior = only_ay * np.square(b_std)
         self.R = design_noise(vehicle.sensors, SENSORS) ** 2
-        unc = dict((settings or {}).get("uncertainty", UNCERTAINTY))
+        #: the model's measured error (``model_error:`` of a calibrated vehicle file), if used
+        self.model_error = vehicle.model_error if cfg.get("use_model_error", True) else None
+        self.coverage = None
+        default_unc = {} if self.model_error is not None else UNCERTAINTY
+        unc = dict(cfg.get("uncertainty", default_unc))
+        if self.biases or self.model_error is not None:
+            # real driving: a_x (from the speed) moves load between the axles in the filters' model
+            base_pt = max(chain.vehicle(vehicle).pitch_transfer, 1.0 if self.biases else 0.0)
+        else:
+            base_pt = None
         base = chain.vehicle(vehicle)
+        if base_pt is not None and base_pt != base.pitch_transfer:
+            import dataclasses
+
+            base = dataclasses.replace(base, pitch_transfer=base_pt)
+            self.plant = NonlinearPlant(base, relaxation_length=relax)
         self._perturbed = []
         for name, rel in unc.items():
             value = getattr(base, name, None)
@@ -128,16 +162,24 @@ class EKFBank:
         x[..., self.sel] = z
         return x
 
-    def _f(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Derivatives ``(..., nz)`` of the filter states ``z (..., nz)`` (plant states :attr:`sel`)."""
-        return self.plant.derivatives(0.0, self._state(z), u)[..., self.sel]
+    def _f(self, z: np.ndarray, u: np.ndarray, plant=None) -> np.ndarray:
+        """Derivatives ``(..., nz)`` of the filter states ``z (..., nz)`` (plant states :attr:`sel`, then the biases)."""
+        plant = self.plant if plant is None else plant
+        if not self.biases:
+            return plant.derivatives(0.0, self._state(z), u)[..., self.sel]
+        m = self.n_plant
+        u = np.array(u, dtype=float)
+        u[..., 0] -= z[..., m]  # the tyres see the steer less its zero offset
+        out = np.zeros(z.shape)
+        out[..., :m] = plant.derivatives(0.0, self._state(z[..., :m]), u)[..., self.sel]
+        out[..., 0] += z[..., m + 1]  # the road's lateral gravity drives v_y
+        return out
 
     def _model_error(self, z, u, f0):
         """Derivative errors ``(k, ..., nz)`` of the parameter uncertainties at ``z``."""
         if not self._perturbed:
             return np.zeros((0,) + z.shape)
-        x = self._state(z)
-        return np.stack([p.derivatives(0.0, x, u)[..., self.sel] - f0 for p in self._perturbed])
+        return np.stack([self._f(z, u, p) - f0 for p in self._perturbed])
 
     def _rk4(self, z, u, f0):
         h = self.dt
@@ -159,13 +201,13 @@ class EKFBank:
         pts[..., idx + 1, idx] += eps
         uu = np.broadcast_to(u[..., None, :], pts.shape[:-1] + (u.shape[-1],))
         fs = self._f(pts, uu)
-        hs = self._outputs(pts, fs, uu[..., 1])
+        hs = self._outputs(pts, fs, uu[..., 1], uu[..., 2] if uu.shape[-1] > 2 else None)
         f0, h0 = fs[..., 0, :], hs[..., 0, :]
         A = np.swapaxes((fs[..., 1:, :] - f0[..., None, :]) / eps[..., :, None], -1, -2)
         H = np.swapaxes((hs[..., 1:, :] - h0[..., None, :]) / eps[..., :, None], -1, -2)
         return f0, A, H
 
-    def _outputs(self, z, f0, vx):
+    def _outputs(self, z, f0, vx, ax=None):
         """What the sensors read, ``h = [a_y, r, p]`` (..., 3), from the body state and its derivative.
 
         The CG signals with the vehicle's instantaneous measurement-chain
@@ -173,9 +215,12 @@ class EKFBank:
         effects' ``nonlinear_output``); latencies are applied to whole series in
         :meth:`run`.
         """
-        sig = {"ay": f0[..., 0] + vx * z[..., 1], "yaw_rate": z[..., 1], "roll_rate": z[..., 2], "roll": z[..., 3],
+        ay = f0[..., 0] + vx * z[..., 1]
+        if self.biases:  # the accelerometer reads the specific force: the road's gravity component is not in it
+            ay = ay - z[..., self.n_plant + 1]
+        sig = {"ay": ay, "yaw_rate": z[..., 1], "roll_rate": z[..., 2], "roll": z[..., 3],
                "yaw_acc": f0[..., 1], "roll_acc": f0[..., 2],
-               "speed": vx, "ax": np.zeros_like(vx)}  # the EKF has no a_x input: level running (no steer here)
+               "speed": vx, "ax": np.zeros_like(vx) if ax is None else ax}
         for e in self.chain.effects:
             e.nonlinear_output(sig)
         return np.stack([sig["ay"], sig["yaw_rate"], sig["roll_rate"]], axis=-1)
@@ -218,16 +263,37 @@ class EKFBank:
         n, T = steer.shape
         if self.chain.steer_delay or self.chain.steer_lags or self.chain.steer_offset:  # what the tyres see
             steer = np.stack([self.chain.steer_series(s, self.dt) for s in steer]) if T else steer
-        lat, steer_o, speed_o = self._observer_inputs(steer, speed)
+        lat, u_o = self._observer_inputs(steer, speed)
         est = np.empty((n, T, 3, 3))
         std = np.empty((n, T, 3, 3))
         if T == 0:
             return est, std
         z, P = self._prior(steer, speed)
-        self._filter(y, steer_o, speed_o, z, P, est, std)
+        self._filter(y, u_o, z, P, est, std)
         if lat.any():
             self._align_latencies(est, std, lat)
+        if self.model_error is not None:
+            self._add_model_error(est, std, speed)
         return est, std
+
+    def _add_model_error(self, est, std, speed) -> None:
+        """Widen each residual's std by the model's measured error at its regime, in place.
+
+        The error of sensor ``j``'s signal at the ``|a_y|`` observer ``i`` estimates and the speed
+        (:meth:`vehicle_models.model_error.ModelError.lookup`), less the sensor's own noise (the
+        measured error includes it and ``std`` has it already), adds in quadrature.  The share of
+        samples outside the calibrated regimes is kept in :attr:`coverage`.
+        """
+        me = self.model_error
+        abs_ay = np.abs(est[..., :, 0])  # (n, T, 3): each observer's own a_y estimate
+        v = speed[..., None]
+        outside = np.zeros(abs_ay.shape, bool)
+        for j, s in enumerate(SENSORS):
+            rms, _, covered = me.lookup(s, abs_ay, v)
+            std[..., j] = np.sqrt(std[..., j] ** 2 + np.maximum(rms ** 2 - self.R[j], 0.0))
+            outside |= ~covered
+        self.coverage = {"outside_share": float(outside.mean()), "max_abs_ay": float(np.max(abs_ay)),
+                         "calibrated_up_to": float(me.max_abs_ay)}
 
     def _checked_inputs(self, y, steer, speed):
         """``y, steer, speed`` of :meth:`run` as float arrays, after checking their shapes and values."""
@@ -247,23 +313,35 @@ class EKFBank:
             raise DataError(f"EKF bank: speed {np.min(speed):.3g} m/s is below the model's minimum {MIN_SPEED:g} m/s")
         return y, steer, speed
 
-    def _observer_inputs(self, steer, speed):
-        """Sensor latencies ``(3,)`` [s] and each filter's steer and speed ``(n, T, 3)``.
+    def _ax(self, speed):
+        """The filters' a_x (n, T) [m/s^2]: the speed's backward difference through a causal low pass."""
+        d = np.diff(speed, axis=1, prepend=speed[:, :1]) / self.dt
+        a = np.exp(-self.dt / AX_FILTER)
+        out = np.empty_like(d)
+        acc = d[:, 0] * 0.0
+        for k in range(d.shape[1]):
+            acc = a * acc + (1.0 - a) * d[:, k]
+            out[:, k] = acc
+        return out
 
-        Filter ``i`` runs on inputs delayed by its sensor's latency, so its model
+    def _observer_inputs(self, steer, speed):
+        """Sensor latencies ``(3,)`` [s] and each filter's inputs ``(n, T, 3, nu)``.
+
+        The inputs are steer and speed, and with real driving (:data:`BIAS_STATES`) a_x
+        (:meth:`_ax`).  Filter ``i`` runs on inputs delayed by its sensor's latency, so its model
         time is the time its sensor reports; its estimate of sensor ``j`` is then
         shifted by ``latency_j - latency_i`` (:meth:`_align_latencies`).
         """
         lat = np.array([self.chain.sensor_delays.get(s, 0.0) for s in SENSORS])
-        steer_o = np.repeat(steer[..., None], 3, axis=-1)
-        speed_o = np.repeat(speed[..., None], 3, axis=-1)
+        cols = [steer, speed] + ([self._ax(speed)] if self.biases and steer.shape[1] else [])
+        u_o = np.repeat(np.stack(cols, axis=-1)[:, :, None, :], 3, axis=2)
         if lat.any() and steer.shape[1]:
             from vehicle_models.lti import DeadTime
 
             for i in np.flatnonzero(lat):
-                steer_o[..., i] = DeadTime.shift(steer, lat[i], self.dt)
-                speed_o[..., i] = DeadTime.shift(speed, lat[i], self.dt)
-        return lat, steer_o, speed_o
+                for c, col in enumerate(cols):
+                    u_o[:, :, i, c] = DeadTime.shift(col, lat[i], self.dt)
+        return lat, u_o
 
     def _prior(self, steer, speed):
         """Prior state ``z (n, 3, nz)`` (the linear bank's steady state, if given) and covariance ``P (n, 3, nz, nz)``."""
@@ -271,28 +349,28 @@ class EKFBank:
         z = np.zeros((n, 3, nz))
         if self.linear is not None:
             z[..., :N_BODY] = self.linear.steady_state(steer[:, 0], speed[:, 0])[..., :N_BODY]
-        P0 = np.diag([0.1, 0.01, 0.01, 1e-4] + [1e-4] * (nz - N_BODY))
+        P0 = np.stack([np.diag([0.1, 0.01, 0.01, 1e-4] + [1e-4] * (self.n_plant - N_BODY) + list(b))
+                       for b in self._bias_prior])  # (3, nz, nz)
         P = np.broadcast_to(P0, (n, 3, nz, nz)).copy()
         return z, P
 
-    def _filter(self, y, steer_o, speed_o, z, P, est, std) -> None:
+    def _filter(self, y, u_o, z, P, est, std) -> None:
         """The filter steps of :meth:`run` from the prior ``z, P``: fills ``est`` and ``std`` (n, T, 3, 3)."""
-        n, T = steer_o.shape[:2]
+        n, T = u_o.shape[:2]
         obs = np.arange(3)
         eye = np.eye(self.nz)
         f_post = A_post = H_post = u_prev = None
         for k in range(T):
-            u = np.empty((n, 3, 2))
-            u[..., 0] = steer_o[:, k]
-            u[..., 1] = speed_o[:, k]
+            u = u_o[:, k]
             vx = u[..., 1]
+            ax = u[..., 2] if u.shape[-1] > 2 else None
             if k:
                 Ad = self._discrete(A_post)
                 z = self._rk4(z, u_prev, f_post)
                 Qm = np.einsum("k...i,k...j->...ij", d_post, d_post) * (self.dt ** 2 * self._n_corr)
                 P = Ad @ P @ np.swapaxes(Ad, -1, -2) + self.Q + Qm
             f_pri = self._f(z, u)
-            h_pri = self._outputs(z, f_pri, vx)
+            h_pri = self._outputs(z, f_pri, vx, ax)
             # the model's a_y is uncertain too: its error adds to the a_y observer's measurement noise
             r_ay = np.sum(self._model_error(z[:, :1], u[:, :1], f_pri[:, :1])[..., 0] ** 2, axis=0)[:, 0]
             H_pri = H_post if k else self._linearise(z, u)[2]
@@ -308,7 +386,7 @@ class EKFBank:
             P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K[..., :, None] * K[..., None, :] * Rk[..., None, None]
             f_post, A_post, H_post = self._linearise(z, u)
             d_post = self._model_error(z, u, f_post)
-            est[:, k] = self._outputs(z, f_post, vx)
+            est[:, k] = self._outputs(z, f_post, vx, ax)
             var = np.einsum("noji,noik,nojk->noj", H_post, P, H_post)
             var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
             std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise
@@ -333,5 +411,5 @@ class EKFBank:
         dict
             ``kind``, ``dt`` [s], ``process_noise`` (SI densities), ``measurement_noise`` (SI std per sensor).
         """
-        return {"kind": self.kind, "dt": self.dt, "process_noise": np.sqrt(np.diag(self.Q) / self.dt).tolist(),
+        return {"kind": self.kind, "dt": self.dt, "process_noise": np.sqrt(np.diag(self.Q[0])[:self.n_plant] / self.dt).tolist(),
                 "measurement_noise": {s: float(np.sqrt(r)) for s, r in zip(SENSORS, self.R)}}

@@ -34,6 +34,7 @@ from vehicle_models.component_params import (
 )
 from vehicle_models.effects import catalogue  # noqa: F401 - registers the catalogue (validate_effects knows it)
 from vehicle_models.effects.registry import validate_effects
+from vehicle_models.model_error import ModelError, model_error_from_dict
 
 __all__ = [
     "G",
@@ -137,6 +138,10 @@ class VehicleParams:
     effects : mapping of str to mapping of str to float
         The model effects: effect name -> ``{parameter: SI value}``, validated by
         :func:`vehicle_models.effects.validate_effects`.
+    model_error : ModelError or None
+        How well this model matched the real car, measured by ``fit`` or
+        ``explain`` on a log (:mod:`vehicle_models.model_error`); None: not
+        calibrated.
     source : str
         Where the parameters come from (file path or ``where`` of
         :func:`vehicle_from_dict`), for error messages.
@@ -182,6 +187,7 @@ class VehicleParams:
     steering: SteeringParams = field(default_factory=SteeringParams)
     sensors: Mapping[str, SensorSpec] = field(default_factory=default_sensors)
     effects: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    model_error: ModelError | None = None
     source: str = ""
     roll_stop_angle: float = 0.0  # set by effects (roll_bump_stop), not a vehicle-file key
     roll_stop_stiffness: float = 0.0
@@ -249,6 +255,8 @@ class VehicleParams:
         }
         if self.effects:
             out["effects"] = {k: {p: float(v) for p, v in ps.items()} for k, ps in self.effects.items()}
+        if self.model_error is not None:
+            out["model_error"] = self.model_error.to_dict()
         return out
 
 
@@ -295,7 +303,7 @@ def _read_effects(data, where: str) -> dict:
     return validate_effects(data, where)
 
 
-SECTIONS = ("tyres", "steering", "sensors", "effects")
+SECTIONS = ("tyres", "steering", "sensors", "effects", "model_error")
 
 
 def vehicle_from_dict(data: Mapping, where: str = "vehicle") -> VehicleParams:
@@ -306,7 +314,7 @@ def vehicle_from_dict(data: Mapping, where: str = "vehicle") -> VehicleParams:
     data : mapping
         The vehicle-file structure: the keys of :data:`VEHICLE_FIELDS`, ``name``,
         optional ``width`` and ``description``, and the sections ``tyres``,
-        ``steering``, ``sensors`` and ``effects``.  Values may carry units
+        ``steering``, ``sensors``, ``effects`` and ``model_error``.  Values may carry units
         (``"1500 kg"``); plain numbers are SI.
     where : str
         Location for error messages (a file path); also stored as ``source``.
@@ -336,6 +344,7 @@ def vehicle_from_dict(data: Mapping, where: str = "vehicle") -> VehicleParams:
         steering=SteeringParams(**read_mapping(data.get("steering"), STEERING_FIELDS, f"{where}.steering")),
         sensors=_read_sensors(data.get("sensors"), f"{where}.sensors"),
         effects=_read_effects(data.get("effects"), f"{where}.effects"),
+        model_error=model_error_from_dict(data.get("model_error"), f"{where}.model_error"),
         source=where,
         **top,
     )

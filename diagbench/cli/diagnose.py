@@ -118,7 +118,7 @@ def command(args) -> int:
     res.findings += notes
     prog.say("checking the model against the logs")
     pre = [f"{Path(m.source).name}: " if len(ms) > 1 else "" for m in ms]
-    warnings = [p + w for p, m, inp in zip(pre, ms, inps)
+    warnings = list(res.warnings) + [p + w for p, m, inp in zip(pre, ms, inps)
                 for w in checks(v, inp, model_outputs(inp, v, v.effects), [m])]
     prog.close()
     files = {"vehicle_file": str(args.vehicle), "data_files": [str(d) for d in args.data],

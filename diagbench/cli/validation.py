@@ -133,7 +133,13 @@ def _cmd_fit(args) -> int:
     doc = {**_files(args), **fr.to_dict(), "data": loader_doc(ms, inp),
            "excitation": excitation(inp.t, inp.steer, inp.speed, inp.y, inp.segments)}
     doc["warnings"] = checks(fr.vehicle_, inp, model_outputs(inp, fr.vehicle_, fr.effects_), ms) + list(fr.warnings)
-    vf = fr.vehicle_.replace(effects=fr.effects_)
+    from diagbench.validation.model_error import with_model_error
+
+    prog.say("measuring the model error out of sample")
+    vf = with_model_error(fr.vehicle_.replace(effects=fr.effects_), inp, names,
+                          source=f"fit on {', '.join(Path(d).name for d in args.data)}")
+    prog.close()
+    doc["model_error"] = None if vf.model_error is None else vf.model_error.to_dict()
     with atomic_output_dir(args.out, force=args.force) as tmp:
         (tmp / "fit.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         _write_vehicle(vf, tmp / "vehicle_fitted.yaml",
@@ -170,6 +176,14 @@ def _cmd_explain(args) -> int:
     final = res.final_vehicle() or v
     added = [k for k in final.effects if k not in v.effects]
     refit = sorted({n for s in res.steps for n in s.refitted} | {n for n in _names(args.fit) if "." not in n})
+    from diagbench.validation.model_error import with_model_error
+
+    prog.say("measuring the model error out of sample")
+    fitted = sorted(set(res.final.get("names") or ()) | set(refit))
+    final = with_model_error(final, inp, fitted,
+                             source=f"explain on {', '.join(Path(d).name for d in args.data)}")
+    prog.close()
+    doc["model_error"] = None if final.model_error is None else final.model_error.to_dict()
     with atomic_output_dir(args.out, force=args.force) as tmp:
         (tmp / "explain.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         _write_vehicle(final, tmp / "vehicle_extended.yaml",

@@ -65,6 +65,18 @@ def _count(raw, where: str) -> int:
     return raw
 
 
+def _flag(raw, where: str) -> bool:
+    if not isinstance(raw, bool):
+        raise ConfigError(f"{where}: expected true or false, got {raw!r}")
+    return raw
+
+
+def _density(raw, where: str) -> float:
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not np.isfinite(raw) or raw < 0:
+        raise ConfigError(f"{where}: expected a random-walk density >= 0 (SI per sqrt(s), e.g. 3.5e-4), got {raw!r}")
+    return float(raw)
+
+
 #: the robust method's settings
 ROBUST_FIELDS = {
     "k_sigma": Field(default=4.0, minimum=1.0, maximum=20.0, doc="limit in standard deviations of residual"),
@@ -83,6 +95,18 @@ ROBUST_FIELDS = {
                          doc="vehicle parameter -> relative 1-sigma uncertainty the filters carry"),
     "model_error_time": Field("time", default=0.1, positive=True, doc="correlation time of the model error"),
     "process_noise": Field(None, default=None, convert=_densities, doc="white process-noise densities"),
+    "use_model_error": Field(None, default=None, convert=_flag,
+                             doc="limits from the vehicle's measured model_error when it has one (default true)"),
+    "real_driving": Field(None, default=None, convert=_flag,
+                          doc="estimate a steer zero offset and the road's bank online, a_x from the speed "
+                              "(default: true in `diagnose` on logs, false in simulation)"),
+    "steer_offset_std": Field("angle", default=None, minimum=0.0, doc="prior 1-sigma of the steer zero offset"),
+    "steer_offset_drift": Field(None, default=None, convert=_density,
+                                doc="random walk of the steer offset [rad/sqrt(s)]"),
+    "bank_std": Field("acceleration", default=None, minimum=0.0,
+                      doc="prior 1-sigma of the road's lateral gravity component g sin(bank)"),
+    "bank_drift": Field(None, default=None, convert=_density,
+                        doc="random walk of the road's lateral gravity [m/s^2/sqrt(s)]"),
 }
 
 

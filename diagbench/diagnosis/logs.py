@@ -24,7 +24,7 @@ from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSORS
 
 __all__ = ["diagnose", "read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs", "SegmentDiagnosis",
-           "LogDiagnosis", "SETTLE"]
+           "LogDiagnosis", "SETTLE", "real_driving", "calibration_warnings"]
 
 #: seconds without decisions after each (re)start of the observers (``--settle``): restarted mid-manoeuvre
 #: on examples/track_log.csv, the calibrated sedan's observers cross a threshold for up to 0.39 s
@@ -186,6 +186,9 @@ class LogDiagnosis:
         What was done to put the logs on the ECU grid.
     settle : float
         Seconds after each (re)start without decisions [s].
+    warnings : list of str
+        What limits the verdict: an uncalibrated vehicle for the robust method, logs that reach
+        regimes the calibration did not (:func:`calibration_warnings`).
     """
 
     vehicle: object
@@ -196,6 +199,7 @@ class LogDiagnosis:
     bank: object
     findings: list = field(default_factory=list)
     settle: float = 0.0
+    warnings: list = field(default_factory=list)
 
     def of_log(self, k: int) -> list:
         """The pieces (:class:`SegmentDiagnosis`) of log ``k``."""
@@ -216,6 +220,62 @@ def _settled(res, n: int):
     bits = {k: np.concatenate([np.zeros_like(b[:, :n]), b[:, n:]], axis=1) for k, b in res.bits.items()}
     sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
     return replace(res, bits=bits, sums=sums, decision=signature_matches(sums))
+
+
+def real_driving(diagnosis):
+    """``diagnosis`` with the robust filters' real-driving states on unless it sets ``robust.real_driving``.
+
+    Measured logs hold what a simulation leaves out: a steer zero offset, the road's bank and
+    crown, a_x through the manoeuvre (:data:`observers.ekf.BIAS_STATES`).  The paper's method is
+    returned as it is.
+
+    Parameters
+    ----------
+    diagnosis : Diagnosis
+
+    Returns
+    -------
+    Diagnosis
+    """
+    if getattr(diagnosis, "method", "paper") != "robust" or "real_driving" in diagnosis.robust:
+        return diagnosis
+    return replace(diagnosis, robust={**diagnosis.robust, "real_driving": True})
+
+
+def calibration_warnings(vehicle, diagnosis, bank=None) -> list:
+    """What the robust method's limits rest on, when it is not a measured model error.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    diagnosis : Diagnosis
+    bank : EKFBank, optional
+        After a run: its :attr:`~observers.ekf.EKFBank.coverage` of the calibrated regimes.
+
+    Returns
+    -------
+    list of str
+        The robust method on a vehicle without ``model_error`` (and no ``robust.uncertainty``):
+        the default uncertainty is used; logs beyond the calibrated ``|a_y|``.
+    """
+    if getattr(diagnosis, "method", "paper") != "robust":
+        return []
+    out = []
+    me = getattr(vehicle, "model_error", None)
+    if me is None or diagnosis.robust.get("use_model_error") is False:
+        if "uncertainty" not in diagnosis.robust:
+            out.append("the vehicle has no measured model_error: the robust limits use the default 3 % parameter "
+                       "uncertainty, which knows nothing of how well this model matches this car; calibrate it "
+                       "with `diagbench fit` or `diagbench explain` on a log of the car (they write model_error "
+                       "into the vehicle file), or set diagnosis.robust.uncertainty")
+        return out
+    cov = getattr(bank, "coverage", None) or {}
+    if cov.get("outside_share", 0.0) > 0.0:
+        out.append(f"{100 * cov['outside_share']:.1f} % of the diagnosed samples lie outside the |a_y| bands the "
+                   f"model error was measured in ({me.source or 'model_error'}: up to {cov['calibrated_up_to']:g} "
+                   f"m/s^2; the logs reach {cov['max_abs_ay']:.2f} m/s^2): their limits use the nearest band's error; "
+                   "calibrate on a log that reaches these regimes")
+    return out
 
 
 def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle: float = SETTLE) -> LogDiagnosis:
@@ -270,14 +330,19 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
             pieces.append((k0 + int(inp.log_index[a]), t, cols))
     lo = min(float(np.min(c["speed"])) for _, _, c in pieces)
     hi = max(float(np.max(c["speed"])) for _, _, c in pieces)
+    diagnosis = real_driving(diagnosis)
     bank = make_bank(vehicle, diagnosis, (lo, hi))
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(len(logs))]
-    segs = []
+    segs, outside, n_all, peak = [], 0.0, 0, 0.0
     for k, t, cols in pieces:
         logged = {s: cols[s][None, :] for s in SENSORS}
         meas = apply_faults(faults, t, logged, [rngs[k]])
         y = np.stack([meas[s] for s in SENSORS], axis=-1)
         out = run_diagnosis(vehicle, diagnosis, cols["steer"][None], cols["speed"][None], y, bank=bank)
+        cov = getattr(bank, "coverage", None)
+        if cov:
+            outside, n_all = outside + cov["outside_share"] * t.size, n_all + t.size
+            peak = max(peak, cov["max_abs_ay"])
         n = min(t.size, int(round(settle * rate)))
         if n:
             out = replace(out, residuals=_settled(out.residuals, n))
@@ -286,7 +351,10 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
     if settle > 0:
         findings.append(f"observers restarted at the start of each of the {len(segs)} piece(s): no decision in "
                         f"the first {settle:g} s of each while they settle (--settle)")
-    return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle))
+    if n_all:  # the coverage of every piece, not the last one's
+        bank.coverage = {**bank.coverage, "outside_share": outside / n_all, "max_abs_ay": peak}
+    return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle),
+                        calibration_warnings(vehicle, diagnosis, bank))
 
 
 def diagnose(vehicle, data, mapping=None, method=None, diagnosis=None, faults=None, seed: int = 0,

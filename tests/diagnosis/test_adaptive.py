@@ -91,7 +91,7 @@ def test_the_filter_algebra_matches_filterpy():
             up = np.array([steer[k - 1], speed[k - 1]])
             f0 = f._f(ekf.x, up)
             ekf.F = f._discrete(A_prev)
-            ekf.Q = f.Q
+            ekf.Q = f.Q[i]  # per observer
             ekf.predict_x = lambda _u=0, z=ekf.x.copy(), up=up, f0=f0: setattr(ekf, "x", f._rk4(z, up, f0))
             ekf.predict()
         if H is None:
