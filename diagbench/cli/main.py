@@ -271,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``diagbench`` argument parser.
 
     Sub-commands ``run``, ``check``, ``vehicles``, ``sweep`` and ``tune``, plus ``diagnose``
-    (:mod:`diagbench.cli.diagnose`) and ``compare``, ``fit`` and ``explain`` from
+    (:mod:`diagbench.cli.diagnose`), ``isolability`` (:mod:`diagbench.cli.isolability`) and ``compare``, ``fit`` and ``explain`` from
     :mod:`diagbench.cli.validation` when that package imports.  Each
     sub-command sets ``func``, the handler :func:`main` calls.
 
@@ -342,6 +342,9 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
     from diagbench.cli.diagnose import add_parser as add_diagnose
 
     add_diagnose(sub)
+    from diagbench.cli.isolability import add_parser as add_isolability
+
+    add_isolability(sub)
     try:
         from diagbench.cli.validation import add_commands  # model vs. measurement (fit / compare / explain)
     except ImportError:
@@ -406,7 +409,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     claim = None
     try:
-        if hasattr(args, "out"):  # validated and claimed before any work
+        if getattr(args, "out", None):  # validated and claimed before any work (isolability's is optional)
             from diagbench.reporting.outputs_check import check_output
             from diagbench.reporting.outputs_claim import claim_output
             from diagbench.reporting.outputs_marker import set_command

@@ -199,12 +199,12 @@ def table_decisions(fsm: dict) -> dict:
 
 
 def table_isolation(decisions: dict) -> dict:
-    """Which faults the signature table isolates: ``f_i`` from ``f_j`` iff it names ``f_i``'s sensor and not under ``f_j``.
+    """Which faults the signature table isolates: ``f_i`` from ``f_j`` iff it names ``f_i`` and ``f_j`` never so.
 
-    With every residual of a fault's column firing
-    (:func:`table_decisions` ``all_fire``), the table isolates ``f_i`` from
-    ``f_j`` iff its decision under ``f_i`` is ``f_i`` itself (a sensor of the
-    table) and its decision under ``f_j`` is not.  A fault outside the table
+    ``f_i`` is isolated from ``f_j`` iff the decision when every residual of
+    ``f_i``'s column fires (:func:`table_decisions` ``all_fire``) is ``f_i``
+    itself (a sensor of the table), and no part of ``f_j``'s column firing
+    (``possible``) makes the table name ``f_i``.  A fault outside the table
     (steer, actuator, speed) is isolated from nothing.
 
     Parameters
@@ -216,8 +216,8 @@ def table_isolation(decisions: dict) -> dict:
     -------
     dict fault -> dict fault -> bool
     """
-    d = {f: v["all_fire"] for f, v in decisions.items()}
-    return {fi: {fj: d[fi] == fi and d[fj] != fi for fj in d} for fi in d}
+    return {fi: {fj: fi != fj and decisions[fi]["all_fire"] == fi and fi not in decisions[fj]["possible"]
+                 for fj in decisions} for fi in decisions}
 
 
 def _article(word: str) -> str:
