@@ -101,7 +101,10 @@ def isolability_text(analysis: dict, name: str, regimes: dict | None = None) -> 
 
 
 def _md_table(header, rows) -> list:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in rows)]
+    def row(cells):
+        return "| " + " | ".join(str(c).replace("*", "\\*") for c in cells) + " |"
+
+    return [row(header), "|" + "---|" * len(header), *(row(r) for r in rows)]
 
 
 def isolability_section(analysis: dict, regimes: dict | None = None, level: int = 2) -> list:

@@ -14,9 +14,11 @@ import json
 from pathlib import Path
 
 from diagbench.core.signals import DISPLAY_UNITS, G
+from diagbench.diagnosis.isolability import isolability_analysis
 from diagbench.diagnosis.residuals import DECISIONS, SENSORS
 from diagbench.diagnosis.validity import validity_report
 from diagbench.reporting.figures import new_figure, save_figure
+from diagbench.reporting.isolability import isolability_section
 from diagbench.reporting.outputs import atomic_output_dir
 from diagbench.reporting.robust import limits_plot, robust_lines
 from diagbench.reporting.run_plots import plant_vs_linear_plot, residual_margin_plot, sensors_plot, \
@@ -41,7 +43,8 @@ def summary_dict(result, i: int = 0) -> dict:
         ``scenario``, ``scenario_file``, ``faults``, the run's metrics
         (:func:`~diagbench.diagnosis.metrics.run_metrics`), ``validity``
         (:func:`~diagbench.diagnosis.validity.validity_report`),
-        ``residual_peaks_fault_free`` (residual / threshold) and ``settings``.
+        ``residual_peaks_fault_free`` (residual / threshold), ``observers``, ``settings`` and
+        ``isolability`` (:func:`~diagbench.diagnosis.isolability.isolability_analysis` of the run's faults).
     """
     sc = result.scenario
     m = result.metrics[i]
@@ -58,6 +61,7 @@ def summary_dict(result, i: int = 0) -> dict:
         "residual_peaks_fault_free": peaks,
         "observers": result.observers,
         "settings": sc.to_dict(),
+        "isolability": isolability_analysis([f.sensor for f in result.faults]),
     }
 
 
@@ -127,6 +131,7 @@ def _markdown(summary: dict, result, figs: dict, i: int = 0) -> str:
     lines += [f"## Fault-free residual peaks (residual / {'threshold' if result.residuals.limits is None else 'limit'})", "",
               "| " + " | ".join(peaks) + " |", "|" + "---|" * len(peaks),
               "| " + " | ".join("-" if x is None else f"{x:.2f}" for x in peaks.values()) + " |", ""]
+    lines += isolability_section(summary["isolability"])
     lines += ["## Figures", ""]
     for title, name in figs.items():
         lines += [f"### {title}", "", f"![{title}]({name})", ""]
