@@ -46,16 +46,17 @@ def add_parser(subparsers):
 
 
 def _ays(text):
-    """The ``--ay`` list in m/s^2 (a unit after the last number applies to all)."""
+    """The ``--ay`` list in SI (a unit after the last number applies to all; none: m/s^2)."""
     from diagbench.core.units import parse_quantity
 
     parts = [p.strip() for p in text.split(",") if p.strip()]
     if not parts:
         raise ConfigError(f"--ay: expected comma-separated lateral accelerations, e.g. '0, 4, 8 m/s^2', got {text!r}")
-    unit = parts[-1].split(None, 1)[1] if len(parts[-1].split(None, 1)) == 2 else ""
+    last = parts[-1].split(None, 1)
+    unit = last[1] if len(last) == 2 else "m/s^2"
     out = []
     for p in parts:
-        v = parse_quantity(p if len(p.split()) > 1 or not unit else f"{p} {unit}", "acceleration", "--ay")
+        v = parse_quantity(p if len(p.split()) > 1 else f"{p} {unit}", "acceleration", "--ay")
         if v < 0:
             raise ConfigError(f"--ay: expected values >= 0 (|a_y| of steady cornering), got {p!r}")
         out.append(v)

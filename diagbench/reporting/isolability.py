@@ -59,8 +59,8 @@ def isolability_tables(analysis: dict, regimes: dict | None = None) -> list:
         out.append((f"Minimal detectable (isolated) bias, {regimes['method']} method, fault-free steady cornering at "
                     f"{regimes['speed'] * 3.6:.0f} km/h, {regimes['quantile']:.0%} of the instants "
                     "(- = false alarms without a fault)",
-                    ["a_y [m/s^2]", *(f"{s} [{unit[s].ascii}]" for s in SENSORS)],
-                    [[f"{row['ay']:g}", *("-" if row["bias"][s] is None else f"{row['bias'][s] * unit[s].scale:.2f}"
+                    ["a_y [m/s^2]", "reached", *(f"{s} [{unit[s].ascii}]" for s in SENSORS)],
+                    [[f"{row['ay']:g}", f"{row['ay_reached']:.2f}", *("-" if row["bias"][s] is None else f"{row['bias'][s] * unit[s].scale:.2f}"
                                          for s in SENSORS)] for row in regimes["rows"]]))
     return out
 

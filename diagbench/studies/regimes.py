@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSORS
 from diagbench.diagnosis.detectability import minimal_detectable_bias
@@ -46,8 +48,9 @@ def minimal_detectable_regimes(scenario, ays=DEFAULT_AYS, speed: float | None = 
     -------
     dict
         ``speed`` [m/s], ``method``, ``quantile``, ``rows``: one mapping per
-        regime with ``ay`` [m/s^2] and ``bias`` (sensor -> SI value or None
-        where the method false-alarms).
+        regime with ``ay`` (asked) and ``ay_reached`` (the plant's mean
+        ``|a_y|`` after ``start``; less where the tyres saturate) [m/s^2], and
+        ``bias`` (sensor -> SI value or None where the method false-alarms).
 
     Raises
     ------
@@ -70,5 +73,7 @@ def minimal_detectable_regimes(scenario, ays=DEFAULT_AYS, speed: float | None = 
             {"kind": "steady_state", "speed": speed, "radius": speed * speed / ay}
         r = simulate(scenario.replace(maneuver=man, faults=[], duration=duration), 1)
         bias = {s: minimal_detectable_bias(r, s, quantile, start=start) for s in SENSORS}
-        rows.append({"ay": float(ay), "bias": {s: None if math.isnan(b) else b for s, b in bias.items()}})
+        reached = float(np.mean(np.abs(r.true["ay"][:, r.t >= start])))
+        rows.append({"ay": float(ay), "ay_reached": reached,
+                     "bias": {s: None if math.isnan(b) else b for s, b in bias.items()}})
     return {"speed": float(speed), "method": scenario.diagnosis.method, "quantile": quantile, "rows": rows}

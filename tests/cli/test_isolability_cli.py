@@ -58,7 +58,8 @@ def test_prints_the_matrix_and_writes_it_whole(tmp_path, capsys):
     for row, line in zip(rows, printed[1:]):
         for k, s in enumerate(("ay", "yaw_rate", "roll_rate")):
             assert row["bias"][s] > thr[s]
-            assert float(line[1 + k]) == pytest.approx(row["bias"][s] * DISPLAY_UNITS[s].scale, abs=0.006)
+            assert float(line[2 + k]) == pytest.approx(row["bias"][s] * DISPLAY_UNITS[s].scale, abs=0.006)
+    assert rows[0]["ay_reached"] < 0.1 and rows[1]["ay_reached"] == pytest.approx(4.0, rel=0.05)  # the plant's
     assert rows[1]["bias"]["yaw_rate"] > rows[0]["bias"]["yaw_rate"]  # cornering: a less exact model, larger
 
 
@@ -75,7 +76,7 @@ def test_json_structure_only(capsys):
     ("bad_yaml", "not valid YAML"),
     ("unknown_key", "no_such_key"),
     ("bad_ay", "--ay"),
-    ("negative_ay", "--ay"),
+    ("negative_ay", "--ay: expected values >= 0"),
     ("bad_speed", "--speed"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case, pattern):
@@ -88,7 +89,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case, pattern):
         d["no_such_key"] = 1
     if case not in ("missing", "bad_yaml"):
         path.write_text(yaml.safe_dump(d))
-    extra = {"bad_ay": ["--ay", "fast"], "negative_ay": ["--ay", "-2"], "bad_speed": ["--speed", "3 m"]}.get(case, extra)
+    extra = {"bad_ay": ["--ay", "fast"], "negative_ay": ["--ay", "0, -2"], "bad_speed": ["--speed", "3 m"]}.get(case, extra)
     code, out, err = run_cli(["isolability", str(path), *extra], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and pattern in err, err
     assert err.startswith("diagbench: error:") and not out
