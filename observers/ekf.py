@@ -59,6 +59,11 @@ MODEL_ERROR_TIME = 0.1
 #: see ``steer - offset``) and the road's lateral gravity component [m/s^2] (bank and crown: it drives
 #: ``v_y'`` and the body-fixed accelerometer does not read it).
 BIAS_STATES = ("steer_offset", "bank")
+#: the observers that estimate each: the a_y and yaw-rate sensors see a steer offset in the steady state, a roll-rate
+#: sensor does not (a steady turn has no roll rate: the state would stay at its prior and widen that observer's
+#: limits); only the accelerometer tells the road's gravity from a steer offset (a free bank state in a rate
+#: observer would move its a_y estimate by g sin(bank))
+BIAS_OBSERVERS = {"steer_offset": ("ay", "yaw_rate"), "bank": ("ay",)}
 #: their prior 1-sigma and random-walk density (SI, per sqrt(s)) when not set
 BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.3, 0.05)}
 #: Time constant [s] of the causal low pass on the speed's derivative (the filters' a_x)
@@ -121,9 +126,8 @@ class EKFBank:
         b_std = [float(cfg.get(f"{b}_std", BIAS_DEFAULTS[b][0])) for b in self.biases]
         b_drift = [float(cfg.get(f"{b}_drift", BIAS_DEFAULTS[b][1])) for b in self.biases]
         q = np.concatenate([q, np.full(self.n_plant - N_BODY, LAG_NOISE), b_drift])
-        # per observer (3, nz, nz): the bank is the a_y observer's alone -- from a rate sensor it cannot be told
-        # from a steer offset, and a free bank state would move that observer's a_y estimate by g sin(bank)
-        only_ay = np.array([[1.0 if (b != "bank" or i == 0) else 0.0 for b in self.biases] for i in range(3)])
+        # per observer (3, nz, nz): a bias state only where the observer's own sensor sees it (BIAS_OBSERVERS)
+        only_ay = np.array([[1.0 if SENSORS[i] in BIAS_OBSERVERS[b] else 0.0 for b in self.biases] for i in range(3)])
         keep = np.concatenate([np.ones((3, self.n_plant)), only_ay], axis=1)
         self.Q = keep[:, :, None] * np.diag(q ** 2 * self.dt)[None]
         self._bias_prior = only_ay * np.square(b_std)
@@ -269,6 +273,8 @@ class EKFBank:
         if T == 0:
             return est, std
         z, P = self._prior(steer, speed)
+        #: the input-bias estimates of the last run, (n, T, 3 observers, len(biases)) in :data:`BIAS_STATES` order
+        self.bias_estimates = np.zeros((n, T, 3, len(self.biases)))
         self._filter(y, u_o, z, P, est, std)
         if lat.any():
             self._align_latencies(est, std, lat)
@@ -387,6 +393,7 @@ class EKFBank:
             f_post, A_post, H_post = self._linearise(z, u)
             d_post = self._model_error(z, u, f_post)
             est[:, k] = self._outputs(z, f_post, vx, ax)
+            self.bias_estimates[:, k] = z[..., self.n_plant:]
             var = np.einsum("noji,noik,nojk->noj", H_post, P, H_post)
             var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
             std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise

@@ -1,0 +1,104 @@
+"""The robust filters on real driving: a steer zero offset estimated online, faults still found.
+
+The log is made by the nonlinear sedan with a known steer-sensor zero error (the logged road-wheel
+angle reads 0.5 deg more than the tyres see); the vehicle file does not know it.  The truth is the
+generator's offset; the faults are injected at known times and sizes.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from diagbench.diagnosis.logs import diagnose_inputs, read_diagnosis_file
+from diagbench.diagnosis.residuals import DECISIONS
+from diagbench.measurements.inputs import model_inputs
+from diagbench.measurements.loader import load_measurement
+from diagbench.simulation.faults import parse_faults
+from diagbench.validation.tracklog import make_track_log
+from vehicle_models.params import load_vehicle
+
+OFFSET = np.radians(0.5)
+
+
+def _log(v, seed, folder):
+    tl = make_track_log(v, "random_steer", duration=30, seed=seed, hidden={"steer_offset": {"offset": OFFSET}},
+                        peak_ay=3.0)
+    path, _ = tl.write(folder / f"offset{seed}.csv")
+    return model_inputs(load_measurement(path, vehicle=v))
+
+
+@pytest.fixture(scope="module")
+def offset_log(tmp_path_factory):
+    v = load_vehicle("sedan")
+    return v, _log(v, 6, tmp_path_factory.mktemp("rd"))
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory, offset_log):
+    """The sedan calibrated on another log of the car: its steer offset fitted, and the model error it leaves."""
+    from diagbench.validation.fit import fit_parameters
+    from diagbench.validation.model_error import with_model_error
+
+    v, _ = offset_log
+    cal = _log(v, 7, tmp_path_factory.mktemp("cal"))
+    names = ["steer_offset.offset"]
+    fr = fit_parameters(v, {"steer_offset": {"offset": 0.0}}, names, cal.t, cal.steer, cal.speed, cal.y,
+                        segments=cal.segments)
+    assert fr.effects_["steer_offset"]["offset"] == pytest.approx(OFFSET, abs=np.radians(0.05))
+    return with_model_error(v.replace(effects=fr.effects_), cal, names, source="cal")
+
+
+def _diagnose(v, inp, real, faults=()):
+    diag = read_diagnosis_file(None, "robust")
+    diag = type(diag)(**{**diag.__dict__, "robust": {**diag.robust, "real_driving": real}})
+    return diagnose_inputs(v, inp, diag, parse_faults(list(faults), "faults"))
+
+
+def _peak(res, names):
+    seg = res.segments[0]
+    r = seg.output.residuals
+    return max(float(np.max((r.values[k][0] / r.limits[k][0])[seg.enabled])) for k in names)
+
+
+def test_the_steer_offset_is_estimated_and_the_false_alarms_it_caused_go(offset_log):
+    v, inp = offset_log
+    off = _diagnose(v, inp, False)
+    on = _diagnose(v, inp, True)
+    est = on.bank.bias_estimates[0, :, :, 0]  # (T, observer): the steer-offset state
+    last = est[-500:].mean(axis=0)
+    assert last[0] == pytest.approx(OFFSET, abs=np.radians(0.12))  # the a_y observer
+    assert last[1] == pytest.approx(OFFSET, abs=np.radians(0.12))  # the yaw-rate observer
+    assert _peak(on, ("L1", "Y1")) < 0.5 * _peak(off, ("L1", "Y1"))  # the a_y and yaw-rate observers' pair
+
+
+@pytest.mark.parametrize("fault, sensor, within", [
+    ({"sensor": "yaw_rate", "kind": "bias", "start": "18 s", "magnitude": "5 deg/s"}, "yaw_rate", 0.2),
+    ({"sensor": "ay", "kind": "bias", "start": "18 s", "magnitude": "1 m/s^2"}, "ay", 0.5),
+    ({"sensor": "roll_rate", "kind": "bias", "start": "18 s", "magnitude": "3 deg/s"}, "roll_rate", 0.5),
+])
+def test_the_offset_state_does_not_mask_a_sensor_fault(offset_log, calibrated, fault, sensor, within):
+    _, inp = offset_log
+    res = _diagnose(calibrated, inp, True, [fault])
+    seg = res.segments[0]
+    dec = seg.output.residuals.decision[0]
+    t_first = seg.t[np.flatnonzero(dec != 0)]
+    assert t_first.size and t_first[0] >= 18.0 - 1e-9  # nothing before the fault
+    assert t_first[0] - 18.0 <= within
+    named = [DECISIONS[c] for c in dec[(seg.t >= t_first[0]) & (seg.t < t_first[0] + 1.0)] if c != 0]
+    assert named[0] == sensor
+
+
+def test_a_calibrated_vehicle_replaces_the_fixed_uncertainty_and_an_uncalibrated_one_is_warned(offset_log,
+                                                                                               calibrated):
+    v, inp = offset_log
+    plain = _diagnose(v, inp, True)
+    cal = _diagnose(calibrated, inp, True)
+    assert plain.bank.uncertainty == {"cornering_stiffness_front": 0.03, "cornering_stiffness_rear": 0.03,
+                                      "friction": 0.03, "izz": 0.03} and plain.bank.model_error is None
+    assert cal.bank.uncertainty == {} and cal.bank.model_error is calibrated.model_error
+    assert any("no measured model_error" in w and "diagbench fit" in w for w in plain.warnings)
+    assert not any("no measured model_error" in w for w in cal.warnings)
+    # the limits follow the measured error: the limit of Y1 at a sample is k * sqrt(filter var + error^2 - R) + floor
+    seg = cal.segments[0]
+    rms, _, _ = calibrated.model_error.lookup("yaw_rate", np.abs(seg.output.estimates[0, :, 0, 0]), seg.speed)
+    assert np.all(seg.output.std[0, :, 0, 1] >= np.sqrt(np.maximum(rms ** 2 - cal.bank.R[1], 0)) - 1e-12)
