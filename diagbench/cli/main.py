@@ -61,6 +61,14 @@ def _check_study(args) -> int:
 
     study = load_study(args.scenario)
     designs = list(study.check().values())  # every run expanded, every design, fault and plant vehicle built
+    if study.on_logs:  # one observer bank over the logs' speeds
+        from diagbench.studies.logruns import log_bank
+
+        log_bank(study, study.base.diagnosis)
+        lo, hi = study.base.speed_range
+        print(f"{args.scenario}: ok (study {study.name} on logs: {study.runs} runs, {study.base.describe()}; "
+              f"method {study.base.diagnosis.method}; observers designed for {lo * 3.6:.0f}-{hi * 3.6:.0f} km/h)")
+        return 0
     banks = [preflight(sc) for sc in designs[:CHECK_DESIGNS]]
     lo, hi = min(b.speed_range[0] for b in banks), max(b.speed_range[1] for b in banks)
     checked = "" if len(designs) <= CHECK_DESIGNS else f" (observers of the first {CHECK_DESIGNS} designed)"
@@ -212,20 +220,42 @@ def _cmd_tune(args) -> int:
     from diagbench.studies import load_study
     from diagbench.studies.tune import check_tunable
 
-    check_tunable(load_study(args.study, runs=args.runs))  # before any run is simulated
+    first = load_study(args.study, runs=args.runs)
+    check_tunable(first)  # before any run is simulated
+    if args.cross_validate and not (first.on_logs and len(first.base.paths) >= 2):
+        raise ConfigError(f"--cross-validate: {args.study} is not a study on two logs or more (base: logs)")
     done = _sweep(args)
     if done is None:
         return 130
     study = done[0]
-    r = tune(load_sweep(args.out, study.runs), study, **opts)
+    data = load_sweep(args.out, study.runs)
+    r = tune(data, study, **opts)
+    if study.on_logs and len(study.base.paths) >= 2:  # always on logs: leave-one-log-out
+        from diagbench.studies.crossval import cross_validate
+
+        r["cross_validation"] = cross_validate(data, study, **opts)
     write_tune_outputs(r, args.out)
+    _print_tune(study, r, args.out)
+    return 0
+
+
+def _print_tune(study, r, out) -> None:
     thr = ", ".join(f"{k} {v['value']:g} {v['unit']}" for k, v in r["recommended"].items())
     sysr, t = r["system"], r["target"]
-    verdict = "demonstrated" if r["demonstrated"] else f"not demonstrated: {r['runs_needed']} fault-free runs needed"
+    what = "fault-free windows of the logs" if study.on_logs else "fault-free runs"
+    verdict = "demonstrated" if r["demonstrated"] else f"not demonstrated: {r['runs_needed']} {what} needed"
     print(f"{study.name}: thresholds {thr}: {sysr['false_alarm_runs']} false alarm(s) in {r['fault_free_runs']} "
+          f"{what} ({r['fault_free_hours'] * 60:.3g} min; upper bound {sysr['upper_bound_per_hour']:.3g} /h, target "
+          f"{t['false_alarm_rate_per_hour']:g} /h: {verdict}) -> {out}/report.md" if study.on_logs else
+          f"{study.name}: thresholds {thr}: {sysr['false_alarm_runs']} false alarm(s) in {r['fault_free_runs']} "
           f"fault-free runs (upper bound {sysr['upper_bound_per_hour']:.3g} /h, target "
-          f"{t['false_alarm_rate_per_hour']:g} /h: {verdict}) -> {args.out}/report.md")
-    return 0
+          f"{t['false_alarm_rate_per_hour']:g} /h: {verdict}) -> {out}/report.md")
+    cv = r.get("cross_validation")
+    if cv:
+        rates = ", ".join(f"{f['log']} {f['rate_per_hour']:.3g} /h (bound {f['bound_per_hour']:.3g})"
+                          for f in cv["folds"])
+        print(f"cross-validated over {len(cv['folds'])} logs (leave one out): the bound holds on "
+              f"{sum(f['holds'] for f in cv['folds'])} of {len(cv['folds'])} held-back logs: {rates}")
 
 
 def _cmd_vehicles(args) -> int:
@@ -315,7 +345,7 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
             ("tune", _cmd_tune, "sweep a study, then recommend thresholds and write tune.json, "
                                 "thresholds.yaml and report.md")):
         w = sub.add_parser(name, help=text)
-        w.add_argument("study", help="study YAML file (a base scenario plus axes)")
+        w.add_argument("study", help="study YAML file (a base scenario or fault-free logs, plus axes)")
         w.add_argument("--out", required=True,
                        help="sweep folder: new, or one holding this study's sweep (it is continued)")
         w.add_argument("--runs", type=int, default=None, help="number of runs (overrides the study's runs)")
@@ -336,6 +366,9 @@ def _build_parser(extras: bool) -> argparse.ArgumentParser:
             w.add_argument("--confidence", default=None, help="confidence level, e.g. 0.95")
             w.add_argument("--detection-probability", default=None,
                            help="detection probability of the minimal detectable fault, e.g. 0.95")
+            w.add_argument("--cross-validate", action="store_true",
+                           help="leave-one-log-out cross-validation of a study on logs (done anyway with 2+ logs; "
+                                "this flag refuses a study that has no logs to cross-validate)")
         w.set_defaults(func=func)
     if not extras:
         return p

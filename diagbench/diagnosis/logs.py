@@ -24,7 +24,7 @@ from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSORS
 
 __all__ = ["diagnose", "read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs", "SegmentDiagnosis",
-           "LogDiagnosis", "SETTLE"]
+           "LogDiagnosis", "SETTLE", "ecu_pieces", "settled"]
 
 #: seconds without decisions after each (re)start of the observers (``--settle``): restarted mid-manoeuvre
 #: on examples/track_log.csv, the calibrated sedan's observers cross a threshold for up to 0.39 s
@@ -209,13 +209,59 @@ def _ecu_grid(t, cols: dict, rate: float):
     return tg, {k: np.interp(tg, t, v) for k, v in cols.items()}
 
 
-def _settled(res, n: int):
-    """``res`` with no residual bit set in the first ``n`` ECU steps (sums and decisions follow)."""
+def settled(res, n: int):
+    """``res`` with no residual bit set in the first ``n`` ECU steps (sums and decisions follow).
+
+    Parameters
+    ----------
+    res : Residuals
+        Evaluated residuals of a batch (bits ``(runs, T)``).
+    n : int
+        ECU steps without decisions while the observers settle.
+
+    Returns
+    -------
+    Residuals
+    """
     from diagbench.diagnosis.residuals import SUMS, signature_matches
 
     bits = {k: np.concatenate([np.zeros_like(b[:, :n]), b[:, n:]], axis=1) for k, b in res.bits.items()}
     sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
     return replace(res, bits=bits, sums=sums, decision=signature_matches(sums))
+
+
+def ecu_pieces(inputs, rate: float) -> tuple:
+    """Each gap-free piece of the logs on the ECU grid ``t[0] + k / rate`` (linear interpolation).
+
+    Parameters
+    ----------
+    inputs : list of ModelInputs
+        One per log (or several logs side by side).
+    rate : float
+        ECU rate [Hz].
+
+    Returns
+    -------
+    tuple
+        ``(pieces, findings, logs)``: ``(log index, t, columns)`` per piece (``t`` in seconds of log
+        time; columns ``steer, speed`` and the sensors, SI), what was resampled, the log files.
+    """
+    findings, pieces, logs = [], [], []
+    for inp in inputs:
+        k0 = len(logs)
+        logs += list(inp.logs)
+        resample = abs(inp.dt * rate - 1.0) > 1e-6
+        if resample:
+            findings.append(f"{', '.join(Path(p).name for p in inp.logs)}: logged at {1 / inp.dt:g} Hz, put on the "
+                            f"{rate:g} Hz ECU grid by linear interpolation")
+        for a, b in inp.segments:
+            cols = {"steer": inp.steer[a:b], "speed": inp.speed[a:b],
+                    **{s: inp.y[a:b, j] for j, s in enumerate(SENSORS)}}
+            t = inp.log_time[a:b]
+            if resample:
+                t, cols = _ecu_grid(t, cols, rate)
+            pieces.append((k0 + int(inp.log_index[a]), t, cols))
+    return pieces, findings, logs
 
 
 def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle: float = SETTLE) -> LogDiagnosis:
@@ -253,21 +299,7 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
     inputs = list(inputs) if isinstance(inputs, (list, tuple)) else [inputs]
     faults = list(faults)
     rate = float(diagnosis.ecu_rate)
-    findings, pieces, logs = [], [], []
-    for inp in inputs:
-        k0 = len(logs)
-        logs += list(inp.logs)
-        resample = abs(inp.dt * rate - 1.0) > 1e-6
-        if resample:
-            findings.append(f"{', '.join(Path(p).name for p in inp.logs)}: logged at {1 / inp.dt:g} Hz, put on the "
-                            f"{rate:g} Hz ECU grid by linear interpolation")
-        for a, b in inp.segments:
-            cols = {"steer": inp.steer[a:b], "speed": inp.speed[a:b],
-                    **{s: inp.y[a:b, j] for j, s in enumerate(SENSORS)}}
-            t = inp.log_time[a:b]
-            if resample:
-                t, cols = _ecu_grid(t, cols, rate)
-            pieces.append((k0 + int(inp.log_index[a]), t, cols))
+    pieces, findings, logs = ecu_pieces(inputs, rate)
     lo = min(float(np.min(c["speed"])) for _, _, c in pieces)
     hi = max(float(np.max(c["speed"])) for _, _, c in pieces)
     bank = make_bank(vehicle, diagnosis, (lo, hi))
@@ -280,7 +312,7 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
         out = run_diagnosis(vehicle, diagnosis, cols["steer"][None], cols["speed"][None], y, bank=bank)
         n = min(t.size, int(round(settle * rate)))
         if n:
-            out = replace(out, residuals=_settled(out.residuals, n))
+            out = replace(out, residuals=settled(out.residuals, n))
         segs.append(SegmentDiagnosis(k, t, cols["steer"], cols["speed"], np.stack([cols[s] for s in SENSORS], -1),
                                      y[0], fault_active_mask(faults, t), out, np.arange(t.size) >= n))
     if settle > 0:

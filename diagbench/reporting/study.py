@@ -300,6 +300,10 @@ def report_markdown(result: dict) -> str:
             out.append(f"| {e['kind']} {e['magnitude'] / scale:.3g} {unit} | {e['runs']} | {e['detected_within']} | "
                        f"{e['probability']:.3f} ({e['ci'][0]:.3f}–{e['ci'][1]:.3f}) | {e['isolated_within']} | {delay} |")
         out.append("")
+    if result.get("cross_validation"):
+        from diagbench.reporting.crossval import crossval_markdown
+
+        out += crossval_markdown(result["cross_validation"])
     out += ["## Figures", "", "ROC: detection within the deadline vs false-alarm rate, over the threshold "
             "(open circles: the recommended threshold, each labelled with its probability; the rate axis is "
             "linear from 0 to one false alarm in the study and logarithmic above).", "",

@@ -367,8 +367,9 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def is_study_mapping(data) -> bool:
-    """Whether a mapping read from YAML is a study file: a ``scenario`` key (its base scenario) and neither
-    ``vehicle`` nor ``maneuver``, which every scenario has (a study with a misspelt key is still one).
+    """Whether a mapping read from YAML is a study file: a ``scenario`` key (its base scenario) or a ``base``
+    key (its fault-free logs) and neither ``vehicle`` nor ``maneuver``, which every scenario has (a study
+    with a misspelt key is still one).
 
     Parameters
     ----------
@@ -378,7 +379,7 @@ def is_study_mapping(data) -> bool:
     -------
     bool
     """
-    return isinstance(data, dict) and "scenario" in data and not {"vehicle", "maneuver"} & set(data)
+    return isinstance(data, dict) and bool({"scenario", "base"} & set(data)) and not {"vehicle", "maneuver"} & set(data)
 
 
 def _path_argument(value, argument: str, what: str) -> Path:

@@ -41,6 +41,7 @@ from diagbench.diagnosis.methods import run_diagnosis
 from diagbench.diagnosis.residuals import RESIDUALS, SUMS, persistent
 from diagbench.simulation.sensors import SensorBank
 from diagbench.core.signals import SENSORS
+from diagbench.studies.logruns import LOG_COLUMNS, simulate_log_batch
 from diagbench.studies.plant import plant_signals, plant_vehicle
 
 __all__ = ["simulate_batch", "batch_result", "columns", "RESIDUAL_NAMES"]
@@ -70,10 +71,14 @@ def columns(study) -> list:
         written as ``_``), then the metrics ``n_alarms, first_alarm_time,
         detection_delay, isolated_sensor, isolation_correct, false_alarm,
         max_lateral_accel``, ``peak_<residual>`` (SI) and ``peak_margin_<residual>``.
+        A study on logs adds ``log, log_start, log_end`` after ``fault_end``
+        (:data:`~diagbench.studies.logruns.LOG_COLUMNS`; ``scenario`` is ``logs``,
+        ``maneuver`` ``log``, ``speed`` the mean logged speed of the run).
     """
     extra = [n.replace(".", "_") for n in study.axes if n.startswith(("maneuver.", "poles.", "vehicle."))]
+    logs = list(LOG_COLUMNS) if getattr(study.base, "is_logs", False) else []
     return (["run", "scenario", "maneuver", "speed", "duration", "seed", "fault_sensor", "fault_kind",
-             "fault_magnitude", "fault_start", "fault_end"] + [f"threshold_{s}" for s in SENSORS] + extra
+             "fault_magnitude", "fault_start", "fault_end"] + logs + [f"threshold_{s}" for s in SENSORS] + extra
             + list(METRIC_COLUMNS) + [f"peak_{r}" for r in RESIDUAL_NAMES]
             + [f"peak_margin_{r}" for r in RESIDUAL_NAMES])
 
@@ -127,6 +132,8 @@ def simulate_batch(study, specs, horizon_steps: int | None = None) -> dict:
         ``rows`` (list of dict, :func:`columns`), ``run`` (n,), ``ff_peak``
         (n, 6), ``ff_time`` (n,) fault-free time [s], ``det``, ``iso`` (n, H).
     """
+    if getattr(study.base, "is_logs", False):  # faults injected onto a logged piece
+        return simulate_log_batch(study, specs, horizon_steps)
     sc = study.design_scenario(specs[0])
     bank = _bank(study.cache_key(specs[0]), sc)
     dt = 1.0 / sc.diagnosis.ecu_rate

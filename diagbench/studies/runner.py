@@ -81,7 +81,7 @@ def _prepare(study, out: Path, force: bool, write: bool = True) -> None:
     """Refuse a folder the sweep must not use; with ``write``, make (or start again) the sweep folder."""
     manifest = json.dumps(study.manifest(), sort_keys=True, default=str)
     mpath = out / MANIFEST
-    inputs = [study.source, getattr(study.base, "source", None)]
+    inputs = [study.source, getattr(study.base, "source", None), *getattr(study.base, "paths", ())]
     check_output(out, [p for p in inputs if p and Path(p).is_file()], force=force, resumable=True)
     if out.is_dir() and any(out.iterdir()):
         same = False

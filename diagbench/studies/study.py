@@ -39,7 +39,7 @@ from diagbench.studies.axes import Axis
 
 __all__ = ["Study", "RunSpec", "STUDY_KEYS", "AXIS_NAMES", "FIXED_AXES", "TUNE_FIELDS"]
 
-STUDY_KEYS = ("name", "description", "scenario", "runs", "seed", "batch_size", "axes", "tune")
+STUDY_KEYS = ("name", "description", "scenario", "base", "runs", "seed", "batch_size", "axes", "tune")
 #: axis names (``<x>`` = a maneuver parameter, sensor or vehicle parameter)
 AXIS_NAMES = ("speed", "duration", "maneuver", "maneuver.<parameter>", "poles.<sensor>", "thresholds.<sensor>",
               "fault.sensor", "fault.kind", "fault.magnitude", "fault.start", "fault.end", "vehicle.<parameter>",
@@ -82,6 +82,10 @@ class RunSpec:
         Sensor -> threshold.
     noise_seed : int or None
         ``seed`` axis value, None = the study seed with spawn key ``(index,)``.
+    span : tuple or None
+        A study on logs (:mod:`~diagbench.studies.logbase`): ``(piece, first step, end step)`` on the
+        ECU grid of the diagnosed piece: a fault-free window, or a faulty run's fault start to the
+        end of its piece.
     """
 
     index: int
@@ -90,6 +94,7 @@ class RunSpec:
     fault: dict | None
     thresholds: dict
     noise_seed: int | None = None
+    span: tuple | None = None
 
     @property
     def design_key(self) -> str:
@@ -197,8 +202,18 @@ class Study:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ConfigError(f"--runs: expected an integer >= 1, got {n!r}")
         new = copy.copy(self)
-        new.runs = n
+        new.runs = n + self.fault_free_windows
         return new
+
+    @property
+    def on_logs(self) -> bool:
+        """True when the base is measured logs (:class:`~diagbench.studies.logbase.LogBase`)."""
+        return bool(getattr(self.base, "is_logs", False))
+
+    @property
+    def fault_free_windows(self) -> int:
+        """On logs: the fault-free runs cut from the logs (runs ``0 .. W-1``); 0 for a scenario."""
+        return len(self.base.windows()) if self.on_logs else 0
 
     def manifest(self) -> dict:
         """What a sweep folder must match to be resumed: the study, its base scenario and the run count.
@@ -234,7 +249,15 @@ class Study:
         ConfigError
             A drawn value that is invalid (a bad unit, a fault after the end of the run).
         """
-        vals, g = {}, i % self.grid_size
+        if self.on_logs:
+            return self._log_run(i)
+        out = self._draw(i, i % self.grid_size)
+        base_fault = self.base.faults[0].to_dict() if self.base.faults else None
+        return self._spec(i, out, base_fault)
+
+    def _draw(self, i: int, g: int) -> dict:
+        """Run ``i``'s axis values at grid point ``g`` (SI)."""
+        vals = {}
         for a in reversed(self.grid_axes):  # mixed radix, last axis fastest
             g, k = divmod(g, len(a.values))
             vals[a.name] = k
@@ -262,7 +285,38 @@ class Study:
                     and out["fault.sensor"] is None:
                 continue  # a fault-free run: no other fault value is drawn
             out[name] = value(name, self._dimension(name, out, base_fault))
-        return self._spec(i, out, base_fault)
+        return out
+
+    def _log_run(self, i: int) -> RunSpec:
+        """Run ``i`` of a study on logs (:mod:`~diagbench.studies.logbase`): a fault-free window or a faulty run."""
+        base, W = self.base, self.fault_free_windows
+        thresholds = dict(base.diagnosis.thresholds)
+        if i < W:
+            k, p, a, b = base.windows()[i]
+            design = {"log": k, "piece": p, "duration": base.pieces[p][1].size / base.diagnosis.ecu_rate}
+            return RunSpec(i, design, (), None, thresholds, None, (p, a, b))
+        j = i - W
+        out = self._draw(i, j % self.grid_size)
+        log = (j // self.grid_size) % len(base.paths)
+        ranges = base.fault_steps(log, self.tune["horizon"])
+        if not ranges:
+            raise ConfigError(f"{self.source}.base.logs: {base.paths[log].name} has no diagnosed piece longer than "
+                              f"settle + tune.horizon ({base.settle:g} s + {self.tune['horizon']:g} s): no room for "
+                              "a fault and its detection")
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(i, zlib.crc32(b"fault.start"))))
+        u = int(rng.integers(sum(b - a for _, a, b in ranges)))
+        for p, a, b in ranges:
+            if u < b - a:
+                break
+            u -= b - a
+        step = a + u
+        design = {"log": log, "piece": p, "duration": base.pieces[p][1].size / base.diagnosis.ecu_rate}
+        design.update({k: v for k, v in out.items() if k.startswith("poles.")})
+        thresholds.update({k.split(".", 1)[1]: float(v) for k, v in out.items() if k.startswith("thresholds.")})
+        fault = {"kind": "bias", "end": None, "magnitude": None, **{k.split(".", 1)[1]: v for k, v in out.items()
+                                                                   if k.startswith("fault.")}}
+        fault["start"] = float(base.pieces[p][1][step])
+        return RunSpec(i, design, (), fault, thresholds, out.get("seed"), (p, step, base.pieces[p][1].size))
 
     def _dimension(self, name, out, base_fault):
         from diagbench.simulation.faults import FAULT_KINDS, SENSOR_DIMENSIONS
@@ -404,6 +458,12 @@ class Study:
         from diagbench.studies.plant import plant_vehicle
 
         seen, designs = set(), {}
+        if self.on_logs:  # no scenario: the runs' faults, on their logs
+            for i in range(self.runs):
+                spec = self.run(i)
+                designs.setdefault(spec.design_key, self.base)
+                self.fault_of(spec, float(self.base.pieces[spec.design["piece"]][1][-1]) + 1.0)
+            return designs
         for i in range(self.runs):
             spec = self.run(i)
             sc = self.design_scenario(spec)
