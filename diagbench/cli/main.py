@@ -252,10 +252,11 @@ def _print_tune(study, r, out) -> None:
           f"{t['false_alarm_rate_per_hour']:g} /h: {verdict}) -> {out}/report.md")
     cv = r.get("cross_validation")
     if cv:
-        rates = ", ".join(f"{f['log']} {f['rate_per_hour']:.3g} /h (bound {f['bound_per_hour']:.3g})"
-                          for f in cv["folds"])
+        pl = cv["pooled"]
         print(f"cross-validated over {len(cv['folds'])} logs (leave one out): the bound holds on "
-              f"{sum(f['holds'] for f in cv['folds'])} of {len(cv['folds'])} held-back logs: {rates}")
+              f"{sum(f['holds'] for f in cv['folds'])} of {len(cv['folds'])} held-back logs; pooled "
+              f"{pl['false_alarm_windows']} false alarm(s) in {pl['hours'] * 60:.3g} min of held-back driving, "
+              f"{pl['rate_per_hour']:.3g} /h (bound {pl['bound_per_hour']:.3g} /h)")
 
 
 def _cmd_vehicles(args) -> int:

@@ -8,9 +8,13 @@ held-back log are counted at those thresholds (a window alarms when a residual's
 score exceeds its sensor's threshold after ``settle``: exactly a ``diagnose`` alarm inside it).
 
 Per held-back log: ``false_alarm_windows`` of ``windows``, ``hours`` of diagnosed driving,
-``rate_per_hour = false_alarm_windows / hours``, ``holds = rate_per_hour <= bound``, and
+``rate_per_hour = false_alarm_windows / hours``, ``below_bound = rate_per_hour <= bound``,
 ``p_value``: the probability of that many alarming windows or more if false alarms came as a
-Poisson process at the bound (small = the held-back log contradicts the bound).  The held-back
+Poisson process at the bound, and ``holds = p_value >= 1 - confidence``: the held-back log does
+not contradict the bound.  (On a short held-back log one alarm is already a high rate: one
+in 2 min is 30 /h, so ``below_bound`` alone would fail a log that agrees with the bound.)
+Pooled over the folds: ``pooled.false_alarm_windows``, ``hours``, ``rate_per_hour`` (the
+cross-validated false-alarm rate of the procedure) against the largest bound.  The held-back
 faulty runs give ``detected_within`` at the same thresholds.
 """
 from __future__ import annotations
@@ -96,8 +100,8 @@ def cross_validate(data, study, **targets) -> dict:
         ``method: leave-one-log-out``, ``folds`` (per held-back log: ``log``, ``thresholds``
         (SI), ``values`` (as written, in ``threshold_units``), ``demonstrated``, ``train_windows``,
         ``train_hours``, ``bound_per_hour``, ``windows``, ``hours``, ``false_alarm_windows``,
-        ``rate_per_hour``, ``holds``, ``p_value``, ``detected_within``, ``faulty_runs``),
-        ``holds_on_all``, ``target_per_hour``, ``confidence``.
+        ``rate_per_hour``, ``below_bound``, ``p_value``, ``holds``, ``detected_within``, ``faulty_runs``),
+        ``holds_on_all``, ``pooled``, ``target_per_hour``, ``confidence``, ``threshold_units``.
 
     Raises
     ------
@@ -129,9 +133,14 @@ def cross_validate(data, study, **targets) -> dict:
                       "demonstrated": r["demonstrated"], "train_windows": r["fault_free_runs"],
                       "train_hours": r["fault_free_hours"], "bound_per_hour": bound, "windows": int(held.sum()),
                       "hours": hours, "false_alarm_windows": k, "rate_per_hour": k / hours,
-                      "holds": bool(k / hours <= bound),
+                      "below_bound": bool(k / hours <= bound),
                       "p_value": float(poisson.sf(k - 1, bound * hours)) if k else 1.0,
                       "detected_within": det, "faulty_runs": nf})
+        folds[-1]["holds"] = bool(folds[-1]["p_value"] >= 1 - r["target"]["confidence"])
+    k_all, h_all = sum(f["false_alarm_windows"] for f in folds), sum(f["hours"] for f in folds)
+    pooled = {"false_alarm_windows": k_all, "hours": h_all, "rate_per_hour": k_all / h_all,
+              "bound_per_hour": max(f["bound_per_hour"] for f in folds)}
+    pooled["below_bound"] = bool(pooled["rate_per_hour"] <= pooled["bound_per_hour"])
     return {"method": "leave-one-log-out", "folds": folds, "holds_on_all": all(f["holds"] for f in folds),
-            "target_per_hour": r["target"]["false_alarm_rate_per_hour"], "confidence": r["target"]["confidence"],
-            "threshold_units": r["threshold_units"]}
+            "pooled": pooled, "target_per_hour": r["target"]["false_alarm_rate_per_hour"],
+            "confidence": r["target"]["confidence"], "threshold_units": r["threshold_units"]}

@@ -115,9 +115,15 @@ class LogBase:
         ``(log, t, columns)`` per gap-free piece on the ECU grid (:func:`~diagbench.diagnosis.logs.ecu_pieces`).
     raw : dict
         ``{"base": ..., "diagnosis": ..., "logs": [[name, sha256], ...]}`` (the sweep's manifest).
+    base_dir : Path
+        The study file's folder (paths are relative to it).
     source : str or None
         Unused (a scenario's file); the logs are checked as inputs instead.
     findings : list of str
+    faults : tuple
+        Empty: a log carries no fault of its own (the study's axes inject them).
+    is_logs : bool
+        True: what tells a study on logs from one on a scenario.
     """
 
     paths: tuple
