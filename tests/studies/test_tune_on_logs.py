@@ -105,6 +105,7 @@ def test_recommended_thresholds_hold_their_bound_on_held_back_logs(swept):
 def test_cv_figure_agrees_with_diagnose_inputs_on_the_held_back_log(swept):
     root, st, data = swept
     cv = cross_validate(data, st)
+    assert any(f["false_alarm_windows"] for f in cv["folds"])  # the comparison counts alarms, not only zeros
     for fold in cv["folds"]:
         v, _, inps = load_logs("sedan", [root / "logs" / fold["log"]])
         thr = {s: float(fold['thresholds'][s]) for s in SENSORS}  # SI
