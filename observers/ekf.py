@@ -285,7 +285,8 @@ class EKFBank:
     def _add_model_error(self, est, std, speed) -> None:
         """Widen each residual's std by the model's measured error at its regime, in place.
 
-        The error of sensor ``j``'s signal at the ``|a_y|`` observer ``i`` estimates and the speed
+        The error of sensor ``j``'s signal (its size :attr:`~vehicle_models.model_error.ErrorStat.sigma`) at the
+        ``|a_y|`` observer ``i`` estimates and the speed
         (:meth:`vehicle_models.model_error.ModelError.lookup`), less the sensor's own noise (the
         measured error includes it and ``std`` has it already), adds in quadrature.  The share of
         samples outside the calibrated regimes is kept in :attr:`coverage`.

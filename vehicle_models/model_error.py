@@ -19,15 +19,17 @@ Section format (SI; units allowed, e.g. ``"0.2 deg/s"``)::
         - abs_ay: [0.0, 2.0]                  # m/s^2, |a_y| band (null upper edge: no limit)
           speed: null                         # m/s band, or null: every speed of the band
           seconds: 31.2                       # measured time in the cell
-          ay:        {mean: 0.01, std: 0.06, correlation_time: 0.12}
+          ay:        {mean: 0.01, std: 0.06, correlation_time: 0.12, p999: 0.21}
           yaw_rate:  {mean: 0.0, std: 0.0021, correlation_time: 0.25}
           roll_rate: {mean: 0.0, std: 0.0030, correlation_time: 0.08}
 
 ``mean`` and ``std`` are the mean and the standard deviation of
-``measured - model`` in the cell (its root mean square, :meth:`ModelError.rms`,
-is what the diagnosis uses: a bias is a model error too), ``correlation_time``
-the lag [s] at which the residual's autocorrelation falls below ``1/e``.  The
-measured residual includes the sensor's noise.
+``measured - model`` in the cell, ``p999`` (optional) the 99.9th percentile of
+its magnitude, ``correlation_time`` the lag [s] at which the residual's
+autocorrelation falls below ``1/e``.  The diagnosis sizes the error by
+:attr:`ErrorStat.sigma`, the root mean square (a bias is a model error too) or,
+for a heavy-tailed error, ``p999 / 3.29``.  The measured residual includes the
+sensor's noise.
 
 Look-up (:meth:`ModelError.lookup`): a sample falls in the cell of its
 ``|a_y|`` band and speed band; without a speed cell there, the band's own cell
@@ -49,10 +51,12 @@ from diagbench.core.units import parse_quantity
 
 __all__ = ["ErrorStat", "ModelErrorCell", "ModelError", "model_error_from_dict", "MODEL_ERROR_KEYS"]
 
+#: the 99.9th percentile of |x| for a normal x, in standard deviations
+TAIL_Z = 3.2905
 #: keys of the ``model_error:`` section and of each cell
 MODEL_ERROR_KEYS = ("source", "method", "cells")
 CELL_KEYS = ("abs_ay", "speed", "seconds") + tuple(SENSORS)
-STAT_KEYS = ("mean", "std", "correlation_time")
+STAT_KEYS = ("mean", "std", "correlation_time", "p999")
 
 
 @dataclass(frozen=True)
@@ -65,16 +69,28 @@ class ErrorStat:
         Mean and standard deviation of ``measured - model``.
     correlation_time : float
         Lag [s] at which the error's autocorrelation falls below ``1/e``.
+    p999 : float or None
+        The 99.9th percentile of ``|measured - model|`` (None: not measured).
     """
 
     mean: float
     std: float
     correlation_time: float
+    p999: float | None = None
 
     @property
     def rms(self) -> float:
         """Root mean square ``sqrt(mean^2 + std^2)``."""
         return float(np.hypot(self.mean, self.std))
+
+    @property
+    def sigma(self) -> float:
+        """The error's size for a limit: ``max(rms, p999 / 3.29)``.
+
+        3.29 is the 99.9th percentile of ``|x|`` for a normal ``x``: for a Gaussian error both
+        agree; a heavy-tailed one (an IMU's vibration, spikes) is sized by its tail.
+        """
+        return float(max(self.rms, (self.p999 or 0.0) / TAIL_Z))
 
 
 @dataclass(frozen=True)
@@ -113,6 +129,8 @@ class ModelErrorCell:
         for s, st in self.stats:
             out[s] = {"mean": float(f"{st.mean:.6g}"), "std": float(f"{st.std:.6g}"),
                       "correlation_time": round(float(st.correlation_time), 4)}
+            if st.p999 is not None:
+                out[s]["p999"] = float(f"{st.p999:.6g}")
         return out
 
 
@@ -153,8 +171,8 @@ class ModelError:
 
         Returns
         -------
-        rms : ndarray
-            Root mean square error [SI] (:attr:`ErrorStat.rms`).
+        sigma : ndarray
+            The error's size [SI] (:attr:`ErrorStat.sigma`: its root mean square, or its tail's).
         correlation_time : ndarray
             [s].
         covered : ndarray of bool
@@ -167,7 +185,7 @@ class ModelError:
         covered = np.zeros(a.shape, bool)
         lo = np.array([c.abs_ay[0] for c in bands])
         hi = np.array([c.abs_ay[1] for c in bands])
-        r_b = np.array([c.stat(signal).rms for c in bands])
+        r_b = np.array([c.stat(signal).sigma for c in bands])
         t_b = np.array([c.stat(signal).correlation_time for c in bands])
         inside = (a[..., None] >= lo) & (a[..., None] < hi)  # (..., n_bands)
         covered = inside.any(axis=-1)
@@ -182,7 +200,7 @@ class ModelError:
             if c.speed is None:
                 continue
             m = covered & (a >= c.abs_ay[0]) & (a < c.abs_ay[1]) & (v >= c.speed[0]) & (v < c.speed[1])
-            rms = np.where(m, c.stat(signal).rms, rms)
+            rms = np.where(m, c.stat(signal).sigma, rms)
             tau = np.where(m, c.stat(signal).correlation_time, tau)
         return rms, tau, covered
 
@@ -210,6 +228,8 @@ def _stat(raw, signal: str, where: str) -> ErrorStat:
     vals = {}
     for k in STAT_KEYS:
         if k not in raw:
+            if k == "p999":
+                continue
             raise ConfigError(f"{where}.{k}: missing required key")
         dim = "time" if k == "correlation_time" else SENSOR_DIMENSIONS[signal]
         vals[k] = float(parse_quantity(raw[k], dim, f"{where}.{k}"))

@@ -13,8 +13,8 @@ parameters the model's prediction is out of sample already.
 :data:`MIN_SECONDS` in two or more speed bands (:data:`SPEED_EDGES`), by speed
 too.  The first :data:`SKIP_SECONDS` of every piece are left out (the initial
 state's transient, which the diagnosis does not judge either: ``--settle``).
-Per cell and signal: the mean and the standard deviation of the error and its
-correlation time, the lag where the autocorrelation (pooled over the cell's
+Per cell and signal: the mean and the standard deviation of the error, the
+99.9th percentile of its magnitude, and its correlation time, the lag where the autocorrelation (pooled over the cell's
 contiguous runs) falls below ``1/e`` (at most :data:`MAX_LAG` s).
 """
 from __future__ import annotations
@@ -113,7 +113,8 @@ def _cell(err, sel, dt, abs_ay, speed):
         ok = sel & np.isfinite(e)
         x = e[ok]
         centred = np.where(ok, e - x.mean(), 0.0)
-        stats.append((s, ErrorStat(float(x.mean()), float(x.std()), _correlation_time(centred, runs, dt))))
+        stats.append((s, ErrorStat(float(x.mean()), float(x.std()), _correlation_time(centred, runs, dt),
+                                   float(np.percentile(np.abs(x), 99.9)))))
     return ModelErrorCell(abs_ay=abs_ay, speed=speed, seconds=float(sel.sum() * dt), stats=tuple(stats))
 
 
