@@ -1,0 +1,485 @@
+"""Why a log false-alarmed: each false-alarm episode's regime, residuals, model-error evidence and a pointer.
+
+An *episode* is a run of ECU samples of one piece with a decision other than
+``none`` while no injected fault acts (after the settling time); two runs less
+than :data:`MERGE_GAP` apart are one episode (a residual chattering about its
+limit).  For each episode:
+
+- **regime** at its worst sample (the largest residual / limit): measured
+  ``a_y``, speed, ``a_x = dv/dt`` and the steer rate (slopes of a least-squares
+  line over 0.2 s and 0.1 s, :func:`vehicle_models.effects.chain.longitudinal_acceleration`,
+  as ``explain``'s excitation), the roll angle (the logged roll rate integrated
+  over the piece, linearly detrended); and the peaks of ``|a_y|``, ``|a_x|``,
+  ``|steer|``, ``|steer rate|``, ``|roll|`` over the episode and the
+  :data:`LEAD` seconds before it (a lag acts before its residual shows).
+  ``|a_y|`` is given against the calibrated range (the vehicle's
+  ``model_error``), the tyres' linear limit (:func:`vehicle_models.tyres.linear_limit`,
+  an axle 10 % below ``C alpha``, as the run report's validity) and ``mu g``;
+- **each residual that fired**: its value against its limit (the paper's
+  threshold or the robust adaptive limit) at its own worst sample, as a ratio and
+  in display units (m/s^2, deg/s), its sensor and observer
+  (:data:`~diagbench.diagnosis.residuals.RESIDUALS`); the *lag equivalent*
+  ``|r| / max |dy/dt|`` (``y`` the measured sensor, over the window): the lag
+  ``tau`` whose first-order signature ``tau dy/dt`` has the residual's size;
+- **model-error evidence**: the calibrated model error of the sensor's signal
+  at the worst sample's ``|a_y|`` and speed (:meth:`~vehicle_models.model_error.ModelError.lookup`:
+  rms, correlation time, covered or not) and the residual in those rms
+  ("sigmas"; the residual is against an observer, the error against the
+  open-loop model, so a few sigmas are the model's own error, tens are not);
+  ``None`` for an uncalibrated vehicle;
+- **pointer**: the effects ``explain`` would check (``--candidates``) and the
+  parameters ``fit`` would re-fit, by the rules below (in this order; every
+  rule that holds adds its names; none: the whole catalogue), with the reason in
+  words and the commands, on a window of at least :data:`EXPLAIN_WINDOW` s
+  around the episode.
+
+Rules (:data:`RULES`; the physics each rests on):
+
+============== ===================================== =====================================================
+rule           holds when                            points to (why)
+============== ===================================== =====================================================
+tyre_limit     peak ``|a_y|`` at or over the tyres'  ``tire_saturation`` (friction), ``cornering_stiffness_scale``:
+               linear limit, or beyond the           the force falls below ``C alpha``; a model calibrated
+               calibrated ``|a_y|``                  below that regime has not seen it
+transient      the steer moves (peak rate >=         ``steering_dead_time``, ``steering_lag``, ``tire_relaxation``,
+               :data:`STEER_MOVING`) and a fired     ``sensor_delay``: a lag ``tau`` between steer and response
+               residual's lag equivalent <=          leaves ``tau dy/dt`` of error; real steering, tyre
+               :data:`TAU_PLAUSIBLE`                 (``sigma / v``) and bus lags are 10-150 ms
+braking        peak ``|a_x|`` >= :data:`AX_HIGH`     ``longitudinal_load_transfer`` (``a_x h / (g l)`` of axle load
+                                                     moves, load-sensitive tyres change stiffness), and on an
+                                                     ``a_y`` residual ``imu_misalignment`` (a yawed accelerometer
+                                                     reads ``psi a_x``)
+straight       peak ``|steer|`` < :data:`STRAIGHT_   ``steer_offset``, ``sensor_bias``: the model predicts no
+               STEER` and ``|a_y|`` <                lateral response there, so what is left is an offset (the
+               :data:`STRAIGHT_AY`, an ``a_y`` or    steer's zero, a sensor's, or the road's bank or crown read
+               yaw-rate residual fired               by the accelerometer as ``g sin(bank)``)
+ay_roll        an ``a_y`` residual fired and         ``roll_gravity``, ``accel_height``: a body-fixed accelerometer
+               ``g sin|phi|`` >= :data:`ROLL_SHARE`  reads ``g sin(phi)`` and ``-z phi''``
+               of it
+roll           a roll-rate residual fired with peak  re-fit ``roll_stiffness``, ``roll_damping``; with the ``a_y``
+               ``|phi|`` >= :data:`ROLL_MIN`         observer also ``roll_gravity`` (it reads the roll through the
+                                                     accelerometer)
+steady         no ``transient``, ``straight`` or     ``cornering_stiffness_scale``, ``steering_compliance``; re-fit
+               ``tyre_limit``                        the cornering stiffnesses: in steady, linear cornering only
+                                                     the steady-state gain (understeer gradient) is left
+============== ===================================== =====================================================
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from diagbench.core.signals import G, SENSORS
+from diagbench.diagnosis.residuals import DECISIONS, RESIDUALS
+
+__all__ = ["false_alarm_episodes", "alarm_episodes", "episode_pointer", "explain_commands", "RULES", "MERGE_GAP",
+           "LEAD", "EXPLAIN_WINDOW", "STEER_MOVING", "TAU_PLAUSIBLE", "AX_HIGH", "STRAIGHT_STEER", "STRAIGHT_AY",
+           "SIGNATURE_HALF", "SIGNATURE_SHARE", "OFFSET_SHARE", "TERMS", "signature"]
+
+#: alarm runs less than this apart form one episode [s]
+MERGE_GAP = 0.3
+#: the regime's peaks are taken over the episode and this long before it [s]
+LEAD = 0.3
+#: shortest log window of the suggested ``explain`` / ``fit`` commands, centred on the episode [s]
+EXPLAIN_WINDOW = 10.0
+#: the steer is moving: peak road-wheel steer rate at least this [rad/s] (2 deg/s, 31 deg/s at a 15.5 wheel)
+STEER_MOVING = np.deg2rad(2.0)
+#: longest lag a real steering / tyre / sensor chain has [s]
+TAU_PLAUSIBLE = 0.2
+#: braking or accelerating hard enough to move axle load: peak |a_x| at least this [m/s^2] (about 0.2 g)
+AX_HIGH = 2.0
+#: on the straight: peak |road-wheel steer| below this [rad] and peak |a_y| below :data:`STRAIGHT_AY` [m/s^2]
+STRAIGHT_STEER = np.deg2rad(0.5)
+STRAIGHT_AY = 0.5
+#: the signature of a residual is fitted over its episode and this long either side [s]
+SIGNATURE_HALF = 1.0
+#: a term is a residual's signature when it explains at least this share of its sum of squares there
+SIGNATURE_SHARE = 0.5
+#: an offset holds when the piece's median signed residual has its sign and at least this share of its size
+OFFSET_SHARE = 0.2
+#: the signature's terms: meaning
+TERMS = {"offset": "a constant (an offset)", "lag": "the sensor's rate dy/dt (a lag: y - y_model = -tau dy/dt)",
+         "gain": "the sensor's own value y (a gain error)",
+         "roll": "g sin(phi), on an a_y residual (gravity read through the body's roll)"}
+#: the steer rate and a sensor's rate are slopes over this window [s] (a logged steer is quantised)
+RATE_WINDOW = 0.1
+
+_UNIT = {"ay": ("m/s^2", 1.0), "yaw_rate": ("deg/s", 180.0 / np.pi), "roll_rate": ("deg/s", 180.0 / np.pi)}
+
+
+def _r(x, nd: int = 4):
+    return None if x is None or not np.isfinite(x) else round(float(x), nd)
+
+
+def alarm_episodes(alarm, rate: float, merge_gap: float = MERGE_GAP) -> list:
+    """Index ranges ``(a, b)`` of the runs of ``alarm``, runs closer than ``merge_gap`` joined.
+
+    Parameters
+    ----------
+    alarm : (T,) array of bool
+        A false alarm at each ECU sample.
+    rate : float
+        ECU rate [Hz].
+    merge_gap : float
+        Runs whose gap is shorter than this are one episode [s].
+
+    Returns
+    -------
+    list of (int, int)
+        Start and stop (exclusive) of each episode, in time order.
+    """
+    x = np.concatenate([[False], np.asarray(alarm, bool), [False]])
+    edges = np.flatnonzero(x[1:] != x[:-1])
+    runs = [[int(a), int(b)] for a, b in zip(edges[::2], edges[1::2])]
+    out = []
+    for a, b in runs:
+        if out and (a - out[-1][1]) / rate < merge_gap:
+            out[-1][1] = b
+        else:
+            out.append([a, b])
+    return [tuple(r) for r in out]
+
+
+def _series(s, rate: float) -> dict:
+    """a_x, steer rate, roll angle and each sensor's rate over one piece [SI]."""
+    from scipy.integrate import cumulative_trapezoid
+    from scipy.signal import detrend
+
+    from vehicle_models.effects.chain import longitudinal_acceleration
+
+    dt = 1.0 / rate
+    p = s.logged[:, 2]
+    roll = detrend(cumulative_trapezoid(p, dx=dt, initial=0.0), type="linear") if p.size > 2 else np.zeros_like(p)
+    return {"ax": longitudinal_acceleration(s.speed, dt), "steer_rate": longitudinal_acceleration(s.steer, dt, RATE_WINDOW),
+            "roll": roll, "rates": longitudinal_acceleration(s.logged.T, dt, RATE_WINDOW).T}
+
+
+def _context(vehicle) -> dict:
+    """What the regime is measured against: calibrated |a_y|, the tyres' linear limit, mu g."""
+    from vehicle_models.tyres import linear_limit
+
+    me = getattr(vehicle, "model_error", None)
+    try:
+        lin = float(linear_limit(vehicle).ay)
+    except (ValueError, AttributeError, TypeError):
+        lin = None
+    up = None if me is None or not np.isfinite(me.max_abs_ay) else float(me.max_abs_ay)
+    return {"model_error": me, "calibrated_up_to": up, "linear_limit_ay": lin,
+            "friction_limit_ay": float(vehicle.friction) * G}
+
+
+def _regime(s, ser: dict, k: int, w: slice, ctx: dict) -> dict:
+    deg = np.rad2deg
+    ay_max = float(np.max(np.abs(s.logged[w, 0])))
+    up, lin = ctx["calibrated_up_to"], ctx["linear_limit_ay"]
+    return {"ay": _r(s.logged[k, 0]), "speed": _r(s.speed[k], 3), "ax": _r(ser["ax"][k]),
+            "steer_deg": _r(deg(s.steer[k])), "steer_rate_deg_s": _r(deg(ser["steer_rate"][k]), 3),
+            "roll_deg": _r(deg(ser["roll"][k])), "window": [_r(s.t[w.start], 3), _r(s.t[w.stop - 1], 3)],
+            "abs_ay_max": _r(ay_max), "abs_ax_max": _r(np.max(np.abs(ser["ax"][w]))),
+            "abs_steer_max_deg": _r(deg(np.max(np.abs(s.steer[w])))),
+            "abs_steer_rate_max_deg_s": _r(deg(np.max(np.abs(ser["steer_rate"][w]))), 3),
+            "abs_roll_max_deg": _r(deg(np.max(np.abs(ser["roll"][w])))),
+            "calibrated_up_to": up, "abs_ay_of_calibrated": None if up is None else _r(ay_max / up, 3),
+            "beyond_calibration": None if ctx["model_error"] is None else bool(up is not None and ay_max > up),
+            "linear_limit_ay": _r(lin), "abs_ay_of_linear_limit": None if not lin else _r(ay_max / lin, 3),
+            "friction_limit_ay": _r(ctx["friction_limit_ay"]),
+            "abs_ay_of_friction": _r(ay_max / ctx["friction_limit_ay"], 3)}
+
+
+def signature(e, terms: dict) -> dict | None:
+    """Which single term explains most of a signed residual: its share of the sum of squares and coefficient.
+
+    Parameters
+    ----------
+    e : (N,) array
+        Signed residual ``y - y_hat`` [SI].
+    terms : dict of str to (N,) array
+        Candidate terms (:data:`TERMS`).
+
+    Returns
+    -------
+    dict or None
+        ``term`` (None when no term reaches :data:`SIGNATURE_SHARE`), ``share`` and ``coefficient`` (least
+        squares ``e = coefficient * term``) of the best one, ``shares`` of all; None for a zero residual.
+    """
+    e = np.asarray(e, float)
+    ee = float(e @ e)
+    if e.size < 3 or not ee > 0:
+        return None
+    fits = {}
+    for k, x in terms.items():
+        xx = float(x @ x)
+        fits[k] = ((float(x @ e) ** 2) / (xx * ee), float(x @ e) / xx) if xx > 0 else (0.0, 0.0)
+    best = max(fits, key=lambda k: fits[k][0])
+    share, coef = fits[best]
+    return {"term": best if share >= SIGNATURE_SHARE else None, "share": share, "coefficient": coef,
+            "shares": {k: round(v[0], 3) for k, v in fits.items()}}
+
+
+def _signature_of(s, ser: dict, name: str, sl: slice) -> dict | None:
+    """:func:`signature` of residual ``name`` over the samples ``sl`` (settled, no fault), display units."""
+    sensor, observer = RESIDUALS[name]
+    j, i = SENSORS.index(sensor), SENSORS.index(observer)
+    ok = (s.enabled & ~s.fault_active)[sl]
+    e = (s.measured[sl, j] - s.output.estimates[0, sl, i, j])[ok]
+    terms = {"offset": np.ones(e.size), "lag": ser["rates"][sl, j][ok], "gain": s.logged[sl, j][ok]}
+    if sensor == "ay":
+        terms["roll"] = G * np.sin(ser["roll"][sl][ok])
+    sig = signature(e, terms)
+    if sig is None:
+        return None
+    f = _UNIT[sensor][1]
+    out = {"term": sig["term"], "share": _r(sig["share"], 3), "shares": sig["shares"],
+           "coefficient": _r(sig["coefficient"] * (f if sig["term"] == "offset" else 1.0), 5)}
+    if sig["term"] == "lag":  # y(t) = y_model(t - tau): y - y_model = -tau dy/dt
+        out["lag_s"] = _r(-sig["coefficient"], 4)
+    if sig["term"] == "offset":  # an offset stays: the mean over the whole piece
+        ok = s.enabled & ~s.fault_active
+        out["piece_median"] = _r(float(np.median(s.measured[ok, j] - s.output.estimates[0, ok, i, j])) * f, 5)
+    return out
+
+
+def _fired(s, ser: dict, a: int, b: int, me) -> list:
+    """Each residual set in ``[a, b)``: value against limit at its worst sample, signature, model error."""
+    r = s.output.residuals
+    margin = r.margin()
+    half = int(round(SIGNATURE_HALF * float(1.0 / np.median(np.diff(s.t))))) if s.t.size > 1 else 0
+    around = slice(max(0, a - half), min(s.t.size, b + half))
+    out = []
+    for name, (sensor, observer) in RESIDUALS.items():
+        if not r.bits[name][0, a:b].any():
+            continue
+        k = a + int(np.nanargmax(margin[name][0, a:b]))
+        unit, f = _UNIT[sensor]
+        val = float(r.values[name][0, k])
+        lim = float(r.limits[name][0, k]) if r.limits is not None else float(r.thresholds[sensor])
+        item = {"residual": name, "sensor": sensor, "observer": observer, "time": _r(s.t[k], 3),
+                "value": _r(val * f), "limit": _r(lim * f), "unit": unit, "ratio": _r(val / lim, 3),
+                "signature": _signature_of(s, ser, name, around), "model_error": None}
+        if me is not None:
+            rms, tau, cov = me.lookup(sensor, abs(float(s.logged[k, 0])), float(s.speed[k]))
+            rms, tau, cov = float(rms), float(tau), bool(cov)
+            item["model_error"] = {"rms": _r(rms * f, 5), "correlation_time": _r(tau, 4), "covered": cov,
+                                   "sigmas": _r(val / rms, 2) if rms > 0 else None}
+        out.append(item)
+    return out
+
+
+# ------------------------------------------------------------------ the rules (module docstring)
+def _signatures(ep, kind: str) -> list:
+    """The fired residuals whose signature is ``kind``."""
+    return [f for f in ep["fired"] if (f.get("signature") or {}).get("term") == kind]
+
+
+def _tyre_limit(ep):
+    g, lin, up = ep["regime"], ep["regime"]["linear_limit_ay"], ep["regime"]["calibrated_up_to"]
+    why = []
+    if lin is not None and g["abs_ay_max"] >= lin:
+        why.append(f"|a_y| reaches {g['abs_ay_max']:.2f} m/s^2, at or over the tyres' linear limit {lin:.2f} m/s^2 "
+                   f"({g['abs_ay_of_friction']:.2f} of mu g): the tyre force falls below C alpha")
+    if g.get("beyond_calibration"):
+        why.append(f"|a_y| {g['abs_ay_max']:.2f} m/s^2 is beyond the {up:g} m/s^2 the model error was calibrated "
+                   "up to: the calibration has not seen this regime")
+    return (["tire_saturation", "cornering_stiffness_scale"], [], "; ".join(why)) if why else None
+
+
+def _lag(ep):
+    g = ep["regime"]
+    lags = [f for f in _signatures(ep, "lag") if abs(f["signature"]["lag_s"]) <= TAU_PLAUSIBLE]
+    if g["abs_steer_rate_max_deg_s"] < np.rad2deg(STEER_MOVING) or not lags:
+        return None
+    f = max(lags, key=lambda x: x["signature"]["share"])
+    tau = f["signature"]["lag_s"]
+    late = "later" if tau > 0 else "earlier"
+    return (["steering_dead_time", "steering_lag", "tire_relaxation", "sensor_delay"], [],
+            f"a steer transient (up to {g['abs_steer_rate_max_deg_s']:.1f} deg/s at the road wheel): "
+            f"{f['signature']['share']:.0%} of {f['residual']} is the {f['sensor']} responding {1000 * abs(tau):.0f} "
+            f"ms {late} than the model, the signature of a lag between steer and response (dead time, steering lag, tyre "
+            "relaxation, sensor latency)")
+
+
+def _offset(ep):
+    fs = [f for f in _signatures(ep, "offset") if f["signature"].get("piece_median") is not None
+          and f["signature"]["piece_median"] * f["signature"]["coefficient"] > 0
+          and abs(f["signature"]["piece_median"]) >= OFFSET_SHARE * abs(f["signature"]["coefficient"])]
+    if not fs:
+        return None
+    f = max(fs, key=lambda x: x["signature"]["share"])
+    return (["steer_offset", "sensor_bias"], [],
+            f"{f['signature']['share']:.0%} of {f['residual']} is a constant {f['signature']['coefficient']:+.3g} "
+            f"{f['unit']} around the episode, {f['signature']['piece_median']:+.3g} {f['unit']} median over the "
+            "piece: an offset (the steer's zero, a sensor's, or the road's bank or crown)")
+
+
+def _straight(ep):
+    g = ep["regime"]
+    lateral = any(f["sensor"] in ("ay", "yaw_rate") for f in ep["fired"])
+    if not lateral or g["abs_steer_max_deg"] >= np.rad2deg(STRAIGHT_STEER) or g["abs_ay_max"] >= STRAIGHT_AY:
+        return None
+    return (["steer_offset", "sensor_bias"], [],
+            f"on the straight (|steer| under {g['abs_steer_max_deg']:.2f} deg, |a_y| under {g['abs_ay_max']:.2f} "
+            "m/s^2) the model predicts no lateral response: an offset is left (the steer's zero, a sensor's, or the "
+            "road's bank or crown)")
+
+
+def _braking(ep):
+    g = ep["regime"]
+    if g["abs_ax_max"] < AX_HIGH:
+        return None
+    names = ["longitudinal_load_transfer"] + (["imu_misalignment"] if any(f["sensor"] == "ay" for f in ep["fired"])
+                                              else [])
+    return (names, [], f"|a_x| reaches {g['abs_ax_max']:.2f} m/s^2: braking or accelerating moves axle load, and "
+                       "load-sensitive tyres change their cornering stiffness")
+
+
+def _ay_roll(ep):
+    fs = _signatures(ep, "roll")
+    if not fs:
+        return None
+    f = max(fs, key=lambda x: x["signature"]["share"])
+    return (["roll_gravity", "accel_height"], [],
+            f"{f['signature']['share']:.0%} of {f['residual']} is gravity read through the roll angle (coefficient "
+            f"{f['signature']['coefficient']:.2f} of g sin(phi), peak roll {ep['regime']['abs_roll_max_deg']:.2f} "
+            "deg): a body-fixed accelerometer reads g sin(phi) and -z phi''")
+
+
+def _gain(ep):
+    fs = _signatures(ep, "gain")
+    lin = ep["regime"]["linear_limit_ay"]
+    if not fs or (lin is not None and ep["regime"]["abs_ay_max"] >= lin):
+        return None  # beyond the linear range a gain error is the tyres' (tyre_limit)
+    roll = [f for f in fs if f["sensor"] == "roll_rate"]
+    lat = [f for f in fs if f["sensor"] != "roll_rate"]
+    f = max(fs, key=lambda x: x["signature"]["share"])
+    names = ["cornering_stiffness_scale", "steering_compliance"] if lat else []
+    params = (["cornering_stiffness_front", "cornering_stiffness_rear"] if lat else []) \
+        + (["roll_stiffness", "roll_damping"] if roll else [])
+    return (names, params, f"{f['residual']} is {f['signature']['share']:.0%} proportional to the {f['sensor']} "
+                           f"itself ({f['signature']['coefficient']:+.1%}) in the linear range: a steady-state "
+                           "gain error (" + ("understeer gradient: the cornering stiffnesses" if lat else "")
+            + (", " if lat and roll else "") + ("the roll stiffness and damping" if roll else "") + ")")
+
+
+#: rule name -> function of an episode: None, or (explain candidates, fit parameters, reason)
+RULES = {"tyre_limit": _tyre_limit, "lag": _lag, "offset": _offset, "straight": _straight, "braking": _braking,
+         "ay_roll": _ay_roll, "gain": _gain}
+
+
+def episode_pointer(ep: dict) -> dict:
+    """What ``explain`` (and ``fit``) would check for an episode, by :data:`RULES` (module docstring).
+
+    Parameters
+    ----------
+    ep : dict
+        An episode with ``regime`` and ``fired`` (:func:`false_alarm_episodes`).
+
+    Returns
+    -------
+    dict
+        ``candidates`` (effects, in rule order; empty: the whole catalogue), ``params`` (vehicle
+        parameters to re-fit), ``reasons`` (``rule``, ``candidates``, ``params``, ``reason``).
+    """
+    ep = {**ep, "pointer": {"reasons": []}}
+    for name, rule in RULES.items():
+        got = rule(ep)
+        if got is not None:
+            ep["pointer"]["reasons"].append({"rule": name, "candidates": got[0], "params": got[1], "reason": got[2]})
+    reasons = ep["pointer"]["reasons"]
+    return {"candidates": list(dict.fromkeys(c for x in reasons for c in x["candidates"])),
+            "params": list(dict.fromkeys(p for x in reasons for p in x["params"])), "reasons": reasons}
+
+
+def explain_commands(pointer: dict, window, vehicle: str, data: str, mapping=None, out: str = "out/why") -> list:
+    """The ``diagbench explain`` (and ``fit``) command lines of a pointer.
+
+    Parameters
+    ----------
+    pointer : dict
+        From :func:`episode_pointer`.
+    window : (float, float)
+        ``--start`` and ``--end`` [s of log time].
+    vehicle, data : str
+        ``--vehicle`` and ``--data`` as ``diagnose`` was given them.
+    mapping : str, optional
+        ``--mapping`` of the log.
+    out : str
+        ``--out`` of ``explain``; ``fit`` writes to ``OUT_fit``.
+
+    Returns
+    -------
+    list of str
+    """
+    common = f"--vehicle {vehicle} --data {data}" + (f" --mapping {mapping}" if mapping else "") \
+        + f" --start {window[0]:.1f} --end {window[1]:.1f}"
+    cand = f" --candidates {','.join(pointer['candidates'])}" if pointer["candidates"] else ""
+    out_cmds = [f"diagbench explain {common}{cand} --out {out}"]
+    if pointer["params"]:
+        out_cmds.append(f"diagbench fit {common} --params {','.join(pointer['params'])} --out {out}_fit")
+    return out_cmds
+
+
+def _window(t0: float, t1: float, span) -> list:
+    """At least :data:`EXPLAIN_WINDOW` s around ``[t0, t1]``, inside ``span``."""
+    half = max(EXPLAIN_WINDOW, t1 - t0) / 2
+    c = min(max((t0 + t1) / 2, span[0] + half), span[1] - half)
+    return [float(np.floor(max(span[0], c - half) * 10) / 10), float(np.ceil(min(span[1], c + half) * 10) / 10)]
+
+
+def false_alarm_episodes(res, names=None, files=None, merge_gap: float = MERGE_GAP) -> list:
+    """Every false-alarm episode of a :class:`~diagbench.diagnosis.logs.LogDiagnosis`, explained.
+
+    Parameters
+    ----------
+    res : LogDiagnosis
+    names : list of str, optional
+        The logs' display names (default their file names).
+    files : dict, optional
+        ``vehicle_file``, ``data_files``, ``mapping_files`` as ``diagnose`` was given them (for the commands).
+    merge_gap : float
+        Alarm runs closer than this are one episode [s].
+
+    Returns
+    -------
+    list of dict
+        In log and time order: ``log``, ``start``, ``end``, ``duration`` [s], ``samples``, ``decisions``,
+        ``residuals``, ``peak_time``, ``worst`` (``residual``, ``ratio``), ``regime``, ``fired``,
+        ``model_error`` (what the evidence rests on), ``pointer`` (:func:`episode_pointer` plus ``window``
+        and ``commands``): the module docstring.
+    """
+    names = names or [Path(p).name for p in res.logs]
+    files = files or {}
+    data = list(files.get("data_files") or res.logs)
+    maps = list(files.get("mapping_files") or [])
+    rate = float(res.diagnosis.ecu_rate)
+    ctx = _context(res.vehicle)
+    me = ctx["model_error"]
+    evidence = f"model_error: {me.source or 'calibrated'}" if me is not None else "no model_error: uncalibrated vehicle"
+    out = []
+    for s in res.segments:
+        r = s.output.residuals
+        eps = alarm_episodes((r.decision[0] != 0) & ~s.fault_active & s.enabled, rate, merge_gap)
+        if not eps:
+            continue
+        ser = _series(s, rate)
+        lt = np.concatenate([x.t for x in res.of_log(s.log)])
+        margin = np.max(np.stack([m[0] * b[0] for m, b in zip(r.margin().values(), r.bits.values())]), axis=0)
+        for a, b in eps:
+            k = a + int(np.nanargmax(margin[a:b]))
+            w = slice(max(0, a - int(round(LEAD * rate))), b)
+            ep = {"log": names[s.log], "start": _r(s.t[a], 3), "end": _r(s.t[b - 1], 3),
+                  "duration": _r((b - a) / rate, 3), "samples": b - a,
+                  "decisions": sorted({DECISIONS[d] for d in r.decision[0, a:b] if d}),
+                  "peak_time": _r(s.t[k], 3), "regime": _regime(s, ser, k, w, ctx),
+                  "fired": _fired(s, ser, a, b, me), "model_error": evidence}
+            ep["residuals"] = [f["residual"] for f in ep["fired"]]
+            worst = max(ep["fired"], key=lambda f: f["ratio"])
+            ep["worst"] = {"residual": worst["residual"], "ratio": worst["ratio"]}
+            p = episode_pointer(ep)
+            p["window"] = _window(float(s.t[a]), float(s.t[b - 1]), (float(lt.min()), float(lt.max())))
+            mp = maps[0] if len(maps) == 1 else (maps[s.log] if len(maps) > s.log else None)
+            p["commands"] = explain_commands(p, p["window"], str(files.get("vehicle_file") or res.vehicle.name),
+                                             str(data[s.log]), mp, f"out/why_{len(out) + 1}")
+            ep["pointer"] = p
+            out.append(ep)
+    return out
