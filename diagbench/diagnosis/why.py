@@ -18,9 +18,15 @@ limit).  For each episode:
 - **each residual that fired**: its value against its limit (the paper's
   threshold or the robust adaptive limit) at its own worst sample, as a ratio and
   in display units (m/s^2, deg/s), its sensor and observer
-  (:data:`~diagbench.diagnosis.residuals.RESIDUALS`); the *lag equivalent*
-  ``|r| / max |dy/dt|`` (``y`` the measured sensor, over the window): the lag
-  ``tau`` whose first-order signature ``tau dy/dt`` has the residual's size;
+  (:data:`~diagbench.diagnosis.residuals.RESIDUALS`), and its *signature*: the
+  signed residual ``e = y - y_hat`` over the episode and :data:`SIGNATURE_HALF`
+  s either side, fitted by each single term of :data:`TERMS` (least squares
+  ``e = c x``; share ``(x.e)^2 / (x.x e.e)`` of its sum of squares); the best
+  term counts when its share is at least :data:`SIGNATURE_SHARE`.  The terms
+  are those of ``explain``'s residual hint (:mod:`diagbench.validation.hint`),
+  local: a constant (an offset), the sensor's rate ``dy/dt`` (a lag ``tau``:
+  ``y(t) = y_model(t - tau)`` leaves ``e = -tau dy/dt``), the sensor's own value
+  (a gain error) and, on ``a_y``, ``g sin(phi)`` (gravity through the roll);
 - **model-error evidence**: the calibrated model error of the sensor's signal
   at the worst sample's ``|a_y|`` and speed (:meth:`~vehicle_models.model_error.ModelError.lookup`:
   rms, correlation time, covered or not) and the residual in those rms
@@ -28,41 +34,42 @@ limit).  For each episode:
   open-loop model, so a few sigmas are the model's own error, tens are not);
   ``None`` for an uncalibrated vehicle;
 - **pointer**: the effects ``explain`` would check (``--candidates``) and the
-  parameters ``fit`` would re-fit, by the rules below (in this order; every
-  rule that holds adds its names; none: the whole catalogue), with the reason in
-  words and the commands, on a window of at least :data:`EXPLAIN_WINDOW` s
-  around the episode.
+  parameters ``fit`` would re-fit, by the rules below (every rule that holds
+  adds its names, in this order; none: the whole catalogue), with the reason in
+  words; :mod:`diagbench.reporting.diagnose_why` writes the commands.
 
-Rules (:data:`RULES`; the physics each rests on):
+Rules (:data:`RULES`) and the physics each rests on:
 
-============== ===================================== =====================================================
-rule           holds when                            points to (why)
-============== ===================================== =====================================================
-tyre_limit     peak ``|a_y|`` at or over the tyres'  ``tire_saturation`` (friction), ``cornering_stiffness_scale``:
-               linear limit, or beyond the           the force falls below ``C alpha``; a model calibrated
-               calibrated ``|a_y|``                  below that regime has not seen it
-transient      the steer moves (peak rate >=         ``steering_dead_time``, ``steering_lag``, ``tire_relaxation``,
-               :data:`STEER_MOVING`) and a fired     ``sensor_delay``: a lag ``tau`` between steer and response
-               residual's lag equivalent <=          leaves ``tau dy/dt`` of error; real steering, tyre
-               :data:`TAU_PLAUSIBLE`                 (``sigma / v``) and bus lags are 10-150 ms
-braking        peak ``|a_x|`` >= :data:`AX_HIGH`     ``longitudinal_load_transfer`` (``a_x h / (g l)`` of axle load
-                                                     moves, load-sensitive tyres change stiffness), and on an
-                                                     ``a_y`` residual ``imu_misalignment`` (a yawed accelerometer
-                                                     reads ``psi a_x``)
-straight       peak ``|steer|`` < :data:`STRAIGHT_   ``steer_offset``, ``sensor_bias``: the model predicts no
-               STEER` and ``|a_y|`` <                lateral response there, so what is left is an offset (the
-               :data:`STRAIGHT_AY`, an ``a_y`` or    steer's zero, a sensor's, or the road's bank or crown read
-               yaw-rate residual fired               by the accelerometer as ``g sin(bank)``)
-ay_roll        an ``a_y`` residual fired and         ``roll_gravity``, ``accel_height``: a body-fixed accelerometer
-               ``g sin|phi|`` >= :data:`ROLL_SHARE`  reads ``g sin(phi)`` and ``-z phi''``
-               of it
-roll           a roll-rate residual fired with peak  re-fit ``roll_stiffness``, ``roll_damping``; with the ``a_y``
-               ``|phi|`` >= :data:`ROLL_MIN`         observer also ``roll_gravity`` (it reads the roll through the
-                                                     accelerometer)
-steady         no ``transient``, ``straight`` or     ``cornering_stiffness_scale``, ``steering_compliance``; re-fit
-               ``tyre_limit``                        the cornering stiffnesses: in steady, linear cornering only
-                                                     the steady-state gain (understeer gradient) is left
-============== ===================================== =====================================================
+- ``tyre_limit``: peak ``|a_y|`` at or over the tyres' linear limit, or beyond the
+  calibrated ``|a_y|`` -> ``tire_saturation`` (its friction), ``cornering_stiffness_scale``:
+  the tyre force falls below ``C alpha``; a calibration below that regime has not seen it.
+- ``lag``: the steer moves (peak rate at least :data:`STEER_MOVING`) and a residual's
+  signature is a lag of at most :data:`TAU_PLAUSIBLE` -> ``steering_dead_time``,
+  ``steering_lag``, ``tire_relaxation``, ``sensor_delay``: a lag between steer and response
+  (real steering, tyre ``sigma / v`` and bus lags are 10-150 ms; the observers' closed
+  loop shows a dead time a little longer than it is: 60 ms read as 85-120 ms on
+  ``examples/track_log.csv``).
+- ``offset``: a residual's signature is a constant, and the piece's median signed residual
+  has its sign and at least :data:`OFFSET_SHARE` of its size (an offset stays; a step
+  steer's plateau does not) -> ``steer_offset``, ``sensor_bias``: the steer's zero, a sensor's
+  offset, or the road's bank or crown (read by the accelerometer as ``g sin(bank)``).
+- ``straight``: peak ``|steer|`` under :data:`STRAIGHT_STEER` and ``|a_y|`` under
+  :data:`STRAIGHT_AY` with an ``a_y`` or yaw-rate residual -> ``steer_offset``, ``sensor_bias``:
+  the model predicts no lateral response there, what is left is an offset.
+- ``braking``: peak ``|a_x|`` at least :data:`AX_HIGH` -> ``longitudinal_load_transfer``
+  (``a_x h / (g l)`` of the axle load moves and load-sensitive tyres change stiffness), on an
+  ``a_y`` residual also ``imu_misalignment`` (a yawed accelerometer reads ``psi a_x``).
+- ``ay_roll``: an ``a_y`` residual's signature is ``g sin(phi)`` -> ``roll_gravity``,
+  ``accel_height``: a body-fixed accelerometer reads ``g sin(phi)`` and ``-z phi''``.
+- ``gain``: a residual's signature is its sensor's own value, in the linear range ->
+  ``cornering_stiffness_scale``, ``steering_compliance`` and re-fit the cornering stiffnesses
+  (a steady-state gain: the understeer gradient); on a roll-rate residual re-fit
+  ``roll_stiffness``, ``roll_damping``.
+
+Measured (``sedan`` datasheet model on :func:`~diagbench.validation.tracklog.make_track_log`
+logs of the nonlinear sedan): with a hidden 60-80 ms steering dead time every episode points
+to ``lag``; with a 0.5 deg steer offset or a 0.6 m/s^2 accelerometer bias 2 of 3 and 2 of 2
+to ``offset``; a step steer to 0.95 g to ``tyre_limit``.
 """
 from __future__ import annotations
 
@@ -73,16 +80,13 @@ import numpy as np
 from diagbench.core.signals import G, SENSORS
 from diagbench.diagnosis.residuals import DECISIONS, RESIDUALS
 
-__all__ = ["false_alarm_episodes", "alarm_episodes", "episode_pointer", "explain_commands", "RULES", "MERGE_GAP",
-           "LEAD", "EXPLAIN_WINDOW", "STEER_MOVING", "TAU_PLAUSIBLE", "AX_HIGH", "STRAIGHT_STEER", "STRAIGHT_AY",
+__all__ = ["false_alarm_episodes", "alarm_episodes", "episode_pointer", "RULES", "MERGE_GAP", "LEAD", "STEER_MOVING", "TAU_PLAUSIBLE", "AX_HIGH", "STRAIGHT_STEER", "STRAIGHT_AY",
            "SIGNATURE_HALF", "SIGNATURE_SHARE", "OFFSET_SHARE", "TERMS", "signature"]
 
 #: alarm runs less than this apart form one episode [s]
 MERGE_GAP = 0.3
 #: the regime's peaks are taken over the episode and this long before it [s]
 LEAD = 0.3
-#: shortest log window of the suggested ``explain`` / ``fit`` commands, centred on the episode [s]
-EXPLAIN_WINDOW = 10.0
 #: the steer is moving: peak road-wheel steer rate at least this [rad/s] (2 deg/s, 31 deg/s at a 15.5 wheel)
 STEER_MOVING = np.deg2rad(2.0)
 #: longest lag a real steering / tyre / sensor chain has [s]
@@ -390,43 +394,7 @@ def episode_pointer(ep: dict) -> dict:
             "params": list(dict.fromkeys(p for x in reasons for p in x["params"])), "reasons": reasons}
 
 
-def explain_commands(pointer: dict, window, vehicle: str, data: str, mapping=None, out: str = "out/why") -> list:
-    """The ``diagbench explain`` (and ``fit``) command lines of a pointer.
-
-    Parameters
-    ----------
-    pointer : dict
-        From :func:`episode_pointer`.
-    window : (float, float)
-        ``--start`` and ``--end`` [s of log time].
-    vehicle, data : str
-        ``--vehicle`` and ``--data`` as ``diagnose`` was given them.
-    mapping : str, optional
-        ``--mapping`` of the log.
-    out : str
-        ``--out`` of ``explain``; ``fit`` writes to ``OUT_fit``.
-
-    Returns
-    -------
-    list of str
-    """
-    common = f"--vehicle {vehicle} --data {data}" + (f" --mapping {mapping}" if mapping else "") \
-        + f" --start {window[0]:.1f} --end {window[1]:.1f}"
-    cand = f" --candidates {','.join(pointer['candidates'])}" if pointer["candidates"] else ""
-    out_cmds = [f"diagbench explain {common}{cand} --out {out}"]
-    if pointer["params"]:
-        out_cmds.append(f"diagbench fit {common} --params {','.join(pointer['params'])} --out {out}_fit")
-    return out_cmds
-
-
-def _window(t0: float, t1: float, span) -> list:
-    """At least :data:`EXPLAIN_WINDOW` s around ``[t0, t1]``, inside ``span``."""
-    half = max(EXPLAIN_WINDOW, t1 - t0) / 2
-    c = min(max((t0 + t1) / 2, span[0] + half), span[1] - half)
-    return [float(np.floor(max(span[0], c - half) * 10) / 10), float(np.ceil(min(span[1], c + half) * 10) / 10)]
-
-
-def false_alarm_episodes(res, names=None, files=None, merge_gap: float = MERGE_GAP) -> list:
+def false_alarm_episodes(res, names=None, merge_gap: float = MERGE_GAP) -> list:
     """Every false-alarm episode of a :class:`~diagbench.diagnosis.logs.LogDiagnosis`, explained.
 
     Parameters
@@ -434,8 +402,6 @@ def false_alarm_episodes(res, names=None, files=None, merge_gap: float = MERGE_G
     res : LogDiagnosis
     names : list of str, optional
         The logs' display names (default their file names).
-    files : dict, optional
-        ``vehicle_file``, ``data_files``, ``mapping_files`` as ``diagnose`` was given them (for the commands).
     merge_gap : float
         Alarm runs closer than this are one episode [s].
 
@@ -444,13 +410,10 @@ def false_alarm_episodes(res, names=None, files=None, merge_gap: float = MERGE_G
     list of dict
         In log and time order: ``log``, ``start``, ``end``, ``duration`` [s], ``samples``, ``decisions``,
         ``residuals``, ``peak_time``, ``worst`` (``residual``, ``ratio``), ``regime``, ``fired``,
-        ``model_error`` (what the evidence rests on), ``pointer`` (:func:`episode_pointer` plus ``window``
-        and ``commands``): the module docstring.
+        ``model_error`` (what the evidence rests on), ``pointer`` (:func:`episode_pointer`): the module
+        docstring.
     """
     names = names or [Path(p).name for p in res.logs]
-    files = files or {}
-    data = list(files.get("data_files") or res.logs)
-    maps = list(files.get("mapping_files") or [])
     rate = float(res.diagnosis.ecu_rate)
     ctx = _context(res.vehicle)
     me = ctx["model_error"]
@@ -462,7 +425,6 @@ def false_alarm_episodes(res, names=None, files=None, merge_gap: float = MERGE_G
         if not eps:
             continue
         ser = _series(s, rate)
-        lt = np.concatenate([x.t for x in res.of_log(s.log)])
         margin = np.max(np.stack([m[0] * b[0] for m, b in zip(r.margin().values(), r.bits.values())]), axis=0)
         for a, b in eps:
             k = a + int(np.nanargmax(margin[a:b]))
@@ -475,11 +437,6 @@ def false_alarm_episodes(res, names=None, files=None, merge_gap: float = MERGE_G
             ep["residuals"] = [f["residual"] for f in ep["fired"]]
             worst = max(ep["fired"], key=lambda f: f["ratio"])
             ep["worst"] = {"residual": worst["residual"], "ratio": worst["ratio"]}
-            p = episode_pointer(ep)
-            p["window"] = _window(float(s.t[a]), float(s.t[b - 1]), (float(lt.min()), float(lt.max())))
-            mp = maps[0] if len(maps) == 1 else (maps[s.log] if len(maps) > s.log else None)
-            p["commands"] = explain_commands(p, p["window"], str(files.get("vehicle_file") or res.vehicle.name),
-                                             str(data[s.log]), mp, f"out/why_{len(out) + 1}")
-            ep["pointer"] = p
+            ep["pointer"] = episode_pointer(ep)
             out.append(ep)
     return out

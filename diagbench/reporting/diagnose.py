@@ -3,7 +3,7 @@
 The ``summary.json`` fields are those of ``run`` (:func:`diagbench.reporting.run.summary_dict`)
 with the log in place of the scenario, plus what a log adds: ``segments``, ``time_span``,
 ``logs`` (the same metrics per log), ``false_alarms`` (where and at which operating
-point), ``data`` (what the loader did) and ``warnings``.  A log has no true plant
+point), ``false_alarm_episodes`` (why: :mod:`diagbench.reporting.diagnose_why`), ``data`` (what the loader did) and ``warnings``.  A log has no true plant
 signals, so ``validity`` (tyre forces) is not written.  Several logs (``--data`` given
 several times) are summed up as the worst case: ``false_alarm`` if any log false-alarmed,
 ``detection_delay`` the longest (null if any log missed the fault), ``isolated_sensor``
@@ -23,6 +23,7 @@ from diagbench.core.signals import G, SENSORS
 from diagbench.diagnosis.metrics import run_metrics
 from diagbench.diagnosis.residuals import DECISIONS
 from diagbench.reporting import run_plots
+from diagbench.reporting.diagnose_why import why_episodes, why_markdown, worst_line
 from diagbench.reporting.figures import new_figure, save_figure
 from diagbench.reporting.loader_doc import loader_doc
 from diagbench.reporting.outputs import atomic_output_dir
@@ -188,7 +189,8 @@ def terminal_lines(summary: dict, out) -> list:
     lines += [f"  {lg['log']}: {_verdict(lg)}" for lg in s["logs"]] if many else []
     n_fa = sum(lg["false_alarm"] for lg in s["logs"])
     extra = f" ({n_fa} of {len(s['logs'])} logs with a false alarm)" if many else ""
-    return lines + [f"{s['scenario']} ({s['method']}): {_verdict(s)}{extra} -> {out}/report.md"]
+    why = worst_line(s.get("false_alarm_episodes") or [])
+    return lines + ([why] if why else []) + [f"{s['scenario']} ({s['method']}): {_verdict(s)}{extra} -> {out}/report.md"]
 
 
 def _observers(bank) -> dict:
@@ -233,7 +235,8 @@ def diagnose_summary(res, files: dict, data: dict | None = None, warnings=()) ->
             "data_file": ", ".join(files.get("data_files", [])),
             "vehicle": v.name, "vehicle_file": files.get("vehicle_file"), "method": res.diagnosis.method,
             "faults": [f.to_dict() for f in res.faults], **_worst(logs, res.faults),
-            "false_alarms": _false_alarms(res, names), "observers": _observers(res.bank), "segments": segs,
+            "false_alarms": _false_alarms(res, names), "false_alarm_episodes": why_episodes(res, names, files),
+            "observers": _observers(res.bank), "segments": segs,
             "time_span": logs[0]["time_span"] if len(logs) == 1 else {lg["log"]: lg["time_span"] for lg in logs},
             "logs": logs, "data": d, "warnings": list(warnings),
             "settings": {"vehicle": v.name, "effects": {k: dict(p) for k, p in v.effects.items()},
@@ -351,6 +354,7 @@ def _markdown(s: dict, figs: dict) -> str:
                   f"{a['ay']:.2f} | {a['speed'] * 3.6:.1f} | {a['steer_deg']:.2f} |" for a in fa[:20]]
         lines += [f"| ... {len(fa) - 20} more | | | | | | |"] if len(fa) > 20 else []
         lines.append("")
+    lines += why_markdown(s.get("false_alarm_episodes") or [])
     if s["alarms"]:
         lines += ["## Alarms", "", "| log | time [s] | decision | Y1+Y2 | R1+R2 | L1+L2 |", "|---|---|---|---|---|---|"]
         for a in s["alarms"][:20]:
