@@ -7,7 +7,7 @@ limit).  For each episode:
 
 - **regime** at its worst sample (the largest residual / limit): measured
   ``a_y``, speed, ``a_x = dv/dt`` and the steer rate (slopes of a least-squares
-  line over 0.2 s and 0.1 s, :func:`vehicle_models.effects.chain.longitudinal_acceleration`,
+  line over 0.5 s and 0.1 s, :func:`vehicle_models.effects.chain.longitudinal_acceleration`,
   as ``explain``'s excitation), the roll angle (the logged roll rate integrated
   over the piece, linearly detrended); and the peaks of ``|a_y|``, ``|a_x|``,
   ``|steer|``, ``|steer rate|``, ``|roll|`` over the episode and the
