@@ -99,7 +99,18 @@ def why_episodes(res, names: list, files: dict) -> list:
 
 
 def worst_episode(eps: list):
-    """The episode with the largest residual / limit (the first of equals), or None."""
+    """The episode with the largest residual / limit (the first of equals).
+
+    Parameters
+    ----------
+    eps : list of dict
+        :func:`why_episodes`.
+
+    Returns
+    -------
+    dict or None
+        None without an episode.
+    """
     return max(eps, key=lambda e: e["worst"]["ratio"]) if eps else None
 
 
@@ -173,7 +184,18 @@ def why_markdown(eps: list) -> list:
 
 
 def worst_line(eps: list) -> str | None:
-    """The terminal's line for the worst episode (None without one)."""
+    """The terminal's line for the worst episode (:func:`worst_episode`).
+
+    Parameters
+    ----------
+    eps : list of dict
+        :func:`why_episodes`.
+
+    Returns
+    -------
+    str or None
+        None without an episode.
+    """
     w = worst_episode(eps)
     if w is None:
         return None
