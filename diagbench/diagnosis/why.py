@@ -29,7 +29,7 @@ limit).  For each episode:
   (a gain error) and, on ``a_y``, ``g sin(phi)`` (gravity through the roll);
 - **model-error evidence**: the calibrated model error of the sensor's signal
   at the worst sample's ``|a_y|`` and speed (:meth:`~vehicle_models.model_error.ModelError.lookup`:
-  rms, correlation time, covered or not) and the residual in those rms
+  its size sigma, correlation time, covered or not) and the residual in those sigmas
   ("sigmas"; the residual is against an observer, the error against the
   open-loop model, so a few sigmas are the model's own error, tens are not);
   ``None`` for an uncalibrated vehicle;
@@ -264,7 +264,7 @@ def _fired(s, ser: dict, a: int, b: int, me) -> list:
         if me is not None:
             rms, tau, cov = me.lookup(sensor, abs(float(s.logged[k, 0])), float(s.speed[k]))
             rms, tau, cov = float(rms), float(tau), bool(cov)
-            item["model_error"] = {"rms": _r(rms * f, 5), "correlation_time": _r(tau, 4), "covered": cov,
+            item["model_error"] = {"sigma": _r(rms * f, 5), "correlation_time": _r(tau, 4), "covered": cov,
                                    "sigmas": _r(val / rms, 2) if rms > 0 else None}
         out.append(item)
     return out

@@ -134,7 +134,7 @@ def _evidence_text(ep: dict) -> str:
         return "uncalibrated"
     cov = "covered" if me["covered"] else "NOT covered"
     sig = "-" if me["sigmas"] is None else f"{me['sigmas']:.1f}"
-    return f"{f['residual']} = {sig} × rms {me['rms']:.3g} {f['unit']} ({cov})"
+    return f"{f['residual']} = {sig} × sigma {me['sigma']:.3g} {f['unit']} ({cov})"
 
 
 def _pointer_text(p: dict) -> str:

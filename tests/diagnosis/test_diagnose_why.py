@@ -236,7 +236,7 @@ def test_model_error_evidence_of_a_calibrated_vehicle(dead_time_diagnosis):
             assert "tyre_limit" in [x["rule"] for x in e["pointer"]["reasons"]]
         for f in e["fired"]:
             m = f["model_error"]
-            assert m["rms"] == pytest.approx(rms[f["sensor"]]) and m["correlation_time"] > 0
+            assert m["sigma"] == pytest.approx(rms[f["sensor"]]) and m["correlation_time"] > 0
             assert m["sigmas"] == pytest.approx(f["value"] / rms[f["sensor"]], rel=1e-3)
             k = int(np.argmin(np.abs(res.segments[0].t - f["time"])))
             assert m["covered"] == (abs(res.segments[0].logged[k, 0]) < 2.0)

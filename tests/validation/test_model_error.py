@@ -139,3 +139,18 @@ def test_a_well_fitted_model_shows_its_logs_noise_out_of_sample():
     as_given = with_model_error(wrong, inp, [], source="x").model_error  # nothing re-fitted: the 20 % error shows
     assert as_given.bands()[0].stat("yaw_rate").rms > 1.5 * band.stat("yaw_rate").rms
     assert dataclasses.replace(out, model_error=None) == dataclasses.replace(wrong, model_error=None)
+
+
+def test_a_heavy_tailed_error_is_sized_by_its_tail_and_a_gaussian_one_by_its_rms():
+    rng = np.random.default_rng(3)
+    n = 40000
+    gauss = rng.standard_normal(n) * 0.1
+    spiky = np.where(rng.random(n) < 0.005, 2.0, 0.0) * rng.choice([-1, 1], n) + rng.standard_normal(n) * 0.05
+    y = np.column_stack([gauss, spiky, gauss])
+    me = measure_model_error(_inputs(np.column_stack([np.full(n, 0.5), y[:, 1:]]), np.full(n, 20.0)),
+                             np.column_stack([np.full(n, 0.5) - gauss, np.zeros((n, 2))]))
+    st_g, st_s = me.cells[0].stat("ay"), me.cells[0].stat("yaw_rate")
+    assert st_g.p999 == pytest.approx(np.percentile(np.abs(gauss[50:]), 99.9))  # the first 0.5 s are left out
+    assert st_g.sigma == pytest.approx(st_g.rms, rel=0.1)  # Gaussian: the tail says what the rms says
+    assert st_s.sigma == pytest.approx(np.percentile(np.abs(spiky[50:]), 99.9) / 3.2905)
+    assert st_s.sigma > 3 * st_s.rms  # 0.5 % spikes of 2: rms 0.15, tail 2
