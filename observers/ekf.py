@@ -134,7 +134,6 @@ class EKFBank:
         self.R = design_noise(vehicle.sensors, SENSORS) ** 2
         #: the model's measured error (``model_error:`` of a calibrated vehicle file), if used
         self.model_error = vehicle.model_error if cfg.get("use_model_error", True) else None
-        self.coverage = None
         default_unc = {} if self.model_error is not None else UNCERTAINTY
         unc = dict(cfg.get("uncertainty", default_unc))
         if self.biases or self.model_error is not None:
@@ -288,19 +287,14 @@ class EKFBank:
         The error of sensor ``j``'s signal (its size :attr:`~vehicle_models.model_error.ErrorStat.sigma`) at the
         ``|a_y|`` observer ``i`` estimates and the speed
         (:meth:`vehicle_models.model_error.ModelError.lookup`), less the sensor's own noise (the
-        measured error includes it and ``std`` has it already), adds in quadrature.  The share of
-        samples outside the calibrated regimes is kept in :attr:`coverage`.
+        measured error includes it and ``std`` has it already), adds in quadrature.
         """
         me = self.model_error
         abs_ay = np.abs(est[..., :, 0])  # (n, T, 3): each observer's own a_y estimate
         v = speed[..., None]
-        outside = np.zeros(abs_ay.shape, bool)
         for j, s in enumerate(SENSORS):
-            rms, _, covered = me.lookup(s, abs_ay, v)
-            std[..., j] = np.sqrt(std[..., j] ** 2 + np.maximum(rms ** 2 - self.R[j], 0.0))
-            outside |= ~covered
-        self.coverage = {"outside_share": float(outside.mean()), "max_abs_ay": float(np.max(abs_ay)),
-                         "calibrated_up_to": float(me.max_abs_ay)}
+            sigma, _, _ = me.lookup(s, abs_ay, v)
+            std[..., j] = np.sqrt(std[..., j] ** 2 + np.maximum(sigma ** 2 - self.R[j], 0.0))
 
     def _checked_inputs(self, y, steer, speed):
         """``y, steer, speed`` of :meth:`run` as float arrays, after checking their shapes and values."""

@@ -254,15 +254,16 @@ def real_driving(diagnosis):
     return replace(diagnosis, robust={**diagnosis.robust, "real_driving": True})
 
 
-def calibration_warnings(vehicle, diagnosis, bank=None) -> list:
+def calibration_warnings(vehicle, diagnosis, coverage=None) -> list:
     """What the robust method's limits rest on, when it is not a measured model error.
 
     Parameters
     ----------
     vehicle : VehicleParams
     diagnosis : Diagnosis
-    bank : EKFBank, optional
-        After a run: its :attr:`~observers.ekf.EKFBank.coverage` of the calibrated regimes.
+    coverage : dict, optional
+        ``outside_share`` (of the diagnosed samples whose logged ``|a_y|`` lies outside the
+        calibrated bands, :meth:`~vehicle_models.model_error.ModelError.lookup`) and ``max_abs_ay``.
 
     Returns
     -------
@@ -281,10 +282,10 @@ def calibration_warnings(vehicle, diagnosis, bank=None) -> list:
                        "with `diagbench fit` or `diagbench explain` on a log of the car (they write model_error "
                        "into the vehicle file), or set diagnosis.robust.uncertainty")
         return out
-    cov = getattr(bank, "coverage", None) or {}
+    cov = coverage or {}
     if cov.get("outside_share", 0.0) > 0.0:
         out.append(f"{100 * cov['outside_share']:.1f} % of the diagnosed samples lie outside the |a_y| bands the "
-                   f"model error was measured in ({me.source or 'model_error'}: up to {cov['calibrated_up_to']:g} "
+                   f"model error was measured in ({me.source or 'model_error'}: up to {me.max_abs_ay:g} "
                    f"m/s^2; the logs reach {cov['max_abs_ay']:.2f} m/s^2): their limits use the nearest band's error; "
                    "calibrate on a log that reaches these regimes")
     return out
@@ -365,16 +366,16 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
     diagnosis = real_driving(diagnosis)
     bank = make_bank(vehicle, diagnosis, (lo, hi))
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(len(logs))]
-    segs, outside, n_all, peak = [], 0.0, 0, 0.0
+    segs, outside, n_all, peak = [], 0, 0, 0.0
     for k, t, cols in pieces:
         logged = {s: cols[s][None, :] for s in SENSORS}
         meas = apply_faults(faults, t, logged, [rngs[k]])
         y = np.stack([meas[s] for s in SENSORS], axis=-1)
         out = run_diagnosis(vehicle, diagnosis, cols["steer"][None], cols["speed"][None], y, bank=bank)
-        cov = getattr(bank, "coverage", None)
-        if cov:
-            outside, n_all = outside + cov["outside_share"] * t.size, n_all + t.size
-            peak = max(peak, cov["max_abs_ay"])
+        me = getattr(vehicle, "model_error", None)
+        if me is not None:  # the logged |a_y| against the calibrated bands
+            outside += int(np.sum(~me.lookup("ay", np.abs(cols["ay"]), cols["speed"])[2]))
+            n_all, peak = n_all + t.size, max(peak, float(np.max(np.abs(cols["ay"]))))
         n = min(t.size, int(round(settle * rate)))
         if n:
             out = replace(out, residuals=settled(out.residuals, n))
@@ -383,10 +384,9 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
     if settle > 0:
         findings.append(f"observers restarted at the start of each of the {len(segs)} piece(s): no decision in "
                         f"the first {settle:g} s of each while they settle (--settle)")
-    if n_all:  # the coverage of every piece, not the last one's
-        bank.coverage = {**bank.coverage, "outside_share": outside / n_all, "max_abs_ay": peak}
+    cov = {"outside_share": outside / n_all, "max_abs_ay": peak} if n_all else None
     return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle),
-                        calibration_warnings(vehicle, diagnosis, bank))
+                        calibration_warnings(vehicle, diagnosis, cov))
 
 
 def diagnose(vehicle, data, mapping=None, method=None, diagnosis=None, faults=None, seed: int = 0,
