@@ -9,9 +9,17 @@ forward speed ``v_x(t)`` prescribed by a speed profile, so ``a_x = dv_x/dt`` is
 known)::
 
     a_y := v_y' + v_x r                              (lateral acceleration of O)
-    M a_y - m_s h_s (cos(phi) p' - sin(phi) p^2)     = sum F_y,i
+    M a_y - m_s h_s (cos(phi) p' - sin(phi) p^2)     = sum F_y,i - M g sin(theta)
     I_zz r' - I_xz p'                                 = sum (x_i F_y,i - y_i F_x,i)
-    I_xx p' - I_xz r' - m_s h_s cos(phi) a_y         = m_s g h_s sin(phi) - K_phi phi - C_phi p
+    I_xx p' - I_xz r' - m_s h_s cos(phi) a_y         = m_s g h_s sin(phi + theta) - K_phi phi - C_phi p
+
+``theta(t)`` is the road's bank angle (:attr:`Inputs.bank`, default 0), positive right side down
+like the roll angle; the equations are written in the road frame (the tyres' plane), where gravity
+is ``(0, -g sin(theta), -g cos(theta))``: a positive bank pulls the car to the right.  The
+sprung-mass CG sits at ``h_s (0, -sin(phi), cos(phi))`` above the roll axis, so gravity's roll
+moment is ``m_s g h_s sin(phi + theta)``.  Neglected: ``cos(theta)`` in the wheel loads (0.14 %
+at 3 deg) and the road frame's own roll acceleration ``theta''`` (``I_xx theta''`` is about 2 %
+of ``K_phi phi`` for a 3-deg bank reached in 1 s at 1 m/s^2).
 
 ``I_xx`` is the sprung-mass roll inertia about the roll axis, ``I_xz = ∫ x z dm``
 (ISO).  The sedan-like car has ``I_xz = 0``, the SUV-like car a small
@@ -168,11 +176,15 @@ class Inputs:
     ax: np.ndarray
     jump: float = -math.inf
     before: float = 0.0
+    bank: np.ndarray | None = None   #: road bank angle theta on the grid [rad] (None: a flat road)
 
     def __post_init__(self):
         self.n = len(self.steer)
         self.grid = self.t0 + self.dt * np.arange(self.n)
+        if self.bank is None:
+            self.bank = np.zeros(self.n)
         self._s, self._v, self._a = (self.steer.tolist(), self.speed.tolist(), self.ax.tolist())
+        self._b = self.bank.tolist()
         self.left = False
 
     def _lookup(self, tt, arrs, out):
@@ -191,20 +203,21 @@ class Inputs:
             out.append(a[i] + f * (a[i + 1] - a[i]))
 
     def scalar(self, t: float, dead: float):
-        """(steer at t - dead, speed, a_x) at a float time (fast linear interpolation)."""
+        """(steer at t - dead, speed, a_x, bank) at a float time (fast linear interpolation)."""
         out = []
         ts = t - dead
         if ts < self.jump - 1e-12 or (self.left and ts <= self.jump + 1e-12):
             out.append(self.before)
         else:
             self._lookup(ts, (self._s,), out)
-        self._lookup(t, (self._v, self._a), out)
+        self._lookup(t, (self._v, self._a, self._b), out)
         return out
 
     def array(self, t: np.ndarray, dead: float):
         ts = t - dead
         steer = np.where(ts < self.jump - 1e-12, self.before, np.interp(ts, self.grid, self.steer))
-        return steer, np.interp(t, self.grid, self.speed), np.interp(t, self.grid, self.ax)
+        return (steer, np.interp(t, self.grid, self.speed), np.interp(t, self.grid, self.ax),
+                np.interp(t, self.grid, self.bank))
 
 
 class _Math:
@@ -258,7 +271,7 @@ class Simulation:
         self.mh = c.sprung_mass * c.h_s
 
     # ------------------------------------------------------------------ core
-    def core(self, x, delta_in, vx, ax, F):
+    def core(self, x, delta_in, vx, ax, F, bank=0.0):
         """Derivatives (list) and auxiliary signals; works on floats (F=_Math) or arrays (F=_Numpy)."""
         c, o = self.car, self.opts
         vy, r, phi, p = x[0], x[1], x[2], x[3]
@@ -273,12 +286,13 @@ class Simulation:
         roll_mom = c.roll_stiffness * phi + c.roll_damping * p
         dlong = self.k_long * ax
         ay = vx * r
+        g_lat = G * F.sin(bank)  # lateral gravity (to the right for bank > 0), per unit mass
         mu = self.mu
         cphi, sphi = F.cos(phi), F.sin(phi)
         mhc = self.mh * cphi
         for _ in range(LOAD_PASSES):
-            dff = self.sf * roll_mom + self.kf_ay * ay
-            dfr = self.sr * roll_mom + self.kr_ay * ay
+            dff = self.sf * roll_mom + self.kf_ay * (ay + g_lat)
+            dfr = self.sr * roll_mom + self.kr_ay * (ay + g_lat)
             fz = (F.floor(self.fz0[0] - dlong - dff), F.floor(self.fz0[1] - dlong + dff),
                   F.floor(self.fz0[2] + dlong - dfr), F.floor(self.fz0[3] + dlong + dfr))
             ref = fz if o.load_sensitive else self.fz0
@@ -308,8 +322,8 @@ class Simulation:
             sum_fy = fyb[0] + fyb[1] + fyb[2] + fyb[3]
             mz = (self.xw[0] * (fyb[0] + fyb[1]) + self.xw[2] * (fyb[2] + fyb[3])
                   - self.yw[0] * fxb[0] - self.yw[1] * fxb[1])
-            R1 = sum_fy - c.mass * vx * r - self.mh * sphi * p * p
-            R3 = mhc * vx * r + self.mh * G * sphi - roll_mom
+            R1 = sum_fy - c.mass * vx * r - self.mh * sphi * p * p - c.mass * g_lat
+            R3 = mhc * vx * r + self.mh * G * F.sin(phi + bank) - roll_mom
             pdot = ((R3 + mhc * R1 / c.mass + c.ixz * mz / c.izz)
                     / (c.ixx - mhc * mhc / c.mass - c.ixz * c.ixz / c.izz))
             vydot = (R1 + mhc * pdot) / c.mass
@@ -331,18 +345,18 @@ class Simulation:
 
     # ------------------------------------------------------------ interfaces
     def rhs(self, t, x):
-        d, vx, ax = self.inputs.scalar(t, self.opts.dead_time)
-        xdot, _ = self.core(x.tolist(), d, vx, ax, _Math)
+        d, vx, ax, bank = self.inputs.scalar(t, self.opts.dead_time)
+        xdot, _ = self.core(x.tolist(), d, vx, ax, _Math, bank)
         return xdot
 
     def signals(self, t, X):
         """True signals at times ``t`` (N,) from states ``X`` (n_states, N)."""
         t = np.asarray(t, dtype=float)
-        d, vx, ax = self.inputs.array(t, self.opts.dead_time)
-        xdot, aux = self.core([X[i] for i in range(self.n_states)], d, vx, ax, _Numpy)
+        d, vx, ax, bank = self.inputs.array(t, self.opts.dead_time)
+        xdot, aux = self.core([X[i] for i in range(self.n_states)], d, vx, ax, _Numpy, bank)
         steer = np.interp(t, self.inputs.grid, self.inputs.steer)
         vy, r = X[0], X[1]
-        return dict(time=t, speed=vx, ax_profile=ax, ax=ax - r * vy, steer=steer, steer_tyre_in=d,
+        return dict(time=t, speed=vx, ax_profile=ax, bank=bank, ax=ax - r * vy, steer=steer, steer_tyre_in=d,
                     vy=vy, yaw_rate=r, roll=X[2], roll_rate=X[3], ay=aux["ay"], yaw_acc=aux["yaw_acc"],
                     roll_acc=aux["roll_acc"], delta_wheel=aux["delta_wheel"],
                     fz=np.array(aux["fz"]), fy=np.array(aux["fy"]), slip=np.array(aux["slip"]),
@@ -350,7 +364,7 @@ class Simulation:
 
     def steady_state(self, t: float, guess=None) -> np.ndarray:
         """State with zero derivatives for the (constant) inputs at time ``t``."""
-        d, vx, ax = self.inputs.scalar(t, self.opts.dead_time)
+        d, vx, ax, bank = self.inputs.scalar(t, self.opts.dead_time)
         x0 = np.zeros(self.n_states) if guess is None else np.asarray(guess, float)
         if guess is None:
             cf, cr = self.car.axle_stiffness
@@ -362,7 +376,7 @@ class Simulation:
                 x0[self.i_lag] = d
 
         def f(x):
-            return self.core(x.tolist(), d, vx, ax, _Math)[0]
+            return self.core(x.tolist(), d, vx, ax, _Math, bank)[0]
 
         xs, info, ier, msg = fsolve(f, x0, full_output=True, xtol=1e-12)
         if ier != 1 and np.max(np.abs(f(xs))) > 1e-9:
