@@ -55,12 +55,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.signal import butter, sosfilt
 
-from tests.refsim.logs import NOISE, RESOLUTION, SW_RESOLUTION, excitation_shape
+from tests.refsim.logs import NOISE, RESOLUTION, SW_RESOLUTION, excitation_shape, write_csv
 from tests.refsim.model import CARS, G, Inputs, Options, RefCar, Simulation, linear_equivalent_yaml
 
 __all__ = ["NOMINAL_FRICTION", "DRAW", "PERTURBED", "VIBRATION", "BIAS_MAX", "MANOEUVRES", "nominal_car",
            "true_car", "speed_profile", "draw_road", "bank_profile", "bank_steer", "imu_vibration",
-           "make_realistic_log", "realistic_pair"]
+           "make_realistic_log", "realistic_pair", "write_csv", "linear_equivalent_yaml"]
 
 NOMINAL_FRICTION = 1.15
 DRAW = (0.10, 0.15)                 #: |relative error| of each true parameter against the datasheet
