@@ -59,7 +59,7 @@ from tests.refsim.logs import NOISE, RESOLUTION, SW_RESOLUTION, excitation_shape
 from tests.refsim.model import CARS, G, Inputs, Options, RefCar, Simulation, linear_equivalent_yaml
 
 __all__ = ["NOMINAL_FRICTION", "DRAW", "PERTURBED", "VIBRATION", "BIAS_MAX", "MANOEUVRES", "nominal_car",
-           "true_car", "speed_profile", "draw_road", "bank_profile", "bank_steer", "imu_vibration",
+           "true_car", "speed_profile", "draw_road", "bank_profile", "bank_steer", "imu_vibration", "draw_sensors",
            "make_realistic_log", "realistic_pair", "write_csv", "linear_equivalent_yaml"]
 
 NOMINAL_FRICTION = 1.15
