@@ -98,11 +98,11 @@ def diagnose(vehicle: Path, data: Path, out: Path, fault: dict | None = None) ->
             "peak_ay": s["max_lateral_accel"]}
 
 
-def run_case(car: str, seed: int, params: str, explain: bool, root: Path) -> list[dict]:
+def run_case(car: str, seed: int, params: str, explain: bool, root: Path, calibration: str = "calibration") -> list[dict]:
     d = root / f"{car}_seed{seed}"
     d.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    pair = realistic_pair(car, seed)
+    pair = realistic_pair(car, seed, calibration=calibration)
     paths = write_case(pair, d)
     f = pair["true_params"]["factors"]
     print(f"{car} seed {seed}: true/datasheet " + ", ".join(f"{k} {v:.3f}" for k, v in f.items())
@@ -162,13 +162,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--params", default=PARAMS, help=f"fit --params (default {PARAMS})")
     ap.add_argument("--explain", action="store_true", help="also explain --steps 2 and diagnose with its vehicle")
+    ap.add_argument("--calibration", default="calibration", choices=("calibration", "slalom"),
+                    help="the calibration manoeuvre: random steer to 1-5 m/s^2, or a slalom growing to 0.9 g")
     ap.add_argument("--out", default=None, help="keep the files and results.json here (default: a temp dir)")
     a = ap.parse_args(argv)
     cars, seeds = (["sedan"], [0]) if a.quick else (a.cars.split(","), [int(s) for s in a.seeds.split(",")])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(a.out) if a.out else Path(tmp)
-        rows = [r for car in cars for seed in seeds for r in run_case(car, seed, a.params, a.explain, root)]
+        rows = [r for car in cars for seed in seeds for r in run_case(car, seed, a.params, a.explain, root, a.calibration)]
         if a.out:
             (root / "results.json").write_text(json.dumps(rows, indent=1, default=str))
     print("\n".join(["", *summary(rows), f"({time.perf_counter() - t0:.0f} s)"]))

@@ -66,6 +66,12 @@ BIAS_STATES = ("steer_offset", "bank")
 BIAS_OBSERVERS = {"steer_offset": ("ay", "yaw_rate"), "bank": ("ay",)}
 #: their prior 1-sigma and random-walk density (SI, per sqrt(s)) when not set
 BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.3, 0.05)}
+#: Real driving: an innovation beyond this many of its standard deviations is weighted down to it (a Huber
+#: update), so a measurement the model cannot reach (beyond its friction limit) does not drive a filter into a
+#: spin; a fault is still seen, by the residuals of the other observers (which do not use that sensor)
+HUBER = 3.0
+#: Real driving: a filter whose body slip angle exceeds this [rad] has diverged and is restarted
+DIVERGED_SLIP = np.radians(15.0)
 #: Time constant [s] of the causal low pass on the speed's derivative (the filters' a_x)
 AX_FILTER = 0.1
 #: Relative finite-difference step of the Jacobian.
@@ -274,6 +280,8 @@ class EKFBank:
         z, P = self._prior(steer, speed)
         #: the input-bias estimates of the last run, (n, T, 3 observers, len(biases)) in :data:`BIAS_STATES` order
         self.bias_estimates = np.zeros((n, T, 3, len(self.biases)))
+        #: (run, observer, step) of every restart of a diverged filter in the last run (real driving)
+        self.restarts = []
         self._filter(y, u_o, z, P, est, std)
         if lat.any():
             self._align_latencies(est, std, lat)
@@ -380,11 +388,16 @@ class EKFBank:
             Rk = np.broadcast_to(self.R, (n, 3)).copy()
             Rk[:, 0] += r_ay
             S = np.einsum("noi,noi->no", Hi, PH) + Rk
-            K = PH / S[..., None]
             innov = y[:, k, :] - h_pri[:, obs, obs]
+            if self.biases:  # real driving: a Huber update, an innovation beyond HUBER sigmas counts as that many
+                w = np.minimum(1.0, HUBER * np.sqrt(S) / np.maximum(np.abs(innov), 1e-300))
+                Rk, S = Rk + S * (1.0 / w - 1.0), S / w
+            K = PH / S[..., None]
             z = z + K * innov[..., None]
             IKH = eye - K[..., :, None] * Hi[..., None, :]
             P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K[..., :, None] * K[..., None, :] * Rk[..., None, None]
+            if self.biases:
+                self._restart_diverged(z, P, u, k)
             f_post, A_post, H_post = self._linearise(z, u)
             d_post = self._model_error(z, u, f_post)
             est[:, k] = self._outputs(z, f_post, vx, ax)
@@ -393,6 +406,28 @@ class EKFBank:
             var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
             std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise
             u_prev = u
+
+    def _restart_diverged(self, z, P, u, k) -> None:
+        """Restart, in place, a filter whose body slides beyond :data:`DIVERGED_SLIP` (real driving).
+
+        At the tyre limit a filter whose model has less grip than the car cannot reach what its
+        sensor reads; chasing it, the state can run into a spin the model then holds (both axles
+        saturated) long after the car drives straight again.  No diagnosable driving has the
+        body sliding at that angle, so the filter restarts from the linear bank's steady state
+        for the current inputs, with the prior covariance (its input biases kept); the restarts
+        are counted in :attr:`restarts`.
+        """
+        slip = np.abs(np.arctan2(z[..., 0], np.maximum(u[..., 1], 1e-3)))
+        bad = slip > DIVERGED_SLIP  # (n, 3)
+        if not bad.any():
+            return
+        run, obs = np.nonzero(bad)
+        z0, P0 = self._prior(u[run, obs, 0][:, None], u[run, obs, 1][:, None])
+        keep = z[run, obs, self.n_plant:].copy()
+        z[run, obs] = z0[np.arange(run.size), obs]
+        z[run, obs, self.n_plant:] = keep
+        P[run, obs] = P0[np.arange(run.size), obs]
+        self.restarts.extend((int(r), int(o), int(k)) for r, o in zip(run, obs))
 
     def _align_latencies(self, est, std, lat) -> None:
         """Shift filter ``i``'s estimate (and std) of sensor ``j`` by ``lat[j] - lat[i]``, in place."""

@@ -71,6 +71,12 @@ def _flag(raw, where: str) -> bool:
     return raw
 
 
+def _policy(raw, where: str) -> str:
+    if raw not in ("suspend", "extrapolate"):
+        raise ConfigError(f"{where}: expected suspend or extrapolate, got {raw!r}")
+    return raw
+
+
 def _density(raw, where: str) -> float:
     if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not np.isfinite(raw) or raw < 0:
         raise ConfigError(f"{where}: expected a random-walk density >= 0 (SI per sqrt(s), e.g. 3.5e-4), got {raw!r}")
@@ -97,6 +103,9 @@ ROBUST_FIELDS = {
     "process_noise": Field(None, default=None, convert=_densities, doc="white process-noise densities"),
     "use_model_error": Field(None, default=None, convert=_flag,
                              doc="limits from the vehicle's measured model_error when it has one (default true)"),
+    "beyond_calibration": Field(None, default=None, convert=_policy,
+                                doc="on logs beyond the |a_y| the model error covers: suspend decisions (default) "
+                                    "or extrapolate the nearest band's error"),
     "real_driving": Field(None, default=None, convert=_flag,
                           doc="estimate a steer zero offset and the road's bank online, a_x from the speed "
                               "(default: true in `diagnose` on logs, false in simulation)"),

@@ -24,7 +24,7 @@ from diagbench.core.errors import ConfigError
 from diagbench.core.signals import SENSORS
 
 __all__ = ["diagnose", "read_faults_file", "read_diagnosis_file", "check_faults", "diagnose_inputs", "SegmentDiagnosis",
-           "LogDiagnosis", "SETTLE", "ecu_pieces", "settled", "real_driving", "calibration_warnings"]
+           "LogDiagnosis", "SETTLE", "ecu_pieces", "settled"]
 
 #: seconds without decisions after each (re)start of the observers (``--settle``): restarted mid-manoeuvre
 #: on examples/track_log.csv, the calibrated sedan's observers cross a threshold for up to 0.39 s
@@ -213,7 +213,7 @@ def _ecu_grid(t, cols: dict, rate: float):
     return tg, {k: np.interp(tg, t, v) for k, v in cols.items()}
 
 
-def settled(res, n: int):
+def settled(res, n: int, off=None):
     """``res`` with no residual bit set in the first ``n`` ECU steps (sums and decisions follow).
 
     Parameters
@@ -222,6 +222,8 @@ def settled(res, n: int):
         Evaluated residuals of a batch (bits ``(runs, T)``).
     n : int
         ECU steps without decisions while the observers settle.
+    off : ndarray (T,) of bool, optional
+        Further steps without decisions (beyond the calibration, :func:`beyond_calibration`).
 
     Returns
     -------
@@ -230,65 +232,10 @@ def settled(res, n: int):
     from diagbench.diagnosis.residuals import SUMS, signature_matches
 
     bits = {k: np.concatenate([np.zeros_like(b[:, :n]), b[:, n:]], axis=1) for k, b in res.bits.items()}
+    if off is not None:
+        bits = {k: np.where(np.asarray(off, bool)[None, :], np.zeros_like(b), b) for k, b in bits.items()}
     sums = {s: bits[a] + bits[b] for s, (a, b) in SUMS.items()}
     return replace(res, bits=bits, sums=sums, decision=signature_matches(sums))
-
-
-def real_driving(diagnosis):
-    """``diagnosis`` with the robust filters' real-driving states on unless it sets ``robust.real_driving``.
-
-    Measured logs hold what a simulation leaves out: a steer zero offset, the road's bank and
-    crown, a_x through the manoeuvre (:data:`observers.ekf.BIAS_STATES`).  The paper's method is
-    returned as it is.
-
-    Parameters
-    ----------
-    diagnosis : Diagnosis
-
-    Returns
-    -------
-    Diagnosis
-    """
-    if getattr(diagnosis, "method", "paper") != "robust" or "real_driving" in diagnosis.robust:
-        return diagnosis
-    return replace(diagnosis, robust={**diagnosis.robust, "real_driving": True})
-
-
-def calibration_warnings(vehicle, diagnosis, coverage=None) -> list:
-    """What the robust method's limits rest on, when it is not a measured model error.
-
-    Parameters
-    ----------
-    vehicle : VehicleParams
-    diagnosis : Diagnosis
-    coverage : dict, optional
-        ``outside_share`` (of the diagnosed samples whose logged ``|a_y|`` lies outside the
-        calibrated bands, :meth:`~vehicle_models.model_error.ModelError.lookup`) and ``max_abs_ay``.
-
-    Returns
-    -------
-    list of str
-        The robust method on a vehicle without ``model_error`` (and no ``robust.uncertainty``):
-        the default uncertainty is used; logs beyond the calibrated ``|a_y|``.
-    """
-    if getattr(diagnosis, "method", "paper") != "robust":
-        return []
-    out = []
-    me = getattr(vehicle, "model_error", None)
-    if me is None or diagnosis.robust.get("use_model_error") is False:
-        if "uncertainty" not in diagnosis.robust:
-            out.append("the vehicle has no measured model_error: the robust limits use the default 3 % parameter "
-                       "uncertainty, which knows nothing of how well this model matches this car; calibrate it "
-                       "with `diagbench fit` or `diagbench explain` on a log of the car (they write model_error "
-                       "into the vehicle file), or set diagnosis.robust.uncertainty")
-        return out
-    cov = coverage or {}
-    if cov.get("outside_share", 0.0) > 0.0:
-        out.append(f"{100 * cov['outside_share']:.1f} % of the diagnosed samples lie outside the |a_y| bands the "
-                   f"model error was measured in ({me.source or 'model_error'}: up to {me.max_abs_ay:g} "
-                   f"m/s^2; the logs reach {cov['max_abs_ay']:.2f} m/s^2): their limits use the nearest band's error; "
-                   "calibrate on a log that reaches these regimes")
-    return out
 
 
 def ecu_pieces(inputs, rate: float) -> tuple:
@@ -354,6 +301,7 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
     ConfigError, ObservabilityError
         The observer bank cannot be built for the vehicle over the logged speeds.
     """
+    from diagbench.diagnosis.calibration import BEYOND_HOLD, beyond_calibration, calibration_warnings, real_driving
     from diagbench.diagnosis.methods import make_bank, run_diagnosis
     from diagbench.simulation.faults import apply_faults, fault_active_mask
 
@@ -366,7 +314,7 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
     diagnosis = real_driving(diagnosis)
     bank = make_bank(vehicle, diagnosis, (lo, hi))
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(len(logs))]
-    segs, outside, n_all, peak = [], 0, 0, 0.0
+    segs, outside, n_all, peak, suspended = [], 0, 0, 0.0, 0
     for k, t, cols in pieces:
         logged = {s: cols[s][None, :] for s in SENSORS}
         meas = apply_faults(faults, t, logged, [rngs[k]])
@@ -377,13 +325,23 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
             outside += int(np.sum(~me.lookup("ay", np.abs(cols["ay"]), cols["speed"])[2]))
             n_all, peak = n_all + t.size, max(peak, float(np.max(np.abs(cols["ay"]))))
         n = min(t.size, int(round(settle * rate)))
-        if n:
-            out = replace(out, residuals=settled(out.residuals, n))
+        off = beyond_calibration(vehicle, diagnosis, np.abs(cols["ay"]), rate)
+        if n or off is not None:
+            out = replace(out, residuals=settled(out.residuals, n, off))
+        enabled = np.arange(t.size) >= n
+        if off is not None:
+            enabled &= ~off
+            suspended += int(np.sum(off & (np.arange(t.size) >= n)))
         segs.append(SegmentDiagnosis(k, t, cols["steer"], cols["speed"], np.stack([cols[s] for s in SENSORS], -1),
-                                     y[0], fault_active_mask(faults, t), out, np.arange(t.size) >= n))
+                                     y[0], fault_active_mask(faults, t), out, enabled))
     if settle > 0:
         findings.append(f"observers restarted at the start of each of the {len(segs)} piece(s): no decision in "
                         f"the first {settle:g} s of each while they settle (--settle)")
+    if suspended:
+        findings.append(f"no decision in {suspended / rate:.2f} s of the logs where |a_y| exceeded the "
+                        f"{vehicle.model_error.max_abs_ay:g} m/s^2 the model error was calibrated to, nor "
+                        f"{BEYOND_HOLD:g} s after (robust.beyond_calibration: suspend; calibrate on a log that "
+                        "reaches the limit, or set extrapolate)")
     cov = {"outside_share": outside / n_all, "max_abs_ay": peak} if n_all else None
     return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle),
                         calibration_warnings(vehicle, diagnosis, cov))

@@ -68,7 +68,7 @@ def log_bank(study, diagnosis):
     object
         From :func:`~diagbench.diagnosis.methods.make_bank`.
     """
-    from diagbench.diagnosis.logs import real_driving
+    from diagbench.diagnosis.calibration import real_driving
     from diagbench.diagnosis.methods import make_bank
 
     diagnosis = real_driving(diagnosis)  # measured logs: as `diagnose` does

@@ -245,6 +245,23 @@ def plan_calibration(nom: RefCar, true: RefCar, rng) -> Plan:
     return Plan("calibration", dur, t0, t, v, ax, e / _gain(nom, v), np.zeros_like(t), 4.5, None, False, (0.0, dur))
 
 
+def plan_slalom(nom: RefCar, true: RefCar, rng) -> Plan:
+    """A calibration that reaches the limit: a 0.5-Hz slalom at 70 km/h whose peak grows to 0.9 g on the true car.
+
+    The envelope rises from a quarter of the peak to the peak over 30 s (so every |a_y| band is driven), with a
+    gentle acceleration and a braking phase; the log starts mid-manoeuvre.
+    """
+    dur, t0 = 40.0, -3.0
+    t = _grid(t0, dur)
+    v, ax = speed_profile(t, 62 * KMH, [(4.0, 1.0, 75 * KMH), (24.0, -1.5, 60 * KMH), (32.0, 1.0, 70 * KMH)])
+    tau = t - t0
+    f = float(rng.uniform(0.45, 0.55))
+    env = 0.25 + 0.75 * np.clip((tau - 3.0) / 30.0, 0.0, 1.0)
+    e = np.sin(2 * np.pi * f * tau) * env * _smoothstep(tau / 1.0)
+    return Plan("slalom", dur, t0, t, v, ax, e / _gain(nom, v) * _gain(nom, 70 * KMH), np.zeros_like(t),
+                0.9 * G / _gain(nom, 70 * KMH), 0.9 * G, False, (0.0, dur))
+
+
 def plan_swd(nom: RefCar, true: RefCar, rng) -> Plan:
     """A curve at 37 km/h, the straight accelerating to 80 km/h, a sine with dwell to 1.25 g, braking."""
     dur, t0, t_swd = 20.0, -2.0, 10.0
@@ -272,7 +289,7 @@ def plan_step(nom: RefCar, true: RefCar, rng) -> Plan:
     return Plan("step", dur, t0, t, v, ax, base, fixed, G / _gain(nom, v[0]), G, False, (t_step, t_step + 3.4))
 
 
-MANOEUVRES = {"calibration": plan_calibration, "swd": plan_swd, "step": plan_step}
+MANOEUVRES = {"calibration": plan_calibration, "slalom": plan_slalom, "swd": plan_swd, "step": plan_step}
 
 
 # ----------------------------------------------------------------------------- simulation and sensors
@@ -400,7 +417,8 @@ def make_realistic_log(car="sedan", manoeuvre: str = "calibration", seed: int = 
     return out
 
 
-def realistic_pair(car: str = "sedan", seed: int = 0, tests=("swd", "step"), **kw) -> dict:
+def realistic_pair(car: str = "sedan", seed: int = 0, tests=("swd", "step"), calibration: str = "calibration",
+                   **kw) -> dict:
     """A car's datasheet file, its calibration log and its test logs, and the truth behind them.
 
     Returns
@@ -409,11 +427,13 @@ def realistic_pair(car: str = "sedan", seed: int = 0, tests=("swd", "step"), **k
     ``nominal`` and ``true_car`` (RefCar), ``true_params`` (``factors``: true / datasheet per
     parameter, ``sensors``: steer offset and biases), ``calibration`` (a log) and ``tests``
     ({manoeuvre: log}); logs as :func:`make_realistic_log` (``kw`` passed on), ready for ``write_csv``.
+    ``calibration`` names the calibration manoeuvre (``calibration``: 1-5 m/s^2; ``slalom``: to 0.9 g).
     """
     nom = nominal_car(car)
     true, factors = true_car(car, seed)
     sensors = draw_sensors(seed)
-    logs = {m: make_realistic_log(car, m, seed, true=true, sensors=sensors, **kw) for m in ("calibration",) + tuple(tests)}
+    logs = {m: make_realistic_log(car, m, seed, true=true, sensors=sensors, **kw) for m in (calibration,) + tuple(tests)}
+    logs["calibration"] = logs.pop(calibration)
     return {"car": car, "seed": int(seed), "datasheet_yaml": linear_equivalent_yaml(nom), "nominal": nom,
             "true_car": true, "true_params": {"factors": factors, "sensors": sensors},
             "calibration": logs.pop("calibration"), "tests": logs}
