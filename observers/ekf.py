@@ -414,8 +414,8 @@ class EKFBank:
         sensor reads; chasing it, the state can run into a spin the model then holds (both axles
         saturated) long after the car drives straight again.  No diagnosable driving has the
         body sliding at that angle, so the filter restarts from the linear bank's steady state
-        for the current inputs, with the prior covariance (its input biases kept); the restarts
-        are counted in :attr:`restarts`.
+        for the current inputs, with the prior covariance (its input biases too: the chase has
+        moved them); the restarts are counted in :attr:`restarts`.
         """
         slip = np.abs(np.arctan2(z[..., 0], np.maximum(u[..., 1], 1e-3)))
         bad = slip > DIVERGED_SLIP  # (n, 3)
@@ -423,9 +423,7 @@ class EKFBank:
             return
         run, obs = np.nonzero(bad)
         z0, P0 = self._prior(u[run, obs, 0][:, None], u[run, obs, 1][:, None])
-        keep = z[run, obs, self.n_plant:].copy()
         z[run, obs] = z0[np.arange(run.size), obs]
-        z[run, obs, self.n_plant:] = keep
         P[run, obs] = P0[np.arange(run.size), obs]
         self.restarts.extend((int(r), int(o), int(k)) for r, o in zip(run, obs))
 

@@ -102,3 +102,41 @@ def test_a_calibrated_vehicle_replaces_the_fixed_uncertainty_and_an_uncalibrated
     seg = cal.segments[0]
     rms, _, _ = calibrated.model_error.lookup("yaw_rate", np.abs(seg.output.estimates[0, :, 0, 0]), seg.speed)
     assert np.all(seg.output.std[0, :, 0, 1] >= np.sqrt(np.maximum(rms ** 2 - cal.bank.R[1], 0)) - 1e-12)
+
+
+def test_steps_beyond_the_calibrated_a_y_are_not_judged_and_the_policy_is_a_setting(calibrated):
+    from diagbench.diagnosis.calibration import BEYOND_HOLD, beyond_calibration
+
+    diag = read_diagnosis_file(None, "robust")
+    top = calibrated.model_error.max_abs_ay
+    ay = np.zeros(1000)
+    ay[300:350] = top + 0.5
+    off = beyond_calibration(calibrated, diag, ay, 100.0)
+    assert np.flatnonzero(off).tolist() == list(range(300, 350 + int(BEYOND_HOLD * 100)))
+    assert beyond_calibration(calibrated, diag, np.full(10, top - 0.1), 100.0) is None
+    assert beyond_calibration(calibrated, read_diagnosis_file(None, "paper"), ay, 100.0) is None
+    ext = type(diag)(**{**diag.__dict__, "robust": {**diag.robust, "beyond_calibration": "extrapolate"}})
+    assert beyond_calibration(calibrated, ext, ay, 100.0) is None
+    with pytest.raises(Exception, match="beyond_calibration: expected suspend or extrapolate"):
+        from diagbench.diagnosis.adaptive import read_robust
+
+        read_robust({"beyond_calibration": "skip"})
+
+
+def test_a_filter_chasing_a_grip_its_model_lacks_is_restarted_not_left_in_a_spin():
+    """1.6 g read by the accelerometer of a car whose model has mu = 1: no slip angle reaches it."""
+    from diagbench.diagnosis.methods import make_bank
+
+    v = load_vehicle("sedan")
+    diag = read_diagnosis_file(None, "robust")
+    real = type(diag)(**{**diag.__dict__, "robust": {**diag.robust, "real_driving": True}})
+    T = 600
+    t = np.arange(T) * 0.01
+    steer = np.where((t > 1.0) & (t < 4.0), np.radians(4.0), 0.0)[None]
+    speed = np.full((1, T), 20.0)
+    y = np.zeros((1, T, 3))
+    y[0, :, 0] = np.where((t > 1.0) & (t < 4.0), 1.6 * 9.81, 0.0)  # then straight again
+    bank = make_bank(v, real, (20.0, 20.0))
+    est, _ = bank.run(y, steer, speed)
+    assert bank.restarts and all(o == 0 for _, o, _ in bank.restarts)  # the a_y observer, and only it
+    assert abs(est[0, -1, 0, 1]) < np.radians(2.0)  # its yaw-rate estimate is back near the truth (0) at the end
