@@ -102,6 +102,11 @@ class EKFBank:
         ``"ekf"``.
     dt : float
         ECU period [s].
+    model_error : ModelError or None
+        The vehicle's measured model error the limits are widened by (``robust.use_model_error``).
+    uncertainty_above : float or None
+        With a measured model error: the |a_y| [m/s^2] above which the parameter uncertainty
+        acts (``robust.beyond_calibration: widen``); None: it acts everywhere.
     """
 
     kind = "ekf"
@@ -140,8 +145,15 @@ class EKFBank:
         self.R = design_noise(vehicle.sensors, SENSORS) ** 2
         #: the model's measured error (``model_error:`` of a calibrated vehicle file), if used
         self.model_error = vehicle.model_error if cfg.get("use_model_error", True) else None
-        default_unc = {} if self.model_error is not None else UNCERTAINTY
-        unc = dict(cfg.get("uncertainty", default_unc))
+        # with a measured model error the parameter uncertainty acts only beyond the |a_y| it covers
+        # (robust.beyond_calibration: widen), where nothing was measured; a set uncertainty acts everywhere
+        self.uncertainty_above = None
+        if self.model_error is not None and "uncertainty" not in cfg:
+            widen = cfg.get("beyond_calibration", "widen") == "widen"
+            self.uncertainty_above = float(self.model_error.max_abs_ay)
+            unc = dict(UNCERTAINTY) if widen and np.isfinite(self.uncertainty_above) else {}
+        else:
+            unc = dict(cfg.get("uncertainty", UNCERTAINTY))
         if self.biases or self.model_error is not None:
             # real driving: a_x (from the speed) moves load between the axles in the filters' model
             base_pt = max(chain.vehicle(vehicle).pitch_transfer, 1.0 if self.biases else 0.0)
@@ -376,12 +388,13 @@ class EKFBank:
             if k:
                 Ad = self._discrete(A_post)
                 z = self._rk4(z, u_prev, f_post)
-                Qm = np.einsum("k...i,k...j->...ij", d_post, d_post) * (self.dt ** 2 * self._n_corr)
+                Qm = np.einsum("k...i,k...j->...ij", d_post, d_post) * (self.dt ** 2 * self._n_corr) * wu[..., None, None]
                 P = Ad @ P @ np.swapaxes(Ad, -1, -2) + self.Q + Qm
             f_pri = self._f(z, u)
             h_pri = self._outputs(z, f_pri, vx, ax)
             # the model's a_y is uncertain too: its error adds to the a_y observer's measurement noise
-            r_ay = np.sum(self._model_error(z[:, :1], u[:, :1], f_pri[:, :1])[..., 0] ** 2, axis=0)[:, 0]
+            wu = self._widen(h_pri[..., 0])
+            r_ay = np.sum(self._model_error(z[:, :1], u[:, :1], f_pri[:, :1])[..., 0] ** 2, axis=0)[:, 0] * wu[:, 0]
             H_pri = H_post if k else self._linearise(z, u)[2]
             Hi = H_pri[:, obs, obs, :]  # (n, 3, nz): observer i's own sensor row
             PH = np.einsum("noij,noj->noi", P, Hi)
@@ -403,9 +416,15 @@ class EKFBank:
             est[:, k] = self._outputs(z, f_post, vx, ax)
             self.bias_estimates[:, k] = z[..., self.n_plant:]
             var = np.einsum("noji,noik,nojk->noj", H_post, P, H_post)
-            var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0)  # the model's own a_y error
+            var[..., 0] += np.sum(d_post[..., 0] ** 2, axis=0) * self._widen(est[:, k, :, 0])  # the model's own a_y error
             std[:, k] = np.sqrt(np.maximum(var, 0.0) + self.R)  # + the compared sensor's own noise
             u_prev = u
+
+    def _widen(self, ay_est):
+        """Weight (n, 3) of the parameter uncertainty: 1, or with a measured model error 1 only beyond its |a_y|."""
+        if self.uncertainty_above is None:
+            return np.ones(ay_est.shape)
+        return (np.abs(ay_est) > self.uncertainty_above).astype(float)
 
     def _restart_diverged(self, z, P, u, k) -> None:
         """Restart, in place, a filter whose body slides beyond :data:`DIVERGED_SLIP` (real driving).

@@ -72,8 +72,8 @@ def _flag(raw, where: str) -> bool:
 
 
 def _policy(raw, where: str) -> str:
-    if raw not in ("suspend", "extrapolate"):
-        raise ConfigError(f"{where}: expected suspend or extrapolate, got {raw!r}")
+    if raw not in ("widen", "suspend", "extrapolate"):
+        raise ConfigError(f"{where}: expected widen, suspend or extrapolate, got {raw!r}")
     return raw
 
 
@@ -104,8 +104,9 @@ ROBUST_FIELDS = {
     "use_model_error": Field(None, default=None, convert=_flag,
                              doc="limits from the vehicle's measured model_error when it has one (default true)"),
     "beyond_calibration": Field(None, default=None, convert=_policy,
-                                doc="on logs beyond the |a_y| the model error covers: suspend decisions (default) "
-                                    "or extrapolate the nearest band's error"),
+                                doc="beyond the |a_y| the model error covers: add the default parameter uncertainty "
+                                    "(widen, default), take no decision on logs (suspend), or use the nearest "
+                                    "band's error alone (extrapolate)"),
     "real_driving": Field(None, default=None, convert=_flag,
                           doc="estimate a steer zero offset and the road's bank online, a_x from the speed "
                               "(default: true in `diagnose` on logs, false in simulation)"),

@@ -18,6 +18,10 @@ __all__ = ["BEYOND_HOLD", "real_driving", "calibration_warnings", "beyond_calibr
 
 #: seconds without decisions after the log leaves the |a_y| its model error was calibrated on
 BEYOND_HOLD = 1.0
+#: what ``robust.beyond_calibration`` does there, in words
+BEYOND_WORDS = {"widen": "their limits add the filters' default 3 % parameter uncertainty to the highest band's error",
+                "suspend": "no decision is taken there (robust.beyond_calibration: suspend)",
+                "extrapolate": "their limits use the nearest band's error alone"}
 
 
 def real_driving(diagnosis):
@@ -69,10 +73,11 @@ def calibration_warnings(vehicle, diagnosis, coverage=None) -> list:
                        "into the vehicle file), or set diagnosis.robust.uncertainty")
         return out
     cov = coverage or {}
+    policy = diagnosis.robust.get("beyond_calibration", "widen")
     if cov.get("outside_share", 0.0) > 0.0:
         out.append(f"{100 * cov['outside_share']:.1f} % of the diagnosed samples lie outside the |a_y| bands the "
                    f"model error was measured in ({me.source or 'model_error'}: up to {me.max_abs_ay:g} "
-                   f"m/s^2; the logs reach {cov['max_abs_ay']:.2f} m/s^2): their limits use the nearest band's error; "
+                   f"m/s^2; the logs reach {cov['max_abs_ay']:.2f} m/s^2): {BEYOND_WORDS[policy]}; "
                    "calibrate on a log that reaches these regimes")
     return out
 
@@ -80,11 +85,12 @@ def calibration_warnings(vehicle, diagnosis, coverage=None) -> list:
 def beyond_calibration(vehicle, diagnosis, abs_ay, rate: float):
     """The ECU steps a calibrated robust diagnosis does not judge: beyond the |a_y| its model error covers.
 
-    Where the log's |a_y| exceeds the highest band of the vehicle's ``model_error`` (and for
-    :data:`BEYOND_HOLD` s after, while the filters recover) the model's error is not known: the
-    robust method's default (``robust.beyond_calibration: suspend``) takes no decision there, as a
-    chassis controller suspends its diagnostics at the limit; ``extrapolate`` judges with the
-    nearest band's error instead.
+    Where the log's |a_y| exceeds the highest band of the vehicle's ``model_error`` the model's
+    error is not known.  By default (``robust.beyond_calibration: widen``) the filters add their
+    default parameter uncertainty there (:class:`observers.ekf.EKFBank`); ``suspend`` takes no
+    decision there and for :data:`BEYOND_HOLD` s after, while the filters recover, as a chassis
+    controller suspends its diagnostics at the limit; ``extrapolate`` judges with the nearest
+    band's error alone.
 
     Parameters
     ----------
@@ -98,12 +104,12 @@ def beyond_calibration(vehicle, diagnosis, abs_ay, rate: float):
     Returns
     -------
     ndarray (T,) of bool or None
-        None when nothing is suspended (paper method, no ``model_error``, ``extrapolate``).
+        None when nothing is suspended (paper method, no ``model_error``, ``widen``, ``extrapolate``).
     """
     me = getattr(vehicle, "model_error", None)
     rob = getattr(diagnosis, "robust", {}) or {}
     if (getattr(diagnosis, "method", "paper") != "robust" or me is None or rob.get("use_model_error") is False
-            or rob.get("beyond_calibration", "suspend") != "suspend"):
+            or rob.get("beyond_calibration", "widen") != "suspend"):
         return None
     over = np.asarray(abs_ay, float) > me.max_abs_ay
     if not over.any():

@@ -341,7 +341,7 @@ def diagnose_inputs(vehicle, inputs, diagnosis, faults=(), seed: int = 0, settle
         findings.append(f"no decision in {suspended / rate:.2f} s of the logs where |a_y| exceeded the "
                         f"{vehicle.model_error.max_abs_ay:g} m/s^2 the model error was calibrated to, nor "
                         f"{BEYOND_HOLD:g} s after (robust.beyond_calibration: suspend; calibrate on a log that "
-                        "reaches the limit, or set extrapolate)")
+                        "reaches the limit)")
     cov = {"outside_share": outside / n_all, "max_abs_ay": peak} if n_all else None
     return LogDiagnosis(vehicle, diagnosis, faults, tuple(logs), segs, bank, findings, float(settle),
                         calibration_warnings(vehicle, diagnosis, cov))

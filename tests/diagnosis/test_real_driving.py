@@ -95,7 +95,10 @@ def test_a_calibrated_vehicle_replaces_the_fixed_uncertainty_and_an_uncalibrated
     cal = _diagnose(calibrated, inp, True)
     assert plain.bank.uncertainty == {"cornering_stiffness_front": 0.03, "cornering_stiffness_rear": 0.03,
                                       "friction": 0.03, "izz": 0.03} and plain.bank.model_error is None
-    assert cal.bank.uncertainty == {} and cal.bank.model_error is calibrated.model_error
+    assert cal.bank.model_error is calibrated.model_error and plain.bank.uncertainty_above is None
+    # the parameter uncertainty acts only beyond the calibrated |a_y| (robust.beyond_calibration: widen)
+    assert cal.bank.uncertainty == plain.bank.uncertainty
+    assert cal.bank.uncertainty_above == calibrated.model_error.max_abs_ay
     assert any("no measured model_error" in w and "diagbench fit" in w for w in plain.warnings)
     assert not any("no measured model_error" in w for w in cal.warnings)
     # the limits follow the measured error: the limit of Y1 at a sample is k * sqrt(filter var + error^2 - R) + floor
@@ -107,17 +110,19 @@ def test_a_calibrated_vehicle_replaces_the_fixed_uncertainty_and_an_uncalibrated
 def test_steps_beyond_the_calibrated_a_y_are_not_judged_and_the_policy_is_a_setting(calibrated):
     from diagbench.diagnosis.calibration import BEYOND_HOLD, beyond_calibration
 
-    diag = read_diagnosis_file(None, "robust")
+    base = read_diagnosis_file(None, "robust")
     top = calibrated.model_error.max_abs_ay
     ay = np.zeros(1000)
     ay[300:350] = top + 0.5
+    assert beyond_calibration(calibrated, base, ay, 100.0) is None  # the default widens instead (in the filters)
+    diag = type(base)(**{**base.__dict__, "robust": {**base.robust, "beyond_calibration": "suspend"}})
     off = beyond_calibration(calibrated, diag, ay, 100.0)
     assert np.flatnonzero(off).tolist() == list(range(300, 350 + int(BEYOND_HOLD * 100)))
     assert beyond_calibration(calibrated, diag, np.full(10, top - 0.1), 100.0) is None
     assert beyond_calibration(calibrated, read_diagnosis_file(None, "paper"), ay, 100.0) is None
-    ext = type(diag)(**{**diag.__dict__, "robust": {**diag.robust, "beyond_calibration": "extrapolate"}})
+    ext = type(diag)(**{**base.__dict__, "robust": {**base.robust, "beyond_calibration": "extrapolate"}})
     assert beyond_calibration(calibrated, ext, ay, 100.0) is None
-    with pytest.raises(Exception, match="beyond_calibration: expected suspend or extrapolate"):
+    with pytest.raises(Exception, match="beyond_calibration: expected widen, suspend or extrapolate"):
         from diagbench.diagnosis.adaptive import read_robust
 
         read_robust({"beyond_calibration": "skip"})
