@@ -82,8 +82,15 @@ def calibrate(paths: dict, d: Path, params: str, explain: bool) -> dict:
     return vehicles
 
 
+#: robust.beyond_calibration of the diagnoses (--beyond)
+BEYOND = {"policy": "widen"}
+
+
 def diagnose(vehicle: Path, data: Path, out: Path, fault: dict | None = None) -> dict:
     args = ["diagnose", "--vehicle", vehicle, "--data", data, "--method", "robust", "--out", out]
+    diag = out.parent / f"diagnosis_{BEYOND['policy']}.yaml"
+    diag.write_text(f"method: robust\nrobust: {{beyond_calibration: {BEYOND['policy']}}}\n")
+    args += ["--diagnosis", diag]
     if fault:
         f = out.with_suffix(".faults.yaml")
         f.write_text(f"- {{sensor: {fault['sensor']}, kind: bias, start: {fault['start']:.2f} s, "
@@ -164,8 +171,11 @@ def main(argv=None) -> int:
     ap.add_argument("--explain", action="store_true", help="also explain --steps 2 and diagnose with its vehicle")
     ap.add_argument("--calibration", default="calibration", choices=("calibration", "slalom"),
                     help="the calibration manoeuvre: random steer to 1-5 m/s^2, or a slalom growing to 0.9 g")
+    ap.add_argument("--beyond", default="widen", choices=("widen", "suspend", "extrapolate"),
+                    help="robust.beyond_calibration of the diagnoses (default widen, the library's default)")
     ap.add_argument("--out", default=None, help="keep the files and results.json here (default: a temp dir)")
     a = ap.parse_args(argv)
+    BEYOND["policy"] = a.beyond
     cars, seeds = (["sedan"], [0]) if a.quick else (a.cars.split(","), [int(s) for s in a.seeds.split(",")])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:

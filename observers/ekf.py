@@ -65,11 +65,14 @@ BIAS_STATES = ("steer_offset", "bank")
 #: observer would move its a_y estimate by g sin(bank))
 BIAS_OBSERVERS = {"steer_offset": ("ay", "yaw_rate"), "bank": ("ay",)}
 #: their prior 1-sigma and random-walk density (SI, per sqrt(s)) when not set
-BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.3, 0.05)}
+BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.6, 0.1)}
 #: Real driving: an innovation beyond this many of its standard deviations is weighted down to it (a Huber
 #: update), so a measurement the model cannot reach (beyond its friction limit) does not drive a filter into a
 #: spin; a fault is still seen, by the residuals of the other observers (which do not use that sensor)
 HUBER = 3.0
+#: Real driving: a filter whose normalised innovation squared, averaged over NIS_WINDOW [s], exceeds NIS_GATE
+#: does not judge the other sensors (its estimates' std is infinite) until NIS_HOLD [s] after
+NIS_GATE, NIS_WINDOW, NIS_HOLD = 25.0, 0.1, 0.5
 #: Real driving: a filter whose body slip angle exceeds this [rad] has diverged and is restarted
 DIVERGED_SLIP = np.radians(15.0)
 #: Time constant [s] of the causal low pass on the speed's derivative (the filters' a_x)
@@ -294,12 +297,36 @@ class EKFBank:
         self.bias_estimates = np.zeros((n, T, 3, len(self.biases)))
         #: (run, observer, step) of every restart of a diverged filter in the last run (real driving)
         self.restarts = []
+        #: each filter's normalised innovation squared (n, T, 3) of the last run (real driving; 0 otherwise)
+        self.nis = np.zeros((n, T, 3))
         self._filter(y, u_o, z, P, est, std)
         if lat.any():
             self._align_latencies(est, std, lat)
         if self.model_error is not None:
             self._add_model_error(est, std, speed)
+        if self.biases:
+            self._distrust(std)
         return est, std
+
+    def _distrust(self, std) -> None:
+        """Unbounded std, in place, for the estimates of a filter that cannot explain its own sensor (real driving).
+
+        Filter ``i``'s normalised innovation squared, averaged over :data:`NIS_WINDOW` s, above
+        :data:`NIS_GATE` (its model cannot reach what its sensor reads: beyond its grip, a drift
+        the model lacks) marks its estimates untrustworthy, and :data:`NIS_HOLD` s after: their
+        std is set to infinity, so no residual judges another sensor by them (the adaptive limit
+        is infinite).  This cannot hide a fault on sensor ``j``: the signature table names ``j``
+        from ``j``'s residuals against the *other* filters, which do not use ``j``.  The steps are
+        kept in :attr:`distrusted` (n, T, 3).
+        """
+        n_w = max(1, int(round(NIS_WINDOW / self.dt)))
+        kern = np.ones(n_w) / n_w
+        mean = np.apply_along_axis(lambda x: np.convolve(x, kern)[:x.size], 1, self.nis)
+        over = mean > NIS_GATE
+        hold = int(round(NIS_HOLD / self.dt))
+        held = np.apply_along_axis(lambda x: np.convolve(x, np.ones(hold + 1))[:x.size] > 0, 1, over.astype(float))
+        self.distrusted = held
+        std[np.broadcast_to(held[..., :, None], std.shape)] = np.inf
 
     def _add_model_error(self, est, std, speed) -> None:
         """Widen each residual's std by the model's measured error at its regime, in place.
@@ -403,6 +430,7 @@ class EKFBank:
             S = np.einsum("noi,noi->no", Hi, PH) + Rk
             innov = y[:, k, :] - h_pri[:, obs, obs]
             if self.biases:  # real driving: a Huber update, an innovation beyond HUBER sigmas counts as that many
+                self.nis[:, k] = innov ** 2 / S
                 w = np.minimum(1.0, HUBER * np.sqrt(S) / np.maximum(np.abs(innov), 1e-300))
                 Rk, S = Rk + S * (1.0 / w - 1.0), S / w
             K = PH / S[..., None]
