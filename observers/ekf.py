@@ -65,7 +65,7 @@ BIAS_STATES = ("steer_offset", "bank")
 #: observer would move its a_y estimate by g sin(bank))
 BIAS_OBSERVERS = {"steer_offset": ("ay", "yaw_rate"), "bank": ("ay",)}
 #: their prior 1-sigma and random-walk density (SI, per sqrt(s)) when not set
-BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.6, 0.1)}
+BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.3, 0.05)}
 #: Real driving: an innovation beyond this many of its standard deviations is weighted down to it (a Huber
 #: update), so a measurement the model cannot reach (beyond its friction limit) does not drive a filter into a
 #: spin; a fault is still seen, by the residuals of the other observers (which do not use that sensor)

@@ -142,6 +142,10 @@ def test_a_filter_chasing_a_grip_its_model_lacks_is_restarted_not_left_in_a_spin
     y = np.zeros((1, T, 3))
     y[0, :, 0] = np.where((t > 1.0) & (t < 4.0), 1.6 * 9.81, 0.0)  # then straight again
     bank = make_bank(v, real, (20.0, 20.0))
-    est, _ = bank.run(y, steer, speed)
+    est, std = bank.run(y, steer, speed)
     assert bank.restarts and all(o == 0 for _, o, _ in bank.restarts)  # the a_y observer, and only it
+    # while its own sensor is out of its reach it judges no other sensor: its estimates' std is infinite
+    d = bank.distrusted[0, :, 0]
+    assert d[(t > 1.2) & (t < 3.9)].mean() > 0.5 and not d[t < 1.0].any()
+    assert np.isinf(std[0, d, 0]).all() and np.isfinite(std[0, ~d, 0]).all()
     assert abs(est[0, -1, 0, 1]) < np.radians(2.0)  # its yaw-rate estimate is back near the truth (0) at the end
