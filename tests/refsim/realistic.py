@@ -432,8 +432,8 @@ def realistic_pair(car: str = "sedan", seed: int = 0, tests=("swd", "step"), cal
     nom = nominal_car(car)
     true, factors = true_car(car, seed)
     sensors = draw_sensors(seed)
-    logs = {m: make_realistic_log(car, m, seed, true=true, sensors=sensors, **kw) for m in (calibration,) + tuple(tests)}
-    logs["calibration"] = logs.pop(calibration)
+    cal = make_realistic_log(car, calibration, seed, true=true, sensors=sensors, **kw)
+    logs = {m: make_realistic_log(car, m, seed, true=true, sensors=sensors, **kw) for m in tests}
     return {"car": car, "seed": int(seed), "datasheet_yaml": linear_equivalent_yaml(nom), "nominal": nom,
             "true_car": true, "true_params": {"factors": factors, "sensors": sensors},
-            "calibration": logs.pop("calibration"), "tests": logs}
+            "calibration": cal, "tests": logs}
