@@ -59,6 +59,9 @@ MODEL_ERROR_TIME = 0.1
 #: see ``steer - offset``) and the road's lateral gravity component [m/s^2] (bank and crown: it drives
 #: ``v_y'`` and the body-fixed accelerometer does not read it).
 BIAS_STATES = ("steer_offset", "bank")
+#: prior 1-sigma [rad] of the steer-offset state when the vehicle's effects hold a calibrated ``steer_offset``: with
+#: the wide prior the a_y observer can trade the offset for a turn and read a bank on the straight as a yaw rate
+CALIBRATED_OFFSET_STD = np.radians(0.1)
 #: the observers that estimate each: the a_y and yaw-rate sensors see a steer offset in the steady state, a roll-rate
 #: sensor does not (a steady turn has no roll rate: the state would stay at its prior and widen that observer's
 #: limits); only the accelerometer tells the road's gravity from a steer offset (a free bank state in a rate
@@ -137,7 +140,10 @@ class EKFBank:
         #: the input-bias states of real driving (a steer zero offset, the road's lateral gravity)
         self.biases = BIAS_STATES if cfg.get("real_driving") else ()
         self.nz = self.n_plant + len(self.biases)
-        b_std = [float(cfg.get(f"{b}_std", BIAS_DEFAULTS[b][0])) for b in self.biases]
+        prior = dict(BIAS_DEFAULTS)
+        if "steer_offset" in vehicle.effects:  # calibrated: the state follows what moved since, from a tight prior
+            prior["steer_offset"] = (CALIBRATED_OFFSET_STD, prior["steer_offset"][1])
+        b_std = [float(cfg.get(f"{b}_std", prior[b][0])) for b in self.biases]
         b_drift = [float(cfg.get(f"{b}_drift", BIAS_DEFAULTS[b][1])) for b in self.biases]
         q = np.concatenate([q, np.full(self.n_plant - N_BODY, LAG_NOISE), b_drift])
         # per observer (3, nz, nz): a bias state only where the observer's own sensor sees it (BIAS_OBSERVERS)
