@@ -44,6 +44,10 @@ from diagbench.core.signals import SENSORS
 from vehicle_models.plant import NonlinearPlant
 
 from observers.lowspeed import design_noise
+from observers.real_driving import (
+    AX_FILTER, BIAS_DEFAULTS, BIAS_OBSERVERS, BIAS_STATES, CALIBRATED_OFFSET_STD, DIVERGED_SLIP, HUBER, NIS_GATE,
+    NIS_HOLD, NIS_WINDOW,
+)
 
 __all__ = ["PROCESS_NOISE", "EKFBank"]
 
@@ -55,31 +59,6 @@ LAG_NOISE = 1e-3
 UNCERTAINTY = {"cornering_stiffness_front": 0.03, "cornering_stiffness_rear": 0.03, "friction": 0.03, "izz": 0.03}
 #: Correlation time [s] of the model error those uncertainties cause (it is not white).
 MODEL_ERROR_TIME = 0.1
-#: The input-bias states of real driving (``robust.real_driving``): a steer zero offset [rad] (the tyres
-#: see ``steer - offset``) and the road's lateral gravity component [m/s^2] (bank and crown: it drives
-#: ``v_y'`` and the body-fixed accelerometer does not read it).
-BIAS_STATES = ("steer_offset", "bank")
-#: prior 1-sigma [rad] of the steer-offset state when the vehicle's effects hold a calibrated ``steer_offset``: with
-#: the wide prior the a_y observer can trade the offset for a turn and read a bank on the straight as a yaw rate
-CALIBRATED_OFFSET_STD = np.radians(0.1)
-#: the observers that estimate each: the a_y and yaw-rate sensors see a steer offset in the steady state, a roll-rate
-#: sensor does not (a steady turn has no roll rate: the state would stay at its prior and widen that observer's
-#: limits); only the accelerometer tells the road's gravity from a steer offset (a free bank state in a rate
-#: observer would move its a_y estimate by g sin(bank))
-BIAS_OBSERVERS = {"steer_offset": ("ay", "yaw_rate"), "bank": ("ay",)}
-#: their prior 1-sigma and random-walk density (SI, per sqrt(s)) when not set
-BIAS_DEFAULTS = {"steer_offset": (0.0175, 3.5e-4), "bank": (0.3, 0.05)}
-#: Real driving: an innovation beyond this many of its standard deviations is weighted down to it (a Huber
-#: update), so a measurement the model cannot reach (beyond its friction limit) does not drive a filter into a
-#: spin; a fault is still seen, by the residuals of the other observers (which do not use that sensor)
-HUBER = 3.0
-#: Real driving: a filter whose normalised innovation squared, averaged over NIS_WINDOW [s], exceeds NIS_GATE
-#: does not judge the other sensors (its estimates' std is infinite) until NIS_HOLD [s] after
-NIS_GATE, NIS_WINDOW, NIS_HOLD = 25.0, 0.1, 0.5
-#: Real driving: a filter whose body slip angle exceeds this [rad] has diverged and is restarted
-DIVERGED_SLIP = np.radians(15.0)
-#: Time constant [s] of the causal low pass on the speed's derivative (the filters' a_x)
-AX_FILTER = 0.1
 #: Relative finite-difference step of the Jacobian.
 FD_STEP = 1e-6
 N_BODY = 4
@@ -299,7 +278,7 @@ class EKFBank:
         if T == 0:
             return est, std
         z, P = self._prior(steer, speed)
-        #: the input-bias estimates of the last run, (n, T, 3 observers, len(biases)) in :data:`BIAS_STATES` order
+        #: the input-bias estimates of the last run, (n, T, 3 observers, len(biases)) in :data:`~observers.real_driving.BIAS_STATES` order
         self.bias_estimates = np.zeros((n, T, 3, len(self.biases)))
         #: (run, observer, step) of every restart of a diverged filter in the last run (real driving)
         self.restarts = []
@@ -317,9 +296,9 @@ class EKFBank:
     def _distrust(self, std) -> None:
         """Unbounded std, in place, for the estimates of a filter that cannot explain its own sensor (real driving).
 
-        Filter ``i``'s normalised innovation squared, averaged over :data:`NIS_WINDOW` s, above
-        :data:`NIS_GATE` (its model cannot reach what its sensor reads: beyond its grip, a drift
-        the model lacks) marks its estimates untrustworthy, and :data:`NIS_HOLD` s after: their
+        Filter ``i``'s normalised innovation squared, averaged over :data:`~observers.real_driving.NIS_WINDOW` s, above
+        :data:`~observers.real_driving.NIS_GATE` (its model cannot reach what its sensor reads: beyond its grip, a drift
+        the model lacks) marks its estimates untrustworthy, and :data:`~observers.real_driving.NIS_HOLD` s after: their
         std is set to infinity, so no residual judges another sensor by them (the adaptive limit
         is infinite).  This cannot hide a fault on sensor ``j``: the signature table names ``j``
         from ``j``'s residuals against the *other* filters, which do not use ``j``.  The steps are
@@ -381,7 +360,7 @@ class EKFBank:
     def _observer_inputs(self, steer, speed):
         """Sensor latencies ``(3,)`` [s] and each filter's inputs ``(n, T, 3, nu)``.
 
-        The inputs are steer and speed, and with real driving (:data:`BIAS_STATES`) a_x
+        The inputs are steer and speed, and with real driving (:data:`~observers.real_driving.BIAS_STATES`) a_x
         (:meth:`_ax`).  Filter ``i`` runs on inputs delayed by its sensor's latency, so its model
         time is the time its sensor reports; its estimate of sensor ``j`` is then
         shifted by ``latency_j - latency_i`` (:meth:`_align_latencies`).
@@ -461,7 +440,7 @@ class EKFBank:
         return (np.abs(ay_est) > self.uncertainty_above).astype(float)
 
     def _restart_diverged(self, z, P, u, k) -> None:
-        """Restart, in place, a filter whose body slides beyond :data:`DIVERGED_SLIP` (real driving).
+        """Restart, in place, a filter whose body slides beyond :data:`~observers.real_driving.DIVERGED_SLIP` (real driving).
 
         At the tyre limit a filter whose model has less grip than the car cannot reach what its
         sensor reads; chasing it, the state can run into a spin the model then holds (both axles

@@ -28,7 +28,7 @@ def real_driving(diagnosis):
     """``diagnosis`` with the robust filters' real-driving states on unless it sets ``robust.real_driving``.
 
     Measured logs hold what a simulation leaves out: a steer zero offset, the road's bank and
-    crown, a_x through the manoeuvre (:data:`observers.ekf.BIAS_STATES`).  The paper's method is
+    crown, a_x through the manoeuvre (:data:`observers.real_driving.BIAS_STATES`).  The paper's method is
     returned as it is.
 
     Parameters
