@@ -67,10 +67,23 @@ def write_case(pair: dict, d: Path) -> dict:
     return paths
 
 
+#: catalogue effects added (at their defaults) to the datasheet file that fit starts from (--effects)
+FIT_EFFECTS = {"names": ()}
+
+
 def calibrate(paths: dict, d: Path, params: str, explain: bool) -> dict:
     """{label: vehicle file}: the datasheet, fitted (and extended); fit's and explain's stdout tails."""
     vehicles = {"datasheet": paths["datasheet"]}
-    out = cli("fit", "--vehicle", paths["datasheet"], "--data", paths["calibration"], "--params", params,
+    start = paths["datasheet"]
+    if FIT_EFFECTS["names"]:  # fit fits only effects the file lists: start from the datasheet plus them
+        import yaml
+
+        data = yaml.safe_load(start.read_text())
+        defaults = {"steer_offset": {"offset": 0.0}, "tire_saturation": {"friction": float(data["friction"])}}
+        data["effects"] = {e: defaults.get(e, {}) for e in FIT_EFFECTS["names"]}
+        start = d / "datasheet_with_effects.yaml"
+        start.write_text(yaml.safe_dump(data, sort_keys=False))
+    out = cli("fit", "--vehicle", start, "--data", paths["calibration"], "--params", params,
               "--out", d / "fit")
     print("   ", out.stdout.strip().splitlines()[-1][:220])
     vehicles["fitted"] = d / "fit" / "vehicle_fitted.yaml"
@@ -171,11 +184,14 @@ def main(argv=None) -> int:
     ap.add_argument("--explain", action="store_true", help="also explain --steps 2 and diagnose with its vehicle")
     ap.add_argument("--calibration", default="calibration", choices=("calibration", "slalom"),
                     help="the calibration manoeuvre: random steer to 1-5 m/s^2, or a slalom growing to 0.9 g")
+    ap.add_argument("--effects", default="", help="catalogue effects to add to the datasheet before fit, e.g. "
+                    "steer_offset,tire_saturation (then fit their parameters: steer_offset.offset, ...)")
     ap.add_argument("--beyond", default="widen", choices=("widen", "suspend", "extrapolate"),
                     help="robust.beyond_calibration of the diagnoses (default widen, the library's default)")
     ap.add_argument("--out", default=None, help="keep the files and results.json here (default: a temp dir)")
     a = ap.parse_args(argv)
     BEYOND["policy"] = a.beyond
+    FIT_EFFECTS["names"] = tuple(e for e in a.effects.split(",") if e)
     cars, seeds = (["sedan"], [0]) if a.quick else (a.cars.split(","), [int(s) for s in a.seeds.split(",")])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
