@@ -443,7 +443,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     claim = None
     try:
-        if getattr(args, "out", None):  # validated and claimed before any work (isolability's is optional)
+        if getattr(args, "out", None) is not None:  # validated and claimed before any work (isolability's is optional)
             from diagbench.reporting.outputs_check import check_output
             from diagbench.reporting.outputs_claim import claim_output
             from diagbench.reporting.outputs_marker import set_command
