@@ -1,10 +1,11 @@
 """Quality report of SI signals: sampling jitter, irregular intervals, gaps, NaN and spikes."""
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from diagbench.measurements.rolling import rolling_base_mad
 
 __all__ = ["SPIKE_K", "SPIKE_WINDOW", "GAP_FACTOR", "IRREGULAR_TOL", "MAX_LISTED", "QualityReport",
            "find_spikes", "quality_report"]
@@ -103,19 +104,6 @@ class QualityReport:
         return "\n".join(out + [f"  warning: {w}" for w in self.warnings] + [f"  note: {n}" for n in self.notes])
 
 
-def _windows(x: np.ndarray, window: int) -> np.ndarray:
-    half = window // 2
-    return np.lib.stride_tricks.sliding_window_view(np.pad(x, half, mode="edge"), window)
-
-
-def _median(a: np.ndarray, axis=None):
-    if np.isnan(a).any():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            return np.nanmedian(a, axis=axis)
-    return np.median(a, axis=axis)
-
-
 def _local_step(x: np.ndarray, half: int) -> np.ndarray:
     """Smallest non-zero step between neighbours within +-half samples (0 where there is none)."""
     d = np.abs(np.diff(x))
@@ -155,12 +143,7 @@ def find_spikes(x, k: float = SPIKE_K, window: int = SPIKE_WINDOW) -> np.ndarray
     if fin.sum() < window:
         return np.zeros(0, dtype=int)
     half = window // 2
-    view = _windows(np.where(fin, x, np.nan), 2 * half + 1)
-    offs = np.arange(-half, half + 1, dtype=float)
-    slope = (_median(view[:, half + 1:], axis=1) - _median(view[:, :half], axis=1)) / (half + 1)
-    det = view - np.nan_to_num(slope)[:, None] * offs
-    base = _median(det, axis=1)
-    mad = _median(np.abs(det - base[:, None]), axis=1)
+    base, mad = rolling_base_mad(np.where(fin, x, np.nan), half)
     res = np.where(fin, x - base, np.nan)
     r = res[np.isfinite(res)]
     glob = float(np.median(np.abs(r - np.median(r)))) if r.size else 0.0

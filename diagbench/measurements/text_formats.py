@@ -6,6 +6,7 @@ Also what they share: the header units (:func:`split_header`), the refusal of a 
 from __future__ import annotations
 
 import csv
+import itertools
 import re
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import numpy as np
 from diagbench.core.errors import DataError
 from diagbench.measurements.mapping import ColumnMapping
 from diagbench.measurements.raw_table import RawTable, check_size
+from diagbench.measurements.text_blocks import Columns, NotUtf8, cell_error, content_lines, drain, parse_block, text_blocks
 
 __all__ = ["split_header", "check_text", "read_csv_table", "read_vbo_table", "parse_hhmmss"]
 
@@ -77,22 +79,6 @@ def check_text(path: Path, raw: bytes) -> None:
                     f"{hint}")
 
 
-def _read_text(path: Path) -> list[str]:
-    check_size(path)
-    raw = path.read_bytes()
-    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 with its byte-order mark ("Unicode text" exports)
-        try:
-            return raw.decode("utf-16").splitlines()
-        except UnicodeDecodeError:
-            pass
-    check_text(path, raw)
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return text.splitlines()
-
-
 def _to_float(rows: list[list[str]], names, lines, path) -> np.ndarray:
     try:
         cells = [[c if c.strip() else "nan" for c in r] for r in rows]
@@ -103,30 +89,29 @@ def _to_float(rows: list[list[str]], names, lines, path) -> np.ndarray:
                 try:
                     float(c) if c.strip() else None
                 except ValueError:
-                    err = DataError(f"{path}: line {line}, column '{name}': cannot read {c.strip()!r} "
-                                    "as a number")
-                    err.cell = c
-                    raise err from None
+                    raise cell_error(path, line, name, c) from None
         raise  # pragma: no cover
 
 
-def _table(path, names, units, rows, lines, aliases=None) -> RawTable:
-    dup = [n for n in names if names.count(n) > 1]
-    if dup:
-        raise DataError(f"{path}: column '{dup[0]}' appears more than once in the header")
-    data = _to_float(rows, names, lines, path) if rows else np.empty((0, len(names)))
-    cols = {n: data[:, i] for i, n in enumerate(names)}
-    return RawTable(cols, {n: u for n, u in zip(names, units) if u}, aliases or {}, np.asarray(lines, dtype=int))
+def _with_encoding(read, path: Path):
+    """``read(encoding)`` as UTF-8, or as Latin-1 when the file is not UTF-8 (a whole read decides so too)."""
+    check_size(path)
+    try:
+        return read("utf-8")
+    except NotUtf8:
+        return read("latin-1")
 
 
-def read_csv_table(path: Path, m: ColumnMapping) -> RawTable:
-    """CSV with one header line (``#`` comment lines and blank lines are skipped).
+def read_csv_table(path: Path, m: ColumnMapping, progress=None) -> RawTable:
+    """CSV with one header line (``#`` comment lines and blank lines are skipped), read a block at a time.
 
     Parameters
     ----------
     path : Path
     m : ColumnMapping
         Gives ``delimiter`` and ``decimal``.
+    progress : callable, optional
+        ``progress(bytes_read, file_size)`` as the file is read.
 
     Returns
     -------
@@ -137,56 +122,104 @@ def read_csv_table(path: Path, m: ColumnMapping) -> RawTable:
     DataError
         Empty file, ragged rows, a cell that is not a number, a duplicate column.
     """
-    content = [(i + 1, s) for i, s in enumerate(_read_text(path)) if s.strip() and not s.lstrip().startswith("#")]
-    if not content:
+    return _with_encoding(lambda enc: _read_csv(path, m, enc, progress), path)
+
+
+def _csv_header(blocks) -> tuple:
+    """The header line (its number and text) and the blocks after it (the rest of its block first)."""
+    for start, lines, _ in blocks:
+        for i, s in enumerate(lines):
+            if s.strip() and not s.lstrip().startswith("#"):
+                return start + i, s, itertools.chain([(start + i + 1, lines[i + 1:], None)], blocks)
+    return None, None, blocks
+
+
+def _read_csv(path: Path, m: ColumnMapping, enc: str, progress) -> RawTable:
+    blocks = text_blocks(path, check_text, enc, progress)
+    head_line, head, blocks = _csv_header(blocks)
+    if head is None:
         raise DataError(f"{path}: empty file (no header line)")
-    head_line, head = content[0]
     delim = m.delimiter or max([",", ";", "\t"], key=head.count)
-    reader = csv.reader([s for _, s in content], delimiter=delim)
-    rows = list(reader)
-    header, rows = rows[0], rows[1:]
-    names, units = zip(*(split_header(h) for h in header))
-    names, lines = list(names), [ln for ln, _ in content[1:]]
-    for r, ln in zip(rows, lines):
+    header = next(csv.reader([head], delimiter=delim))
+    names, units = (list(x) for x in zip(*(split_header(h) for h in header)))
+    notes, comma = [], m.decimal == ","
+    if m.decimal is None and delim in (";", "\t"):
+        first = _decimal_commas(path, enc, delim, len(names))
+        if first:
+            sep = "';'" if delim == ";" else "tab"
+            notes.append(f"numbers with a decimal comma (like {first!r}) in a {sep}-separated file (a European "
+                         "spreadsheet export): read with decimal ',' (set decimal: \",\" in the mapping to say so)")
+            comma = True
+    cols, failed = Columns(len(names)), None
+    try:
+        for start, lines, _ in blocks:
+            failed = _csv_block(path, names, delim, comma, start, lines, cols, failed)
+    except DataError:
+        if enc == "utf-8":
+            drain(blocks)  # a whole read would have taken a file that is not UTF-8 as Latin-1
+        raise
+    dup = [n for n in names if names.count(n) > 1]
+    if dup:
+        raise DataError(f"{path}: column '{dup[0]}' appears more than once in the header")
+    if failed is not None:
+        if m.decimal != "," and _COMMA_NUMBER.match(str(getattr(failed, "cell", ""))):
+            raise DataError(f"{failed} (a decimal comma? set decimal: \",\" in the mapping, and delimiter: \";\" "
+                            "if the fields are separated by ';')") from None
+        raise failed
+    values, rows = cols.finish()
+    aliases = {h.strip().strip('"').strip(): n for h, n in zip(header, names)}
+    return RawTable(dict(zip(names, values)), {n: u for n, u in zip(names, units) if u}, aliases, rows, notes)
+
+
+def _csv_block(path, names, delim, comma, start, lines, cols: Columns, failed):
+    """Read one block's rows into ``cols``: numpy's reader when every line is a row of numbers, else row by row
+    (a ragged row raises at once; the first cell that is not a number is returned, and raised once no row
+    is ragged: a whole read checks every row's length first)."""
+    fast = [s.replace(",", ".") for s in lines] if comma and delim != "," else lines
+    values = parse_block(fast, len(names), delim) if failed is None else None
+    if values is not None:
+        cols.add(values, np.arange(start, start + len(lines)))
+        return failed
+    content, numbers = content_lines(start, lines)
+    rows = list(csv.reader(content, delimiter=delim))
+    for r, ln in zip(rows, numbers):
         if len(r) != len(names):
             raise DataError(f"{path}: line {ln}: expected {len(names)} fields like the header, got {len(r)}")
-    notes = []
-    if m.decimal is None and delim in (";", "\t") and _decimal_commas(rows):
-        sep = "';'" if delim == ";" else "tab"
-        notes.append(f"numbers with a decimal comma (like {_decimal_commas(rows)!r}) in a {sep}-separated file (a "
-                     "European spreadsheet export): read with decimal ',' (set decimal: \",\" in the mapping to "
-                     "say so)")
+    if failed is not None or not rows:
+        return failed
+    if comma:
         rows = [[c.replace(",", ".") for c in r] for r in rows]
-    elif m.decimal == ",":
-        rows = [[c.replace(",", ".") for c in r] for r in rows]
-    aliases = {h.strip().strip('"').strip(): n for h, n in zip(header, names)}
     try:
-        table = _table(path, names, list(units), rows, lines, aliases)
+        cols.add(_to_float(rows, names, numbers, path), numbers)
     except DataError as err:
-        if m.decimal != "," and _COMMA_NUMBER.match(str(getattr(err, "cell", ""))):
-            raise DataError(f"{err} (a decimal comma? set decimal: \",\" in the mapping, and delimiter: \";\" if "
-                            "the fields are separated by ';')") from None
-        raise
-    table.notes.extend(notes)
-    return table
+        return err
+    return None
 
 
 _COMMA_NUMBER = re.compile(r"^\s*[+-]?(\d+,\d*|,\d+)([eE][+-]?\d+)?\s*$")
 _DOT_NUMBER = re.compile(r"^\s*[+-]?(\d+\.\d*|\.\d+)([eE][+-]?\d+)?\s*$")
 
 
-def _decimal_commas(rows: list) -> str | None:
-    """The first cell with a decimal comma when the numbers of ``rows`` use decimal commas, and none uses a
-    decimal point (so reading ',' as the decimal mark is unambiguous); else None."""
+def _decimal_commas(path: Path, enc: str, delim: str, ncols: int) -> str | None:
+    """The first cell with a decimal comma when the numbers of the file use decimal commas, and none uses a
+    decimal point (so reading ',' as the decimal mark is unambiguous); else None.  A pass over the file
+    before it is read (it stops at the first cell with a decimal point)."""
     first = None
-    for r in rows:
-        for c in r:
-            if "," in c:
-                if not _COMMA_NUMBER.match(c):
+    _, _, blocks = _csv_header(text_blocks(path, check_text, enc))
+    for start, lines, _ in blocks:
+        fast = "." not in "".join(lines) and parse_block([s.replace(",", ".") for s in lines], ncols, delim)
+        if fast is not None and fast is not False:  # no decimal point; every cell a number once ',' is '.'
+            if first is None:
+                first = next((c.strip() for s in lines if "," in s for c in s.split(delim) if "," in c), None)
+            continue
+        for r in csv.reader(content_lines(start, lines)[0], delimiter=delim):
+            for c in r:
+                if "," in c:
+                    if not _COMMA_NUMBER.match(c):
+                        return None
+                    first = first or c.strip()
+                elif _DOT_NUMBER.match(c):
                     return None
-                first = first or c.strip()
-            elif _DOT_NUMBER.match(c):
-                return None
     return first
 
 
@@ -197,8 +230,8 @@ _VBO_STANDARD = set(_VBO_UNITS) | {"sats", "satellites", "event-1", "event1", "e
                                    "avifileindex", "avisynctime"}
 
 
-def read_vbo_table(path: Path, m: ColumnMapping) -> RawTable:
-    """Racelogic VBOX ``.vbo`` text file.
+def read_vbo_table(path: Path, m: ColumnMapping, progress=None) -> RawTable:
+    """Racelogic VBOX ``.vbo`` text file, read a block at a time.
 
     ``lat`` and ``long`` are converted from minutes to degrees (VBOX longitude is
     positive West; the table's ``long`` is positive East).  The ``time`` column
@@ -210,6 +243,8 @@ def read_vbo_table(path: Path, m: ColumnMapping) -> RawTable:
     ----------
     path : Path
     m : ColumnMapping
+    progress : callable, optional
+        ``progress(bytes_read, file_size)`` as the file is read.
 
     Returns
     -------
@@ -220,40 +255,108 @@ def read_vbo_table(path: Path, m: ColumnMapping) -> RawTable:
     DataError
         No ``[column names]`` or ``[data]`` section, ragged rows, a value that is not a number.
     """
+    return _with_encoding(lambda enc: _read_vbo(path, enc, progress), path)
+
+
+class _VboData:
+    """The ``[data]`` rows of a .vbo as they come (held back until ``[column names]`` is known)."""
+
+    def __init__(self, path):
+        self.path, self.names, self.cols, self.failed, self.held = path, None, None, None, []
+
+    def start(self, names) -> None:
+        """A ``[data]`` section starts (a second one replaces the first, as a whole read does)."""
+        self.names, self.failed, self.held = names, None, []
+        self.cols = None if names is None else Columns(len(names))
+
+    def add(self, items: list) -> None:
+        """(line, stripped text) of data lines, in order."""
+        if self.names is None:
+            self.held += items
+            return
+        items = [(ln, t) for ln, t in items if t]
+        texts = [t for _, t in items]
+        values = parse_block(texts, len(self.names), None) if self.failed is None else None
+        if values is not None:
+            self.cols.add(values, np.asarray([ln for ln, _ in items], dtype=int))
+            return
+        rows = [t.split() for t in texts]
+        for r, (ln, _) in zip(rows, items):
+            if len(r) != len(self.names):
+                raise DataError(f"{self.path}: line {ln}: expected {len(self.names)} values like [column names], "
+                                f"got {len(r)}")
+        if self.failed is None and rows:
+            try:
+                self.cols.add(_to_float(rows, self.names, [ln for ln, _ in items], self.path),
+                              np.asarray([ln for ln, _ in items], dtype=int))
+            except DataError as err:
+                self.failed = err
+
+
+def _vbo_sections(blocks, data: _VboData) -> dict:
+    """The sections of a .vbo other than ``[data]`` (line, stripped text); the data rows go to ``data``."""
     sections: dict[str, list[tuple[int, str]]] = {}
     current = None
-    for i, s in enumerate(_read_text(path)):
-        t = s.strip()
-        if t.startswith("[") and t.endswith("]"):
-            current = t[1:-1].strip().lower()
-            sections[current] = []
-        elif current is not None:
-            sections[current].append((i + 1, t))
+    for start, lines, text in blocks:
+        if current == "data" and "[" not in text:  # a block of data rows only
+            values = parse_block(lines, len(data.names), None) if data.names and data.failed is None else None
+            if values is not None:
+                data.cols.add(values, np.arange(start, start + len(lines)))
+            else:
+                data.add([(start + i, s.strip()) for i, s in enumerate(lines)])
+            continue
+        rows = []
+        for i, s in enumerate(lines):
+            t = s.strip()
+            if t.startswith("[") and t.endswith("]"):
+                data.add(rows)
+                rows, current = [], t[1:-1].strip().lower()
+                sections[current] = []
+                if current == "data":
+                    cn = sections.get("column names")
+                    data.start(None if cn is None else " ".join(x for _, x in cn).split())
+            elif current == "data":
+                rows.append((start + i, t))
+            elif current is not None:
+                sections[current].append((start + i, t))
+        data.add(rows)
+    return sections
+
+
+def _read_vbo(path: Path, enc: str, progress) -> RawTable:
+    blocks = text_blocks(path, check_text, enc, progress)
+    data = _VboData(path)
+    try:
+        sections = _vbo_sections(blocks, data)
+    except DataError:
+        if enc == "utf-8":
+            drain(blocks)
+        raise
     for need in ("column names", "data"):
         if need not in sections:
             raise DataError(f"{path}: not a VBOX .vbo file: no [{need}] section")
     names = " ".join(t for _, t in sections["column names"]).split()
+    if data.names is None:  # [column names] after [data]: read the rows held back
+        held = data.held
+        data.start(names)
+        data.add(held)
     header = [t for _, t in sections.get("header", []) if t]
     units = [_VBO_UNITS.get(n.lower()) for n in names]
     notes, warnings = _vbo_units(names, units, sections)
-    rows, lines = [], []
-    for ln, t in sections["data"]:
-        if t:
-            rows.append(t.split())
-            lines.append(ln)
-            if len(rows[-1]) != len(names):
-                raise DataError(f"{path}: line {ln}: expected {len(names)} values like [column names], "
-                                f"got {len(rows[-1])}")
+    dup = [n for n in names if names.count(n) > 1]
+    if dup:
+        raise DataError(f"{path}: column '{dup[0]}' appears more than once in the header")
+    if data.failed is not None:
+        raise data.failed
+    values, lines = data.cols.finish()
     aliases = dict(zip(header, names)) if len(header) == len(names) else {}
-    table = _table(path, names, units, rows, lines, aliases)
-    table.notes.extend(notes)
-    table.warnings.extend(warnings)
+    cols = dict(zip(names, values))
     for n in names:
         if n.lower() == "lat":
-            table.columns[n] = table.columns[n] / 60.0
+            cols[n] = cols[n] / 60.0
         elif n.lower() == "long":
-            table.columns[n] = -table.columns[n] / 60.0
-    return table
+            cols[n] = -cols[n] / 60.0
+    return RawTable(cols, {n: u for n, u in zip(names, units) if u}, aliases, lines, notes, warnings=warnings)
 
 
 def _vbo_units(names: list, units: list, sections: dict) -> tuple[list, list]:
