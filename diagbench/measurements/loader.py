@@ -51,6 +51,7 @@ class _Log:
     rows: np.ndarray | None = None                 # file row of each sample (None: every row of the file)
     file_raw: dict | None = None                   # the whole file in SI when repeated rows were dropped
     repeated: dict = field(default_factory=lambda: {"duplicate_rows": 0, "repeated_times": 0})
+    spikes: dict = field(default_factory=dict)     # name -> spikes found in raw[k] itself (the quality report's)
 
     @property
     def t(self) -> np.ndarray:
@@ -124,6 +125,7 @@ def load_measurement(path, mapping=None, vehicle=None, *, check_units: bool | No
     log = _read_table(path, mapping, check_units)
     _map_columns(log, vehicle)
     _time_base(log)
+    log.table = replace(log.table, columns={})  # the file's values are in log.raw now (a long log's memory)
     _cut(log, start, end)
     _check_channels(log)
     pieces = _segment_time(log)
@@ -305,7 +307,7 @@ def _segment_time(log: _Log) -> list:
 def _detect_held(log: _Log, pieces: list, mode: str) -> None:
     rate = 1.0 / log.dt
     for k in log.channels:
-        res = detect_held(np.where(log.window, log.raw[k], np.nan), pieces)
+        res = detect_held(log.raw[k] if log.window.all() else np.where(log.window, log.raw[k], np.nan), pieces)
         if res is None:
             continue
         period, updates = res
@@ -318,11 +320,14 @@ def _detect_held(log: _Log, pieces: list, mode: str) -> None:
 
 
 def _mark_invalid(log: _Log) -> None:
+    whole = bool(log.window.all())
     for k in log.channels:
-        x = np.where(log.window, log.raw[k], np.nan)
+        x = log.raw[k] if whole else np.where(log.window, log.raw[k], np.nan)
         masks = invalid_masks(k, x, limits=k not in log.nolimits, held=k in log.held)
         masks["nonfinite"] &= log.window
         log.bad[k] = masks
+        if whole and k not in log.held and not masks["limit"].any() and not np.isinf(x).any():
+            log.spikes[k] = np.flatnonzero(masks["spike"])  # find_spikes of the very values the quality report judges
 
 
 def _bad(log: _Log, k: str) -> np.ndarray:
@@ -448,7 +453,9 @@ def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
     kept_mask[index] = True
     invalid = _invalid_summary(log, kept_mask)
     w = log.window
-    quality = quality_report(log.t[w], {k: v[w] for k, v in log.raw.items() if k != "time"})
+    whole = bool(w.all())
+    quality = quality_report(log.t if whole else log.t[w], {k: v if whole else v[w] for k, v in log.raw.items()
+                                                            if k != "time"}, spikes_found=log.spikes)
     quality.repeated = dict(log.repeated)
     quality.notes.extend(log.table.notes)
     quality.notes.extend(str(f) for f in log.findings if f.kind == "repeated")
@@ -462,7 +469,9 @@ def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
     held = dict(log.held)
     if log.ratio is not None and "steering_wheel" in held:
         held["steer"] = replace(held["steering_wheel"], signal="steer")
-    m = Measurement(log.t[index], {k: cleaned[k][index] for k in SIGNALS if k in cleaned}, str(log.path), quality,
+    every = index.size == log.t.size  # every sample kept: the cleaned arrays are the measurement's, not copied
+    m = Measurement(log.t[index], {k: cleaned[k] if every else cleaned[k][index] for k in SIGNALS if k in cleaned},
+                    str(log.path), quality,
                     log.origin, raw=log.raw if log.file_raw is None else log.file_raw, index=rows,
                     valid={k: valid[k] for k in SIGNALS if k in valid}, segments=segments,
                     dropped=log.removal.dropped(log.t_file, file_kept), held=held, invalid=invalid, cut=dict(log.cut))

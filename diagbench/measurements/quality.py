@@ -106,13 +106,19 @@ class QualityReport:
 
 def _local_step(x: np.ndarray, half: int) -> np.ndarray:
     """Smallest non-zero step between neighbours within +-half samples (0 where there is none)."""
-    d = np.abs(np.diff(x))
-    d = np.where(np.isfinite(d) & (d > 0), d, np.inf)
-    lo = np.minimum(np.concatenate([[np.inf], d]), np.concatenate([d, [np.inf]]))  # steps touching each sample
-    view = np.lib.stride_tricks.sliding_window_view(np.pad(lo, half, mode="constant", constant_values=np.inf),
-                                                    2 * half + 1)
-    m = view.min(axis=1)
-    return np.where(np.isfinite(m), m, 0.0)
+    d = np.diff(x)
+    np.abs(d, out=d)
+    d[~(np.isfinite(d) & (d > 0))] = np.inf
+    lo = np.full(x.size + 2 * half, np.inf)  # the steps touching each sample, padded with half inf each side
+    inner = lo[half:half + x.size]
+    inner[1:] = d
+    np.minimum(inner[:-1], d, out=inner[:-1])
+    del d
+    m = lo[:x.size].copy()
+    for j in range(1, 2 * half + 1):  # the minimum over the window, one shift at a time
+        np.minimum(m, lo[j:j + x.size], out=m)
+    m[~np.isfinite(m)] = 0.0
+    return m
 
 
 def find_spikes(x, k: float = SPIKE_K, window: int = SPIKE_WINDOW) -> np.ndarray:
@@ -143,15 +149,31 @@ def find_spikes(x, k: float = SPIKE_K, window: int = SPIKE_WINDOW) -> np.ndarray
     if fin.sum() < window:
         return np.zeros(0, dtype=int)
     half = window // 2
-    base, mad = rolling_base_mad(np.where(fin, x, np.nan), half)
-    res = np.where(fin, x - base, np.nan)
-    r = res[np.isfinite(res)]
-    glob = float(np.median(np.abs(r - np.median(r)))) if r.size else 0.0
-    steps = np.abs(np.diff(x[fin]))
-    steps = steps[steps > 0]
-    floor = max(3.0 * (float(steps.min()) if steps.size else 0.0), 1e-12 * (1.0 + float(np.nanmax(np.abs(x)))))
-    thr = np.maximum(k * 1.4826 * np.maximum(np.nan_to_num(mad), glob), np.maximum(floor, 3.0 * _local_step(x, half)))
-    return np.flatnonzero(np.isfinite(res) & (np.abs(res) > thr))
+    res, thr = rolling_base_mad(x if fin.all() else np.where(fin, x, np.nan), half)  # (base, mad) for now
+    np.subtract(x, res, out=res)  # the arrays of one signal are reused in place: a long log's memory
+    res[~fin] = np.nan
+    finite = np.isfinite(res)
+    r = res[finite]
+    if r.size:
+        np.subtract(r, np.median(r, overwrite_input=True), out=r)
+        glob = float(np.median(np.abs(r, out=r), overwrite_input=True))
+    else:
+        glob = 0.0
+    del r
+    steps = np.diff(x[fin])
+    smallest = float(np.min(np.abs(steps, out=steps), where=steps > 0, initial=np.inf))
+    del steps
+    big = max(float(np.nanmax(x)), -float(np.nanmin(x)))  # the largest |x|
+    floor = max(3.0 * (smallest if smallest < np.inf else 0.0), 1e-12 * (1.0 + big))
+    np.nan_to_num(thr, copy=False)
+    np.maximum(thr, glob, out=thr)
+    np.multiply(thr, k * 1.4826, out=thr)
+    local = _local_step(x, half)
+    np.multiply(local, 3.0, out=local)
+    np.maximum(local, floor, out=local)
+    np.maximum(thr, local, out=thr)
+    del local
+    return np.flatnonzero(finite & (np.abs(res, out=res) > thr))
 
 
 def _spans(mask: np.ndarray, t: np.ndarray) -> list:
@@ -160,7 +182,8 @@ def _spans(mask: np.ndarray, t: np.ndarray) -> list:
     return [(float(t[a]), float(t[b]), int(b - a + 1)) for a, b in zip(starts[:MAX_LISTED], ends[:MAX_LISTED])]
 
 
-def quality_report(time, signals: dict, spike_k: float = SPIKE_K, spike_window: int = SPIKE_WINDOW) -> QualityReport:
+def quality_report(time, signals: dict, spike_k: float = SPIKE_K, spike_window: int = SPIKE_WINDOW,
+                   spikes_found: dict | None = None) -> QualityReport:
     """Sampling (jitter, irregular intervals, gaps), NaN and spike report of SI signals.
 
     Parameters
@@ -171,6 +194,9 @@ def quality_report(time, signals: dict, spike_k: float = SPIKE_K, spike_window: 
         Name -> array (T,).
     spike_k, spike_window : float, int
         Passed to :func:`find_spikes`.
+    spikes_found : dict, optional
+        Name -> the indices :func:`find_spikes` (with ``spike_k``, ``spike_window``) already gave for these very
+        values: not searched again (a long log's channels cost a second each).
 
     Returns
     -------
@@ -190,7 +216,8 @@ def quality_report(time, signals: dict, spike_k: float = SPIKE_K, spike_window: 
         bad = ~np.isfinite(x)
         if bad.any():
             nans[name] = {"count": int(bad.sum()), "spans": _spans(bad, t)}
-        idx = find_spikes(x, spike_k, spike_window)
+        idx = (spikes_found or {}).get(name)
+        idx = find_spikes(x, spike_k, spike_window) if idx is None else idx
         if idx.size:
             spikes[name] = {"count": int(idx.size), "times": [float(v) for v in t[idx[:MAX_LISTED]]]}
     ii, gi = np.flatnonzero(irr), np.flatnonzero(gap)

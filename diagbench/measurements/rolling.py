@@ -79,7 +79,8 @@ def rolling_base_mad(x: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
     """
     x = np.asarray(x, dtype=float)
     xp = np.pad(x, half, mode="edge")
-    kernel = _compile() if x.size >= COMPILED_FROM and not np.nanmax(np.abs(x), initial=0.0) > 1e300 else None
+    big = x.size and max(float(np.nanmax(xp)), -float(np.nanmin(xp))) > 1e300
+    kernel = _compile() if x.size >= COMPILED_FROM and not big else None
     if kernel is None:  # short (one block: numpy exactly as it always did), or beyond where the two agree
         return _numpy(xp, half, x.size if x.size < COMPILED_FROM else _BLOCK)
     base, mad = np.empty(x.size), np.empty(x.size)

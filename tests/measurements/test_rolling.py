@@ -72,3 +72,46 @@ def test_find_spikes_same_on_both_paths(monkeypatch):
     assert short.size >= 15
     np.testing.assert_array_equal(find_spikes(x), short)
     assert SPIKE_WINDOW == 11
+
+
+def _local_step(x, half):
+    d = np.abs(np.diff(x))
+    d = np.where(np.isfinite(d) & (d > 0), d, np.inf)
+    lo = np.minimum(np.concatenate([[np.inf], d]), np.concatenate([d, [np.inf]]))
+    view = np.lib.stride_tricks.sliding_window_view(np.pad(lo, half, mode="constant", constant_values=np.inf),
+                                                    2 * half + 1)
+    m = view.min(axis=1)
+    return np.where(np.isfinite(m), m, 0.0)
+
+
+def _find_spikes(x, k=6.0, window=11):
+    """The Hampel test written out on whole arrays (find_spikes' definition)."""
+    fin = np.isfinite(x)
+    half = window // 2
+    base, mad = _reference(np.where(fin, x, np.nan), half)
+    res = np.where(fin, x - base, np.nan)
+    r = res[np.isfinite(res)]
+    glob = float(np.median(np.abs(r - np.median(r)))) if r.size else 0.0
+    steps = np.abs(np.diff(x[fin]))
+    steps = steps[steps > 0]
+    floor = max(3.0 * (float(steps.min()) if steps.size else 0.0), 1e-12 * (1.0 + float(np.nanmax(np.abs(x)))))
+    thr = np.maximum(k * 1.4826 * np.maximum(np.nan_to_num(mad), glob), np.maximum(floor, 3.0 * _local_step(x, half)))
+    return np.flatnonzero(np.isfinite(res) & (np.abs(res) > thr))
+
+
+@pytest.mark.parametrize("case", ["noise", "nan", "inf", "quantized", "held"])
+@pytest.mark.parametrize("compiled", [False, True])
+def test_find_spikes_equals_its_definition(monkeypatch, case, compiled):
+    x = _signal(12_000, 11, case == "nan")
+    if case == "inf":
+        x[[100, 4000]] = [np.inf, -np.inf]
+    elif case == "quantized":
+        x = np.round(x, 2)
+    elif case == "held":
+        x = np.repeat(x[::5], 5)
+    if compiled:
+        monkeypatch.setattr(rolling, "COMPILED_FROM", 1000)
+    got = find_spikes(x)
+    want = _find_spikes(x)
+    np.testing.assert_array_equal(got, want)
+    assert case in ("inf", "held") or want.size > 0  # the definition finds the spikes put in
