@@ -7,7 +7,8 @@ error codes and spikes) repeated forwards and backwards (so the signals stay con
 noise.  Each load runs in a fresh subprocess (``load_measurement``, or ``diagbench compare`` end to
 end with ``--compare``); it prints the wall time, rows/s and the peak resident memory the load added
 (``ru_maxrss`` after the load minus the resident size
-after the imports), against the data's size (rows x columns x 8
+after the imports, numba's included) (and CPU seconds, less noisy on a shared machine) and, in a run of its own, the peak of the allocations tracemalloc
+sees (numpy's arrays included), against the data's size (rows x columns x 8
 bytes) and the targets:
 
     python benchmarks/big_logs.py [--rows 2000000] [--formats csv,vbo,mdf] [--repeat 2] [--compare]
@@ -32,9 +33,13 @@ import numpy as np
 TARGET_S, TARGET_MEMORY = 10.0, 3.0  #: the issue's targets: seconds for 2 M rows, peak memory / data size
 BASE_S, RATE = 60.0, 100.0           #: the log repeated [s], its rate [Hz]
 _CHILD = """
-import json, resource, sys, time
+import json, resource, sys, time, tracemalloc
 sys.path.insert(0, {root!r})
 from diagbench.measurements.loader import load_measurement
+try:
+    import diagbench.measurements.rolling_kernel  # numba and the cached kernel: a fixed cost, not the data's
+except ImportError:  # the code before the kernel
+    pass
 if {compare!r}:
     from diagbench.cli.main import main as cli
 try:
@@ -43,16 +48,19 @@ except ImportError:
     pass
 with open("/proc/self/statm") as f:
     base = int(f.read().split()[1]) * resource.getpagesize() // 1024  # resident now [kB]
-t0 = time.perf_counter()
+if {trace!r}:
+    tracemalloc.start()
+t0, c0 = time.perf_counter(), time.process_time()
 if {compare!r}:
     code = cli(["compare", "--vehicle", "sedan", "--data", {path!r}, "--out", {out!r}])
     rows = None
 else:
     m = load_measurement({path!r}, {mapping!r})
     code, rows = 0, int(m.time.size)
-sec = time.perf_counter() - t0
+sec, cpu = time.perf_counter() - t0, time.process_time() - c0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({{"s": sec, "extra_kb": peak - base, "base_kb": base, "kept": rows, "code": code}}))
+traced = tracemalloc.get_traced_memory()[1] // 1024 if {trace!r} else None
+print(json.dumps({{"s": sec, "cpu": cpu, "extra_kb": peak - base, "base_kb": base, "kept": rows, "code": code, "traced_kb": traced}}))
 """
 
 
@@ -115,10 +123,11 @@ def write_logs(folder: Path, rows: int, formats) -> dict:
     return out
 
 
-def measure(path: Path, mapping, compare: bool, out: Path) -> dict:
-    """One load in a fresh interpreter: seconds and the peak memory it added."""
+def measure(path: Path, mapping, compare: bool, out: Path, trace: bool = False) -> dict:
+    """One load in a fresh interpreter: seconds and the peak memory it added (``trace``: the peak of the
+    allocations tracemalloc sees, numpy's included, in a run of its own: it slows the load)."""
     root = str(Path(__file__).resolve().parents[1])
-    code = _CHILD.format(root=root, path=str(path), mapping=mapping, compare=compare, out=str(out))
+    code = _CHILD.format(root=root, path=str(path), mapping=mapping, compare=compare, out=str(out), trace=trace)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ))
     if res.returncode:
         raise SystemExit(f"{path.name}: the load failed:\n{res.stderr[-2000:]}")
@@ -139,16 +148,20 @@ def profile(path: Path, mapping) -> None:
     pstats.Stats(pr).sort_stats("cumulative").print_stats(25)
 
 
-def report(fmt: str, rows: int, cols: int, runs: list, compare: bool) -> None:
-    """One line per format: best and all wall times, rows/s, peak memory over the data size."""
+def report(fmt: str, rows: int, cols: int, runs: list, compare: bool, traced: dict) -> None:
+    """Per format: best and all wall times, rows/s, peak memory over the data size (resident; traced)."""
     data = rows * cols * 8
     s = [r["s"] for r in runs]
+    cpu = min(r["cpu"] for r in runs)
     mem = max(r["extra_kb"] for r in runs) * 1024
+    tr = traced["traced_kb"] * 1024
     what = "compare" if compare else "load"
     print(f"{fmt:4s} {what}: {min(s):6.2f} s (runs {', '.join(f'{x:.2f}' for x in s)}; target < {TARGET_S:g} s for "
           f"2 M rows)  {rows / min(s) / 1e3:7.0f} k rows/s  peak +{mem / 2**20:5.0f} MiB = {mem / data:4.2f} x data "
           f"({rows} x {cols} x 8 B = {data / 2**20:.0f} MiB; target < {TARGET_MEMORY:g} x)  "
-          f"[base {runs[0]['base_kb'] / 1024:.0f} MiB, {runs[0]['kept']} samples kept]")
+          f"[base {runs[0]['base_kb'] / 1024:.0f} MiB, {runs[0]['kept']} samples kept]\n"
+          f"     CPU {cpu:.2f} s (the process's, all threads: less sensitive to a busy machine than wall time)\n"
+          f"     traced peak (tracemalloc, numpy's arrays included) {tr / 2**20:5.0f} MiB = {tr / data:4.2f} x data")
 
 
 def main() -> None:
@@ -177,7 +190,7 @@ def main() -> None:
                 profile(path, mapping)
                 continue
             runs = [measure(path, mapping, a.compare, folder / f"out_{fmt}") for _ in range(a.repeat)]
-            report(fmt, a.rows, cols, runs, a.compare)
+            report(fmt, a.rows, cols, runs, a.compare, measure(path, mapping, a.compare, folder / f"out_{fmt}", True))
 
 
 if __name__ == "__main__":

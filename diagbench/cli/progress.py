@@ -10,15 +10,18 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["Progress"]
+__all__ = ["Progress", "MAX_RATE_HZ"]
+
+MAX_RATE_HZ = 10.0  #: most lines a second of :meth:`Progress.fraction`
 
 
 class Progress:
     """A one-line progress display on a terminal (silent unless the stream is a TTY).
 
-    Two kinds of line, each rewriting the last: a bar of items done (a sweep's runs:
-    ``sweep [####....] 40/100 runs, 10.0 runs/s, 0:06 left``) and stage messages
-    (``explain: loading log.csv``, ``explain: tyre_relaxation (3/9, 12 s, about 24 s left)``).
+    Three kinds of line, each rewriting the last: a bar of items done (a sweep's runs:
+    ``sweep [####....] 40/100 runs, 10.0 runs/s, 0:06 left``), stage messages
+    (``explain: loading log.csv``, ``explain: tyre_relaxation (3/9, 12 s, about 24 s left)``) and the
+    share of one job done (``compare: loading big.csv  42% (0:03 left)``, :meth:`fraction`).
 
     Parameters
     ----------
@@ -37,6 +40,7 @@ class Progress:
         self.active = bool(getattr(self.stream, "isatty", lambda: False)())
         self.total, self.first, self.done = total, done, done
         self.t0 = time.monotonic()
+        self._job, self._job_t0, self._shown, self._shown_at = None, self.t0, -1.0, self.t0
 
     def say(self, text: str) -> None:
         """Show a stage message (a terminal only).
@@ -69,6 +73,31 @@ class Progress:
         self.done = done
         if self.active:
             self._bar(done)
+
+    def fraction(self, done: float, label: str) -> None:
+        """Show ``label  42% (0:03 left)``: the share ``done`` (0 to 1) of one job, e.g. a log loaded (a terminal
+        only; at most :data:`MAX_RATE_HZ` lines a second, the first and the last always).
+
+        Parameters
+        ----------
+        done : float
+            Share of the job done, 0 to 1.
+        label : str
+            The job; a new label starts a new job (its own clock for the time left).
+        """
+        if not self.active:
+            return
+        now = time.monotonic()
+        if label != self._job or done <= 0.0:
+            self._job, self._job_t0, self._shown = label, now, -1.0
+        done = min(max(float(done), 0.0), 1.0)
+        if done < 1.0 and self._shown >= 0.0 and now - self._shown_at < 1.0 / MAX_RATE_HZ:
+            return
+        el = now - self._job_t0
+        left = el / done * (1.0 - done) if done > 0 else float("nan")
+        eta = "?" if left != left else f"{int(left) // 60}:{int(left) % 60:02d}"
+        self._shown, self._shown_at = done, now
+        self.say(f"{label} {100.0 * done:3.0f}% ({eta} left)")
 
     def _bar(self, done: int) -> None:
         el = time.monotonic() - self.t0

@@ -12,7 +12,7 @@ from diagbench.measurements.raw_table import RawTable, check_size
 __all__ = ["read_mat_table", "read_mdf_table", "read_npy_dir", "npy_channels"]
 
 
-def read_mat_table(path: Path, m: ColumnMapping) -> RawTable:
+def read_mat_table(path: Path, m: ColumnMapping, progress=None) -> RawTable:
     """MATLAB ``.mat`` (v4 to v7) via :func:`scipy.io.loadmat`: 1-D numeric variables,
     at the top level or as fields of structs (``s.yaw_rate``, also reachable as ``yaw_rate``).
 
@@ -20,6 +20,8 @@ def read_mat_table(path: Path, m: ColumnMapping) -> RawTable:
     ----------
     path : Path
     m : ColumnMapping
+    progress : callable, optional
+        Not called (the file is read at once).
 
     Returns
     -------
@@ -61,7 +63,7 @@ def read_mat_table(path: Path, m: ColumnMapping) -> RawTable:
     return RawTable(cols, {}, aliases)
 
 
-def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
+def read_mdf_table(path: Path, m: ColumnMapping, progress=None) -> RawTable:
     """MDF4 via asammdf (optional: ``pip install diagbench[mdf]``).
 
     Channels are loaded lazily; ``time`` is the master time of the channels used when they
@@ -72,6 +74,8 @@ def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
     ----------
     path : Path
     m : ColumnMapping
+    progress : callable, optional
+        ``progress(channels_read, channels)`` as the channels used are read.
 
     Returns
     -------
@@ -98,7 +102,14 @@ def read_mdf_table(path: Path, m: ColumnMapping) -> RawTable:
     def loader(wanted):
         from diagbench.measurements.multirate import resample
 
-        sigs = {n: mdf.get(n) for n in wanted if n != "time" or "time" in names}
+        sigs = {}
+        todo = [n for n in wanted if n != "time" or "time" in names]
+        for i, n in enumerate(todo):
+            if progress:
+                progress(i, len(todo))
+            sigs[n] = mdf.get(n)
+        if progress and todo:
+            progress(len(todo), len(todo))
         if not sigs:
             raise DataError(f"{path}: no channel to read")
         for n, s in sigs.items():
@@ -143,7 +154,7 @@ def npy_channels(path: Path) -> dict:
             if not n.endswith("_t.npy") and n[:-4] + "_t.npy" in files}
 
 
-def read_npy_dir(path: Path, m: ColumnMapping) -> RawTable:
+def read_npy_dir(path: Path, m: ColumnMapping, progress=None) -> RawTable:
     """A folder of per-channel NumPy arrays, each ``NAME.npy`` with its own time base ``NAME_t.npy``.
 
     A 1-D array (or one column) is the column ``NAME``; a 2-D array of k columns gives ``NAME.0`` ...
@@ -157,6 +168,8 @@ def read_npy_dir(path: Path, m: ColumnMapping) -> RawTable:
     path : Path
         The folder.
     m : ColumnMapping
+    progress : callable, optional
+        Not called (the arrays are memory-mapped).
 
     Returns
     -------

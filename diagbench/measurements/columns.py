@@ -29,13 +29,15 @@ _SYNONYMS = {
 }
 
 
-def read_table(path, mapping) -> tuple[Path, ColumnMapping, RawTable]:
+def read_table(path, mapping, progress=None) -> tuple[Path, ColumnMapping, RawTable]:
     """Read a measurement file into a :class:`RawTable` (file units).
 
     Parameters
     ----------
     path : str or Path
     mapping : None, path, dict or ColumnMapping
+    progress : callable, optional
+        ``progress(done, total)`` as the file is read (bytes of a text log, channels of an MDF file).
 
     Returns
     -------
@@ -50,7 +52,7 @@ def read_table(path, mapping) -> tuple[Path, ColumnMapping, RawTable]:
     if path.is_dir():
         m = as_mapping(mapping)
         if m.format in (None, "npy") and npy_channels(path):
-            return path, m, READERS["npy"](path, m)
+            return path, m, READERS["npy"](path, m, progress=progress)
         raise DataError(f"{path}: is a directory, not a measurement file; give a file in it{_listing(path)}, or a "
                         "folder of per-channel arrays (NAME.npy with its time base NAME_t.npy)")
     if not path.is_file():
@@ -63,7 +65,7 @@ def read_table(path, mapping) -> tuple[Path, ColumnMapping, RawTable]:
     if fmt is None:
         raise DataError(f"{path}: cannot tell the file format from '{path.suffix}'; set 'format:' "
                         f"({'|'.join(FORMATS)}) in the mapping")
-    return path, m, READERS[fmt](path, m)
+    return path, m, READERS[fmt](path, m, progress=progress)
 
 
 def _listing(path: Path) -> str:

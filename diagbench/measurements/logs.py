@@ -57,7 +57,8 @@ def load_logs(vehicle, data, mapping=None, start=None, end=None, keep_held=False
     keep_held : bool
         Keep sample-and-hold channels raw instead of rebuilding them.
     progress : object, optional
-        Its ``say(text)`` shows a stage message while loading.
+        Its ``say(text)`` shows a stage message while loading, and its ``fraction(done, label)`` (if it
+        has one) the share of each log loaded (:class:`~diagbench.cli.progress.Progress`).
 
     Returns
     -------
@@ -73,10 +74,13 @@ def load_logs(vehicle, data, mapping=None, start=None, end=None, keep_held=False
     v = load_vehicle(vehicle)
     ms, inps = [], []
     for path, mp in zip(data, log_mappings(data, maps)):
+        label = f"loading {Path(path).name}"
         if progress:
-            progress.say(f"loading {Path(path).name}")
+            progress.say(label)
+        share = getattr(progress, "fraction", None)
         ms.append(load_measurement(path, mapping=mp, vehicle=v, start=start, end=end,
-                                   held="keep" if keep_held else "reconstruct"))
+                                   held="keep" if keep_held else "reconstruct",
+                                   progress=(lambda f, label=label: share(f, label)) if share else None))
         inps.append(model_inputs(ms[-1]))
     return v, ms, inps
 

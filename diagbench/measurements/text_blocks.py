@@ -14,6 +14,7 @@ splits and converts cell by cell, which names the first bad cell.  Both agree on
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -53,7 +54,8 @@ def text_blocks(path: Path, check: Callable, encoding: str = "utf-8", progress: 
     (int, list of str, str)
         The number of the block's first line (from 1), its lines and its text.
     """
-    size, chunk = path.stat().st_size, max(1, int(chunk or CHUNK_BYTES))
+    size = path.stat().st_size
+    chunk = max(1, min(int(chunk or CHUNK_BYTES), size + 1))
     with path.open("rb") as f:
         head = f.read(_HEAD)
         if progress:
@@ -151,7 +153,9 @@ def parse_block(lines: list, ncols: int, delimiter: str | None) -> np.ndarray | 
     if delimiter is not None and '"' in lines[0]:
         return None
     try:
-        a = np.loadtxt(lines, delimiter=delimiter, dtype=float, comments=None, ndmin=2, quotechar=None)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": blank lines only
+            a = np.loadtxt(lines, delimiter=delimiter, dtype=float, comments=None, ndmin=2, quotechar=None)
     except ValueError:
         return None
     return a if a.shape == (len(lines), ncols) else None
@@ -159,7 +163,13 @@ def parse_block(lines: list, ncols: int, delimiter: str | None) -> np.ndarray | 
 
 class Columns:
     """The columns of a table gathered a block at a time, joined at the end one column after the other
-    (the blocks are let go as they are joined: memory stays about the table's size)."""
+    (the blocks are let go as they are joined: memory stays about the table's size).
+
+    Parameters
+    ----------
+    ncols : int
+        Columns of the table.
+    """
 
     def __init__(self, ncols: int):
         self.ncols, self.blocks, self.lines = ncols, [], []
