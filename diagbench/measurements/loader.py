@@ -15,7 +15,7 @@ from diagbench.measurements.held import HELD_CHOICES, detect_held, reconstruct_h
 from diagbench.measurements.mapping import REQUIRED, SIGNALS
 from diagbench.measurements.measurement import Measurement
 from diagbench.measurements.plausibility import check_channel_unit, check_kinematics, check_time_unit
-from diagbench.measurements.quality import quality_report
+from diagbench.measurements.quality import find_spikes, quality_report
 from diagbench.measurements.raw_table import RawTable
 from diagbench.measurements.records import FINDING_KINDS, Finding, HeldChannel
 from diagbench.measurements.segments import MAX_REPORTED, Removal, assemble, keep_pieces, split_pieces, time_pieces, trim_pieces
@@ -51,7 +51,7 @@ class _Log:
     rows: np.ndarray | None = None                 # file row of each sample (None: every row of the file)
     file_raw: dict | None = None                   # the whole file in SI when repeated rows were dropped
     repeated: dict = field(default_factory=lambda: {"duplicate_rows": 0, "repeated_times": 0})
-    spikes: dict = field(default_factory=dict)     # name -> spikes found in raw[k] itself (the quality report's)
+    spikes: dict = field(default_factory=dict)     # name -> find_spikes(raw[k]) (the quality report's)
 
     @property
     def t(self) -> np.ndarray:
@@ -143,8 +143,7 @@ def load_measurement(path, mapping=None, vehicle=None, *, check_units: bool | No
     step("held")
     _mark_invalid(log)
     step("invalid")
-    pieces = _cut_invalid(log, pieces)
-    pieces = _keep(log, pieces, min_segment)
+    pieces = _keep(log, _cut_invalid(log, pieces), min_segment)
     cleaned = _clean(log, pieces)
     step("clean")
     m = _assemble(log, pieces, cleaned)
@@ -336,13 +335,14 @@ def _detect_held(log: _Log, pieces: list, mode: str) -> None:
 
 def _mark_invalid(log: _Log) -> None:
     whole = bool(log.window.all())
-    for k in log.channels:
+    for k in log.channels:  # below: when every sample is in the window, the quality report's spikes too
         x = log.raw[k] if whole else np.where(log.window, log.raw[k], np.nan)
         masks = invalid_masks(k, x, limits=k not in log.nolimits, held=k in log.held)
         masks["nonfinite"] &= log.window
         log.bad[k] = masks
-        if whole and k not in log.held and not masks["limit"].any() and not np.isinf(x).any():
-            log.spikes[k] = np.flatnonzero(masks["spike"])  # find_spikes of the very values the quality report judges
+        if whole:  # found now while fewer arrays are alive; those of invalid_masks when the values are the same
+            same = k not in log.held and not masks["limit"].any() and not np.isinf(x).any()
+            log.spikes[k] = np.flatnonzero(masks["spike"]) if same else find_spikes(x)
 
 
 def _bad(log: _Log, k: str) -> np.ndarray:
