@@ -11,7 +11,7 @@ from diagbench.core.errors import DataError
 
 __all__ = ["RawTable", "MAX_MEASUREMENT_BYTES", "check_size"]
 
-#: largest measurement file read [bytes]; a text log is read whole into memory
+#: largest measurement file read [bytes] (a text log is read in blocks, never whole: see .text_blocks)
 MAX_MEASUREMENT_BYTES = 2 << 30
 
 
