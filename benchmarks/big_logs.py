@@ -5,11 +5,10 @@ Writes 2,000,000-row logs to a temporary folder -- a CSV with unit headers and a
 installed -- of realistic signals: a 60-s random-steer log of the shipped sedan (steer held at 20 Hz,
 error codes and spikes) repeated forwards and backwards (so the signals stay continuous) with fresh
 noise.  Each load runs in a fresh subprocess (``load_measurement``, or ``diagbench compare`` end to
-end with ``--compare``); it prints the wall time, rows/s and the peak resident memory the load added
-(``ru_maxrss`` after the load minus the resident size
-after the imports, numba's included) (and CPU seconds, less noisy on a shared machine) and, in a run of its own, the peak of the allocations tracemalloc
-sees (numpy's arrays included), against the data's size (rows x columns x 8
-bytes) and the targets:
+end with ``--compare``); it prints the wall time, rows/s, CPU seconds (less noisy on a shared machine),
+the peak resident memory the load added (``ru_maxrss`` after the load minus the resident size after the
+imports and numba's) and, in a run of its own, the peak of the allocations tracemalloc sees (numpy's
+arrays included), against the data's size (rows x columns x 8 bytes) and the targets:
 
     python benchmarks/big_logs.py [--rows 2000000] [--formats csv,vbo,mdf] [--repeat 2] [--compare]
                                   [--profile csv] [--keep DIR]
