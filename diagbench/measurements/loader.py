@@ -15,7 +15,7 @@ from diagbench.measurements.held import HELD_CHOICES, detect_held, reconstruct_h
 from diagbench.measurements.mapping import REQUIRED, SIGNALS
 from diagbench.measurements.measurement import Measurement
 from diagbench.measurements.plausibility import check_channel_unit, check_kinematics, check_time_unit
-from diagbench.measurements.quality import quality_report
+from diagbench.measurements.quality import find_spikes, quality_report
 from diagbench.measurements.raw_table import RawTable
 from diagbench.measurements.records import FINDING_KINDS, Finding, HeldChannel
 from diagbench.measurements.segments import MAX_REPORTED, Removal, assemble, keep_pieces, split_pieces, time_pieces, trim_pieces
@@ -51,6 +51,7 @@ class _Log:
     rows: np.ndarray | None = None                 # file row of each sample (None: every row of the file)
     file_raw: dict | None = None                   # the whole file in SI when repeated rows were dropped
     repeated: dict = field(default_factory=lambda: {"duplicate_rows": 0, "repeated_times": 0})
+    spikes: dict = field(default_factory=dict)     # name -> find_spikes(raw[k]) (the quality report's)
 
     @property
     def t(self) -> np.ndarray:
@@ -83,8 +84,12 @@ class _Log:
         self.findings.append(Finding(kind, message, signal))
 
 
+#: share of a load's time done at the end of each step (measured on a 2-million-row CSV): progress's fraction
+_ENDS = {"read": 0.35, "time": 0.4, "held": 0.45, "invalid": 0.75, "clean": 0.8, "assemble": 1.0}
+
+
 def load_measurement(path, mapping=None, vehicle=None, *, check_units: bool | None = None, start=None, end=None,
-                     held: str = "reconstruct", min_segment: float = 2.0) -> Measurement:
+                     held: str = "reconstruct", min_segment: float = 2.0, progress=None) -> Measurement:
     """Read a measurement file into canonical SI signals, as it comes off a test track.
 
     Parameters
@@ -105,6 +110,9 @@ def load_measurement(path, mapping=None, vehicle=None, *, check_units: bool | No
         or keep the held values (they are reported either way).
     min_segment : float
         Shortest segment of uniform sampling kept [s].
+    progress : callable, optional
+        ``progress(fraction)`` with the fraction of the load done (0 to 1): as the file is read
+        (its bytes, or an MDF file's channels), then after each step.
 
     Returns
     -------
@@ -121,17 +129,25 @@ def load_measurement(path, mapping=None, vehicle=None, *, check_units: bool | No
         outside the log, no segment at least ``min_segment`` long.
     """
     _check_options(start, end, held, min_segment)
-    log = _read_table(path, mapping, check_units)
+    on_read = None if progress is None else (lambda d, n: progress(_ENDS["read"] * (d / n if n else 1.0)))
+    step = (lambda name: None) if progress is None else (lambda name: progress(_ENDS[name]))
+    log = _read_table(path, mapping, check_units, on_read)
     _map_columns(log, vehicle)
     _time_base(log)
+    log.table = replace(log.table, columns={})  # the file's values are in log.raw now (a long log's memory)
+    step("time")
     _cut(log, start, end)
     _check_channels(log)
     pieces = _segment_time(log)
     _detect_held(log, pieces, held)
+    step("held")
     _mark_invalid(log)
-    pieces = _cut_invalid(log, pieces)
-    pieces = _keep(log, pieces, min_segment)
-    return _assemble(log, pieces, _clean(log, pieces))
+    step("invalid")
+    pieces = _keep(log, _cut_invalid(log, pieces), min_segment)
+    cleaned = _clean(log, pieces)
+    step("clean")
+    m = _assemble(log, pieces, cleaned)
+    return step("assemble") or m
 
 
 def _number(value, name: str) -> float:
@@ -161,8 +177,8 @@ def _check_options(start, end, held, min_segment) -> None:
 
 
 # ----------------------------------------------------------------------------- read and map
-def _read_table(path, mapping, check_units) -> _Log:
-    path, m, table = read_table(path, mapping)
+def _read_table(path, mapping, check_units, progress=None) -> _Log:
+    path, m, table = read_table(path, mapping, progress)
     return _Log(path, m, m.check_units if check_units is None else bool(check_units), table)
 
 
@@ -305,7 +321,7 @@ def _segment_time(log: _Log) -> list:
 def _detect_held(log: _Log, pieces: list, mode: str) -> None:
     rate = 1.0 / log.dt
     for k in log.channels:
-        res = detect_held(np.where(log.window, log.raw[k], np.nan), pieces)
+        res = detect_held(log.raw[k] if log.window.all() else np.where(log.window, log.raw[k], np.nan), pieces)
         if res is None:
             continue
         period, updates = res
@@ -318,11 +334,15 @@ def _detect_held(log: _Log, pieces: list, mode: str) -> None:
 
 
 def _mark_invalid(log: _Log) -> None:
-    for k in log.channels:
-        x = np.where(log.window, log.raw[k], np.nan)
+    whole = bool(log.window.all())
+    for k in log.channels:  # below: when every sample is in the window, the quality report's spikes too
+        x = log.raw[k] if whole else np.where(log.window, log.raw[k], np.nan)
         masks = invalid_masks(k, x, limits=k not in log.nolimits, held=k in log.held)
         masks["nonfinite"] &= log.window
         log.bad[k] = masks
+        if whole:  # found now while fewer arrays are alive; those of invalid_masks when the values are the same
+            same = k not in log.held and not masks["limit"].any() and not np.isinf(x).any()
+            log.spikes[k] = np.flatnonzero(masks["spike"]) if same else find_spikes(x)
 
 
 def _bad(log: _Log, k: str) -> np.ndarray:
@@ -448,7 +468,9 @@ def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
     kept_mask[index] = True
     invalid = _invalid_summary(log, kept_mask)
     w = log.window
-    quality = quality_report(log.t[w], {k: v[w] for k, v in log.raw.items() if k != "time"})
+    whole = bool(w.all())
+    quality = quality_report(log.t if whole else log.t[w], {k: v if whole else v[w] for k, v in log.raw.items()
+                                                            if k != "time"}, spikes_found=log.spikes)
     quality.repeated = dict(log.repeated)
     quality.notes.extend(log.table.notes)
     quality.notes.extend(str(f) for f in log.findings if f.kind == "repeated")
@@ -462,7 +484,9 @@ def _assemble(log: _Log, kept: list, cleaned: dict) -> Measurement:
     held = dict(log.held)
     if log.ratio is not None and "steering_wheel" in held:
         held["steer"] = replace(held["steering_wheel"], signal="steer")
-    m = Measurement(log.t[index], {k: cleaned[k][index] for k in SIGNALS if k in cleaned}, str(log.path), quality,
+    every = index.size == log.t.size  # every sample kept: the cleaned arrays are the measurement's, not copied
+    m = Measurement(log.t[index], {k: cleaned[k] if every else cleaned[k][index] for k in SIGNALS if k in cleaned},
+                    str(log.path), quality,
                     log.origin, raw=log.raw if log.file_raw is None else log.file_raw, index=rows,
                     valid={k: valid[k] for k in SIGNALS if k in valid}, segments=segments,
                     dropped=log.removal.dropped(log.t_file, file_kept), held=held, invalid=invalid, cut=dict(log.cut))
