@@ -47,6 +47,7 @@ from diagbench.core.signals import SENSORS
 from vehicle_models.linear import STATES
 from vehicle_models.params import VehicleParams
 
+from observers import cache
 from observers.grid import DEFAULT_GRID, blend, speed_grid, weights
 from observers.lowspeed import BLEND
 from observers.model import tabulate_model
@@ -124,17 +125,17 @@ class ObserverBank:
         self.effects: list[Effect] = _effects(vehicle, effects)
         #: known zero offset of the steer measurement (``steer_offset``), subtracted before the observers use it
         self.steer_offset = float(sum(e.input_offset() for e in self.effects))
-        # the model at the grid speeds and (for check_interpolated_stability) between them, in one pass
-        model = tabulate_model(vehicle, self.grid, self.dt, self.effects,
-                               extra=_midpoints(self.grid) if self.speed_range is not None else None)
-        self._between = model.get("extra")
-        self.states: tuple = model["states"]
-        self.offset: np.ndarray = model["offset"]
-        self.observers: dict[str, ScheduledObserver] = {
-            s: build_scheduled_observer(vehicle, s, poles.get(s, DEFAULT_POLES[s]), self.dt, self.grid, model,
-                                        self.effects)
-            for s in SENSORS
-        }
+        poles = {s: poles.get(s, DEFAULT_POLES[s]) for s in SENSORS}
+        key = cache.bank_key(vehicle, poles, self.dt, self.speed_range, self.grid_step, self.effects)
+        stored = cache.load_bank(key, SENSORS)  # designed before from the same inputs and code (observers.cache)
+        if stored is None:
+            self._design(vehicle, poles)
+            cache.store_bank(key, self.states, self.offset, self.observers, getattr(self, "spectral_radius", None))
+        else:
+            self._between = None  # check_interpolated_stability() tabulates the model again if called
+            self.states, self.offset, self.observers = stored["states"], stored["offset"], stored["observers"]
+            if stored["spectral_radius"] is not None:
+                self.spectral_radius = stored["spectral_radius"]
         #: all placed poles per observer (4 body + the extra states')
         self.poles = {s: tuple(complex(p) if p.imag else float(p.real) for p in self.observers[s].poles)
                       for s in SENSORS}
@@ -143,6 +144,19 @@ class ObserverBank:
         self._has_offset = bool(np.any(self.offset != 0.0))
         self.n = 0
         self._xhat = None
+
+    def _design(self, vehicle, poles: dict) -> None:
+        """Tabulate the model, design the three observers and (with a speed range) check them between speeds."""
+        # the model at the grid speeds and (for check_interpolated_stability) between them, in one pass
+        model = tabulate_model(vehicle, self.grid, self.dt, self.effects,
+                               extra=_midpoints(self.grid) if self.speed_range is not None else None)
+        self._between = model.get("extra")
+        self.states: tuple = model["states"]
+        self.offset: np.ndarray = model["offset"]
+        self.observers: dict[str, ScheduledObserver] = {
+            s: build_scheduled_observer(vehicle, s, poles[s], self.dt, self.grid, model, self.effects)
+            for s in SENSORS
+        }
         if self.speed_range is not None:
             self.check_interpolated_stability()
 

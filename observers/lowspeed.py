@@ -43,7 +43,6 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
-import scipy.linalg as sl
 
 from diagbench.core.errors import ObservabilityError
 from vehicle_models.linear import MIN_SPEED, OUTPUTS
@@ -121,6 +120,8 @@ def cross_noise(F: np.ndarray, M: np.ndarray, C: np.ndarray, i: int, sigma: np.n
     """
     if np.max(np.abs(np.linalg.eigvals(F))) >= 1.0:
         return np.full(C.shape[0], np.inf)
+    import scipy.linalg as sl  # here, not at import: a cached bank needs no scipy
+
     P = sl.solve_discrete_lyapunov(F, (M @ M.T) * sigma[i] ** 2)
     return np.sqrt(np.maximum(np.einsum("jk,kl,jl->j", C, P, C), 0.0))
 
@@ -239,6 +240,8 @@ def kalman_gain(Ad: np.ndarray, Bd: np.ndarray, Ci: np.ndarray, r: float, name: 
     """
     n = Ad.shape[0]
     Q = STEER_UNCERTAINTY ** 2 * (Bd @ Bd.T) + 1e-12 * np.eye(n)
+    import scipy.linalg as sl  # here, not at import: a cached bank needs no scipy
+
     try:
         P = sl.solve_discrete_are(Ad.T, Ci.T, Q, np.array([[r * r]]))
     except (np.linalg.LinAlgError, ValueError) as err:

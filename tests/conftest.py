@@ -31,3 +31,17 @@ def root():
 def scenarios():
     """The shipped scenarios' folder (a Path)."""
     return SCENARIOS
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _design_cache(tmp_path_factory):
+    """Designed observer banks (``observers.cache``) are cached in this session's own folder, not the user's."""
+    import os
+
+    old = os.environ.get("DIAGBENCH_CACHE")
+    os.environ["DIAGBENCH_CACHE"] = str(tmp_path_factory.mktemp("diagbench-cache"))
+    yield
+    if old is None:
+        os.environ.pop("DIAGBENCH_CACHE", None)
+    else:
+        os.environ["DIAGBENCH_CACHE"] = old

@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from vehicle_models.params import G, VehicleParams
 
@@ -269,6 +268,8 @@ def axle_linear_limit(c_axle, fz0, friction, tyre, fraction=0.1, transfer_per_ay
         hi *= 2.0
         if hi > 10.0:  # pragma: no cover - would need an unphysical tyre
             raise ValueError("tyre force never falls below the linear line")
+    from scipy.optimize import brentq  # here, not at import: scipy.optimize takes ~0.2 s to import
+
     alpha = brentq(gap, lo, hi, xtol=1e-12, rtol=1e-12)
     return alpha, k * alpha / m_axle
 

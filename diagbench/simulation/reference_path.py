@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.spatial import cKDTree
 
 __all__ = ["ReferencePath", "DS"]
 
@@ -23,6 +22,8 @@ DS = 0.1
 #: Samples searched behind and ahead of the hint by :meth:`ReferencePath.project`
 #: (the window is ``hint - _BACK`` to ``hint + _AHEAD - 1``).
 _BACK, _AHEAD = int(2.0 / DS) + 1, int(6.0 / DS) + 1
+#: point-sample distances computed at once by a whole-path search (bounds its memory)
+_GLOBAL_BLOCK = 1 << 20
 
 
 class ReferencePath:
@@ -57,7 +58,6 @@ class ReferencePath:
         self.cones = np.zeros((0, 2)) if cones is None else np.asarray(cones, dtype=float).reshape(-1, 2)
         self.gates, self.vehicle_width = list(gates), vehicle_width
         self.ds_max = float(np.max(np.diff(self.s)))
-        self._tree = None
         self._fast = None  # _PathTables, built on the first PathFollower.command
 
     def __getstate__(self):
@@ -192,11 +192,18 @@ class ReferencePath:
         return s, lat, i
 
     def _nearest_global(self, X, Y):
-        """Index of the nearest sample of the whole path (k-d tree)."""
-        if self._tree is None:
-            self._tree = cKDTree(np.column_stack([self.X, self.Y]))
-        _, i = self._tree.query(np.column_stack([X.ravel(), Y.ravel()]))
-        return np.asarray(i).reshape(X.shape)
+        """Index of the nearest sample of the whole path (the first one on ties), in blocks of points.
+
+        A search of every sample (numpy, no k-d tree: ``scipy.spatial`` would cost a run ~0.4 s of
+        imports for the few points, the start poses, that are searched this way).
+        """
+        P = np.column_stack([np.ravel(X), np.ravel(Y)])
+        out = np.empty(P.shape[0], dtype=np.intp)
+        rows = max(1, _GLOBAL_BLOCK // max(self.s.size, 1))
+        for a in range(0, P.shape[0], rows):
+            px, py = P[a:a + rows, :1], P[a:a + rows, 1:]
+            out[a:a + rows] = np.argmin((self.X - px) ** 2 + (self.Y - py) ** 2, axis=1)
+        return out.reshape(np.shape(X))
 
     def _nearest_in_window(self, X, Y, hint):
         """Index of the nearest sample from ``hint - _BACK`` to ``hint + _AHEAD - 1`` (first one on ties).
