@@ -24,13 +24,21 @@ OPTIONS = {"names": "--params", "tolerance": "--tolerance", "steps": "--steps", 
 
 
 def _cmd_run(args) -> int:
+    from diagbench.reporting.figure_worker import FigureWorker
     from diagbench.reporting.run import write_run_outputs
     from diagbench.simulation.scenario import load_scenario
     from diagbench.simulation.pipeline import simulate
 
-    sc = load_scenario(args.scenario)
-    result = simulate(sc, n_runs=1, with_linear=True)
-    s = write_run_outputs(result, args.out, force=args.force)
+    # forked before the simulation (and numba's threads): it imports matplotlib meanwhile, then draws
+    worker = FigureWorker.start()
+    try:
+        sc = load_scenario(args.scenario)
+        result = simulate(sc, n_runs=1, with_linear=True)
+        pngs = worker.draw(result) if worker is not None else None  # None: drawn here instead
+        s = write_run_outputs(result, args.out, force=args.force, pngs=pngs)
+    finally:
+        if worker is not None:
+            worker.close()
     delay = "-" if s["detection_delay"] is None else f"{s['detection_delay']:.3f} s"
     first = s["first_alarm_time"]
     alarms = "no alarm" if first is None else f"{len(s['alarms'])} alarm(s), first at {first:.2f} s"

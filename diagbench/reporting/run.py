@@ -17,7 +17,7 @@ from diagbench.core.signals import DISPLAY_UNITS, G
 from diagbench.diagnosis.isolability import isolability_analysis
 from diagbench.diagnosis.residuals import DECISIONS, SENSORS
 from diagbench.diagnosis.validity import validity_report
-from diagbench.reporting.figures import new_figure, save_figure
+from diagbench.reporting.figures import new_figure, png_bytes
 from diagbench.reporting.isolability import isolability_section
 from diagbench.reporting.outputs import atomic_output_dir
 from diagbench.reporting.robust import limits_plot, robust_lines
@@ -25,7 +25,7 @@ from diagbench.reporting.run_plots import plant_vs_linear_plot, residual_margin_
     signatures_plot, trajectory_plot
 from diagbench.reporting.signals_csv import csv_text, named_decisions
 
-__all__ = ["summary_dict", "write_run_outputs", "threshold_text"]
+__all__ = ["summary_dict", "write_run_outputs", "run_figures", "RUN_FIGURES", "LIMITS_FIGURE", "threshold_text"]
 
 def summary_dict(result, i: int = 0) -> dict:
     """The ``summary.json`` mapping of run ``i``.
@@ -175,7 +175,48 @@ def _fmt(x, unit):
     return "-" if x is None else f"{x:.3f} {unit}"
 
 
-def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False) -> dict:
+#: the figures of a run: title in the report -> file (and the adaptive limits' with the robust method)
+RUN_FIGURES = {
+    "Sensors and observer estimates": "fig_sensors_observers.png",
+    "Residual signatures": "fig_signatures.png",
+    "Plant vs. linear 3-DOF model": "fig_plant_vs_linear.png",
+    "Residuals relative to thresholds": "fig_residual_margins.png",
+    "Trajectory": "fig_trajectory.png",
+}
+LIMITS_FIGURE = ("Residuals and their adaptive limits", "fig_adaptive_limits.png")
+
+
+def run_figures(result, i: int = 0) -> dict:
+    """The PNG files of run ``i``'s figures, as bytes (what :func:`write_run_outputs` writes).
+
+    Parameters
+    ----------
+    result : BatchResult
+        A simulated batch.
+    i : int
+        Index of the run.
+
+    Returns
+    -------
+    dict file name -> bytes
+        The :data:`RUN_FIGURES`, and the adaptive limits' figure when the residuals have limits.
+    """
+    files = list(RUN_FIGURES.values())
+    out = {}
+    for name, plot, rows, size in ((files[0], sensors_plot, 3, (9, 7.5)), (files[1], signatures_plot, 4, (9, 7)),
+                                   (files[2], plant_vs_linear_plot, 3, (9, 7.5)),
+                                   (files[3], residual_margin_plot, 1, (9, 3.5)), (files[4], trajectory_plot, 1, (8, 3))):
+        fig, axes = new_figure(rows, 1, figsize=size, sharex=True) if rows > 1 else new_figure(figsize=size)
+        plot(result, i, axes)
+        out[name] = png_bytes(fig)
+    if result.residuals.limits is not None:
+        fig, axes = new_figure(3, 1, figsize=(9, 7.5), sharex=True)
+        limits_plot(result, i, axes)
+        out[LIMITS_FIGURE[1]] = png_bytes(fig)
+    return out
+
+
+def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False, pngs: dict | None = None) -> dict:
     """Write ``summary.json``, ``report.md``, figures and ``signals.csv`` of run ``i`` into ``out``.
 
     All files are written at once (:class:`~diagbench.reporting.outputs.atomic_output_dir`).
@@ -190,6 +231,9 @@ def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False) 
         Index of the run.
     force : bool
         Replace an existing non-empty ``out`` whole.
+    pngs : dict file name -> bytes, optional
+        The figures, already drawn by :func:`run_figures` (the CLI draws them in a worker process,
+        :mod:`diagbench.reporting.figure_worker`); default: drawn here.
 
     Returns
     -------
@@ -202,35 +246,13 @@ def write_run_outputs(result, out: str | Path, i: int = 0, force: bool = False) 
         ``out`` cannot be written (:func:`~diagbench.reporting.outputs.check_output`).
     """
     summary = summary_dict(result, i)
-    figs = {
-        "Sensors and observer estimates": "fig_sensors_observers.png",
-        "Residual signatures": "fig_signatures.png",
-        "Plant vs. linear 3-DOF model": "fig_plant_vs_linear.png",
-        "Residuals relative to thresholds": "fig_residual_margins.png",
-        "Trajectory": "fig_trajectory.png",
-    }
+    figs = dict(RUN_FIGURES)
+    if result.residuals.limits is not None:
+        figs[LIMITS_FIGURE[0]] = LIMITS_FIGURE[1]
     with atomic_output_dir(out, force=force) as tmp:
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n", encoding="utf-8")
         (tmp / "signals.csv").write_text(csv_text(named_decisions(result.run_signals(i))), encoding="utf-8")
-        fig, axes = new_figure(3, 1, figsize=(9, 7.5), sharex=True)
-        sensors_plot(result, i, axes)
-        save_figure(fig, tmp / figs["Sensors and observer estimates"])
-        fig, axes = new_figure(4, 1, figsize=(9, 7), sharex=True)
-        signatures_plot(result, i, axes)
-        save_figure(fig, tmp / figs["Residual signatures"])
-        fig, axes = new_figure(3, 1, figsize=(9, 7.5), sharex=True)
-        plant_vs_linear_plot(result, i, axes)
-        save_figure(fig, tmp / figs["Plant vs. linear 3-DOF model"])
-        fig, ax = new_figure(figsize=(9, 3.5))
-        residual_margin_plot(result, i, ax)
-        save_figure(fig, tmp / figs["Residuals relative to thresholds"])
-        fig, ax = new_figure(figsize=(8, 3))
-        trajectory_plot(result, i, ax)
-        save_figure(fig, tmp / figs["Trajectory"])
-        if result.residuals.limits is not None:
-            figs["Residuals and their adaptive limits"] = "fig_adaptive_limits.png"
-            fig, axes = new_figure(3, 1, figsize=(9, 7.5), sharex=True)
-            limits_plot(result, i, axes)
-            save_figure(fig, tmp / figs["Residuals and their adaptive limits"])
+        for name, data in (run_figures(result, i) if pngs is None else pngs).items():
+            (tmp / name).write_bytes(data)
         (tmp / "report.md").write_text(_markdown(summary, result, figs, i), encoding="utf-8")
     return summary

@@ -8,6 +8,7 @@ margins (``diagbench.reporting.figures.fit_margins``) are checked against matplo
 own extents of what a draw shows.
 """
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -72,13 +73,18 @@ def test_the_full_parser_still_has_every_command(capsys):
     assert all(c in err for c in ("run", "diagnose", "compare", "explain")), err
 
 
-def test_run_writes_every_output_outside_pyplot(tmp_path):
-    """``diagbench run``: the same files as always, figures of the same pixel size, pyplot never imported."""
+@pytest.mark.parametrize("worker", ["1", "0"])
+def test_run_writes_every_output_outside_pyplot(tmp_path, monkeypatch, worker):
+    """``diagbench run``: the same files as always, figures of the same pixel size, pyplot never imported;
+    with the figure worker (the default on 2 cores) the process that simulates imports no matplotlib at all."""
+    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKER", worker)
     sc = _short_scenario(tmp_path)
     out = tmp_path / "out"
     code = (f"from diagbench.cli.main import main\nassert main(['run', {str(sc)!r}, '--out', {str(out)!r}]) == 0")
-    loaded = _loaded(code, "matplotlib.pyplot", "matplotlib.figure", "diagbench.validation", "diagbench.diagnosis.logs")
-    assert loaded == {"matplotlib.figure"}, loaded
+    loaded = _loaded(code, "matplotlib", "matplotlib.pyplot", "matplotlib.figure", "diagbench.validation",
+                     "diagbench.diagnosis.logs")
+    forked = worker == "1" and (os.cpu_count() or 1) >= 2
+    assert loaded == (set() if forked else {"matplotlib", "matplotlib.figure"}), loaded
     assert {p.name for p in out.iterdir()} == {"summary.json", "report.md", "signals.csv", ".diagbench-output", *FIGURES}
     md = (out / "report.md").read_text()
     from PIL import Image
