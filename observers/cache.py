@@ -38,6 +38,8 @@ __all__ = ["FORMAT", "cache_dir", "code_version", "design_key", "load", "store"]
 
 #: version of the file layout (part of every key; a new layout never reads an old file)
 FORMAT = 1
+#: the folder keeps at most this many designs: storing one more deletes the least recently used
+MAX_FILES = 512
 #: the values of ``DIAGBENCH_CACHE`` that disable the cache
 OFF = ("off", "0", "no", "false", "none")
 _ROOT = Path(__file__).resolve().parents[1]
@@ -169,6 +171,22 @@ def _path(folder: Path, key: str) -> Path:
     return folder / f"{key}.npz"
 
 
+def _prune(folder: Path) -> None:
+    """Delete the least recently used designs beyond :data:`MAX_FILES` (a file another process removes first
+    is skipped)."""
+    files = []
+    for f in folder.glob("*.npz"):
+        try:
+            files.append((f.stat().st_mtime, f.name, f))
+        except OSError:
+            continue
+    for _, _, f in sorted(files)[:max(0, len(files) - MAX_FILES)]:
+        try:
+            f.unlink()
+        except OSError:
+            pass
+
+
 def load(key: str | None, names) -> tuple[dict, dict] | None:
     """The stored design of ``key``: its arrays and its metadata, or None (off, missing, unreadable, foreign).
 
@@ -192,6 +210,10 @@ def load(key: str | None, names) -> tuple[dict, dict] | None:
         meta = json.loads(str(arrays.pop("__meta__")[()]))
         if meta.get("format") != FORMAT or meta.get("key") != key or not set(names) <= set(arrays):
             return None
+        try:
+            os.utime(_path(folder, key))  # used now: pruned last
+        except OSError:
+            pass
         return arrays, meta
     except Exception:  # noqa: BLE001 - any unreadable or foreign file is a miss (and is rewritten)
         return None
@@ -225,6 +247,7 @@ def store(key: str | None, arrays: dict, meta: dict) -> bool:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, __meta__=np.array(text), **arrays)
         os.replace(tmp, _path(folder, key))
+        _prune(folder)
         return True
     except OSError:
         if tmp is not None:

@@ -4,6 +4,7 @@ A cached bank must be the freshly designed one bit for bit; any change of what t
 must miss; a broken or foreign file is ignored and rewritten; concurrent writers leave a valid file.
 Whether a bank was designed is seen by counting calls of the design (``ObserverBank._design``).
 """
+import os
 import subprocess
 import sys
 import zipfile
@@ -188,3 +189,18 @@ def test_two_concurrent_writers_leave_a_valid_file(sedan, designs, tmp_path):
     assert stored is not None and stored["spectral_radius"]["yaw_rate"] < 1.0
     ObserverBank(sedan, speed_range=RANGE)  # the writers' file is this bank's design
     assert designs() == 0
+
+
+def test_the_folder_keeps_the_most_recently_used_designs(sedan, designs, tmp_path, monkeypatch):
+    monkeypatch.setattr(cache, "MAX_FILES", 2)
+    ObserverBank(sedan, speed_range=(8.0, 30.0))
+    (old,) = _files(tmp_path)
+    ObserverBank(sedan, speed_range=(9.0, 30.0))
+    os.utime(old, (1.0, 1.0))  # the (8, 30) design: used long ago ...
+    ObserverBank(sedan, speed_range=(10.0, 30.0))  # ... so storing a third design removes it
+    assert len(_files(tmp_path)) == 2 and old not in _files(tmp_path)
+    n = designs()
+    ObserverBank(sedan, speed_range=(9.0, 30.0))  # still cached
+    assert designs() == n
+    ObserverBank(sedan, speed_range=(8.0, 30.0))  # designed again
+    assert designs() == n + 1
