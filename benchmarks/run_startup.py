@@ -9,7 +9,8 @@ times each (median and min of the wall times, each a fresh process):
   observer-bank cache (``DIAGBENCH_CACHE`` a new folder; numba's cache of the compiled plant is kept:
   it depends on the code only, and is built once per installation);
 * ``run warm``: the same command again (the bank loaded from the cache);
-* ``run warm, no worker``: the same with ``DIAGBENCH_FIGURE_WORKER=0`` (the figures drawn in process);
+* ``run warm, 1 worker``: the same with ``DIAGBENCH_FIGURE_WORKERS=1`` (the figures drawn by a forked
+  worker that imports matplotlib while the run simulates; default 0);
 * ``run no-cache``: with ``DIAGBENCH_CACHE=off``.
 
 Byte code: the environment here may set ``PYTHONDONTWRITEBYTECODE`` (then every process compiles
@@ -24,7 +25,10 @@ Then one ``python -X importtime`` of a warm run: the imports that cost most (cum
 the time of the top-level packages.  Prints the ratios run / bare import::
 
     python benchmarks/run_startup.py [--scenario fault_scenarios/paper_yaw_rate_fault.yaml] [--repeat 7]
-                                     [--top 15] [--others] [--others-repeat 3] [--json out.json]
+                                     [--top 15] [--others] [--others-repeat 3] [--nice N] [--json out.json]
+
+``--nice N`` runs every timed command at that niceness (a negative one needs root): on a machine shared
+with other jobs, a run then gets the cores as it would on an idle one.
 
 Runs in this checkout (``PYTHONPATH`` is set to it) with the Python that runs the script.
 """
@@ -47,8 +51,12 @@ BARE = "import numpy, scipy, matplotlib"
 BARE_PYPLOT = "import numpy, scipy, matplotlib.pyplot"
 
 
+NICE: list = []
+
+
 def wall(argv, env) -> float:
     """Wall time [s] of one command, process start to exit (it must exit 0)."""
+    argv = [*NICE, *argv]
     t0 = time.perf_counter()
     p = subprocess.run(argv, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     t = time.perf_counter() - t0
@@ -105,12 +113,15 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=15, help="rows of the import table (default 15)")
     ap.add_argument("--others", action="store_true", help="also compare, fit, explain, diagnose on the shipped log")
     ap.add_argument("--others-repeat", type=int, default=3)
+    ap.add_argument("--nice", type=int, default=None, help="run the timed commands at this niceness")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
+    if a.nice is not None:
+        NICE[:] = ["nice", "-n", str(a.nice)]
     py = sys.executable
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONPYCACHEPREFIX": str(Path(tmp) / "pycache")}
-        for k in ("DIAGBENCH_KERNEL", "PYTHONDONTWRITEBYTECODE", "DIAGBENCH_FIGURE_WORKER"):
+        for k in ("DIAGBENCH_KERNEL", "PYTHONDONTWRITEBYTECODE", "DIAGBENCH_FIGURE_WORKERS"):
             env.pop(k, None)
         out = str(Path(tmp) / "out")
         run = [py, "-m", "diagbench.cli.main", "run", a.scenario, "--out", out, "--force"]
@@ -119,7 +130,7 @@ def main(argv=None) -> int:
         env_off = {**env, "DIAGBENCH_CACHE": "off"}
         for cmd in ([py, "-c", BARE], [py, "-c", BARE_PYPLOT], run):  # numba's cache and the .pyc files, once
             wall(cmd, env_off)
-        times: dict = {k: [] for k in ("bare", "bare+pyplot", "run cold", "run warm", "run warm, no worker",
+        times: dict = {k: [] for k in ("bare", "bare+pyplot", "run cold", "run warm", "run warm, 1 worker",
                                        "run no-cache")}
         load = [os.getloadavg()[0]]
         for _ in range(max(1, a.repeat)):
@@ -128,7 +139,7 @@ def main(argv=None) -> int:
             times["run cold"].append(wall(run, env_cache))
             times["bare+pyplot"].append(wall([py, "-c", BARE_PYPLOT], env))
             times["run warm"].append(wall(run, env_cache))
-            times["run warm, no worker"].append(wall(run, {**env_cache, "DIAGBENCH_FIGURE_WORKER": "0"}))
+            times["run warm, 1 worker"].append(wall(run, {**env_cache, "DIAGBENCH_FIGURE_WORKERS": "1"}))
             times["run no-cache"].append(wall(run, env_off))
             load.append(os.getloadavg()[0])
         imports = importtime(run, env_cache, a.top)
@@ -147,14 +158,14 @@ def main(argv=None) -> int:
                     times[k].append(wall([py, "-m", "diagbench.cli.main", *argv], env_cache))
                 load.append(os.getloadavg()[0])
     med = {k: statistics.median(v) for k, v in times.items()}
-    res = {"machine": machine(), "scenario": a.scenario, "repeat": a.repeat,
+    res = {"machine": machine(), "scenario": a.scenario, "repeat": a.repeat, "nice": a.nice,
            "load_average_1min": {"min": min(load), "max": max(load)},
            "wall_s": {k: {"median": med[k], "min": min(v), "all": v} for k, v in times.items()},
            "ratio_to_bare_import": {k: med[k] / med["bare"] for k in times if not k.startswith("bare")},
            "importtime_warm_run": imports}
     print(f"machine: {res['machine']}")
     print(f"load average (1 min) during the run: {min(load):.2f} to {max(load):.2f}; {a.repeat} runs of each, "
-          f"alternating")
+          f"alternating" + ("" if a.nice is None else f"; niceness {a.nice}"))
     print(f"\n{'command':20s} {'median s':>9s} {'min s':>7s} {'/ bare':>7s}")
     for k, v in times.items():
         print(f"{k:20s} {med[k]:9.3f} {min(v):7.3f} {med[k] / med['bare']:7.2f}")

@@ -24,21 +24,22 @@ OPTIONS = {"names": "--params", "tolerance": "--tolerance", "steps": "--steps", 
 
 
 def _cmd_run(args) -> int:
-    from diagbench.reporting.figure_worker import FigureWorker
+    from diagbench.reporting.figure_worker import draw_figures, start_workers, workers_wanted
     from diagbench.reporting.run import write_run_outputs
     from diagbench.simulation.scenario import load_scenario
     from diagbench.simulation.pipeline import simulate
 
-    # forked before the simulation (and numba's threads): it imports matplotlib meanwhile, then draws
-    worker = FigureWorker.start()
+    # DIAGBENCH_FIGURE_WORKERS: forked before the simulation (and numba's threads), they import matplotlib
+    # meanwhile, then draw (off by default: no faster on a busy 2-core machine)
+    workers = start_workers(workers_wanted())
     try:
         sc = load_scenario(args.scenario)
         result = simulate(sc, n_runs=1, with_linear=True)
-        pngs = worker.draw(result) if worker is not None else None  # None: drawn here instead
+        pngs = draw_figures(workers, result) if workers else None  # None: drawn by write_run_outputs
         s = write_run_outputs(result, args.out, force=args.force, pngs=pngs)
     finally:
-        if worker is not None:
-            worker.close()
+        for w in workers:
+            w.close()
     delay = "-" if s["detection_delay"] is None else f"{s['detection_delay']:.3f} s"
     first = s["first_alarm_time"]
     alarms = "no alarm" if first is None else f"{len(s['alarms'])} alarm(s), first at {first:.2f} s"

@@ -186,7 +186,7 @@ RUN_FIGURES = {
 LIMITS_FIGURE = ("Residuals and their adaptive limits", "fig_adaptive_limits.png")
 
 
-def run_figures(result, i: int = 0) -> dict:
+def run_figures(result, i: int = 0, only=None) -> dict:
     """The PNG files of run ``i``'s figures, as bytes (what :func:`write_run_outputs` writes).
 
     Parameters
@@ -195,6 +195,8 @@ def run_figures(result, i: int = 0) -> dict:
         A simulated batch.
     i : int
         Index of the run.
+    only : collection of str, optional
+        Draw only these files (default all).
 
     Returns
     -------
@@ -206,10 +208,12 @@ def run_figures(result, i: int = 0) -> dict:
     for name, plot, rows, size in ((files[0], sensors_plot, 3, (9, 7.5)), (files[1], signatures_plot, 4, (9, 7)),
                                    (files[2], plant_vs_linear_plot, 3, (9, 7.5)),
                                    (files[3], residual_margin_plot, 1, (9, 3.5)), (files[4], trajectory_plot, 1, (8, 3))):
+        if only is not None and name not in only:
+            continue
         fig, axes = new_figure(rows, 1, figsize=size, sharex=True) if rows > 1 else new_figure(figsize=size)
         plot(result, i, axes)
         out[name] = png_bytes(fig)
-    if result.residuals.limits is not None:
+    if result.residuals.limits is not None and (only is None or LIMITS_FIGURE[1] in only):
         fig, axes = new_figure(3, 1, figsize=(9, 7.5), sharex=True)
         limits_plot(result, i, axes)
         out[LIMITS_FIGURE[1]] = png_bytes(fig)

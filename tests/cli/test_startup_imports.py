@@ -76,8 +76,9 @@ def test_the_full_parser_still_has_every_command(capsys):
 @pytest.mark.parametrize("worker", ["1", "0"])
 def test_run_writes_every_output_outside_pyplot(tmp_path, monkeypatch, worker):
     """``diagbench run``: the same files as always, figures of the same pixel size, pyplot never imported;
-    with the figure worker (the default on 2 cores) the process that simulates imports no matplotlib at all."""
-    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKER", worker)
+    with a figure worker (``DIAGBENCH_FIGURE_WORKERS=1``, 2 cores) the process that simulates imports no
+    matplotlib at all."""
+    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKERS", worker)
     sc = _short_scenario(tmp_path)
     out = tmp_path / "out"
     code = (f"from diagbench.cli.main import main\nassert main(['run', {str(sc)!r}, '--out', {str(out)!r}]) == 0")

@@ -6,7 +6,7 @@ import threading
 import pytest
 
 import diagbench.reporting.figure_worker as fw
-from diagbench.reporting.figure_worker import FigureWorker, enabled
+from diagbench.reporting.figure_worker import FigureWorker, draw_figures, enabled, start_workers, workers_wanted
 from diagbench.reporting.run import RUN_FIGURES, run_figures
 from diagbench.simulation.pipeline import simulate
 from diagbench.simulation.scenario import load_scenario
@@ -20,7 +20,7 @@ pytestmark = pytest.mark.skipif(not hasattr(os, "fork") or (os.cpu_count() or 1)
 def one_thread(monkeypatch):
     """As in the CLI, where the worker is forked before any thread starts (this test process may run some)."""
     monkeypatch.setattr(fw, "_single_threaded", lambda: True)
-    monkeypatch.delenv("DIAGBENCH_FIGURE_WORKER", raising=False)
+    monkeypatch.delenv("DIAGBENCH_FIGURE_WORKERS", raising=False)
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +56,35 @@ def test_a_worker_that_fails_returns_none_and_says_why():
     worker.close()
 
 
+@pytest.mark.parametrize("n", [0, 1, 2, 3])
+def test_figures_spread_over_workers_are_the_ones_drawn_here(result, n):
+    workers = start_workers(n)
+    assert len(workers) == min(n, os.cpu_count())
+    try:
+        pngs = draw_figures(workers, result)
+    finally:
+        for w in workers:
+            w.close()
+    here = run_figures(result)
+    assert list(pngs) == list(here) and all(pngs[k] == here[k] for k in here)
+    assert all(w.error is None for w in workers)
+
+
+def test_a_failed_workers_share_is_drawn_here(result, monkeypatch):
+    workers = start_workers(2)
+    os.kill(workers[0].pid, 9)  # dies before its job
+    os.waitpid(workers[0].pid, 0)
+    workers[0].pid = 0
+    try:
+        pngs = draw_figures(workers, result)
+    finally:
+        for w in workers:
+            w.close()
+    assert workers[0].error is not None and workers[1].error is None
+    here = run_figures(result)
+    assert list(pngs) == list(here) and all(pngs[k] == here[k] for k in here)
+
+
 def test_an_unused_worker_exits_when_closed():
     worker = FigureWorker.start()
     pid = worker.pid
@@ -64,10 +93,12 @@ def test_an_unused_worker_exits_when_closed():
     assert worker.draw(None) is None and worker.error == "the worker was closed"
 
 
-def test_the_switch_or_a_running_thread_turns_it_off(monkeypatch):
-    assert enabled()
-    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKER", "0")
-    assert not enabled() and FigureWorker.start() is None
+def test_the_count_and_a_running_thread(monkeypatch):
+    assert enabled() and workers_wanted() == 0  # off by default
+    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKERS", "2")
+    assert workers_wanted() == 2
+    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKERS", "two")
+    assert workers_wanted() == 0
     monkeypatch.undo()  # the real thread count from here
     stop = threading.Event()
     t = threading.Thread(target=stop.wait)
@@ -83,16 +114,17 @@ def test_run_writes_the_same_files_with_and_without_the_worker(tmp_path, monkeyp
     from diagbench.cli.main import main
 
     sc = SCENARIOS / "paper_yaw_rate_fault.yaml"
-    drawn, draw = [], FigureWorker.draw
+    drawn, receive = [], FigureWorker.receive
 
-    def spy(self, *a):
-        out = draw(self, *a)
+    def spy(self):
+        out = receive(self)
         drawn.append(out is not None)
         return out
 
-    monkeypatch.setattr(FigureWorker, "draw", spy)
+    monkeypatch.setattr(FigureWorker, "receive", spy)
+    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKERS", "1")
     assert main(["run", str(sc), "--out", str(tmp_path / "a")]) == 0
-    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKER", "0")
+    monkeypatch.setenv("DIAGBENCH_FIGURE_WORKERS", "0")
     assert main(["run", str(sc), "--out", str(tmp_path / "b")]) == 0
     # every file but the marker, which names the command line (its --out)
     a = {p.name: p.read_bytes() for p in (tmp_path / "a").iterdir() if p.name != ".diagbench-output"}
