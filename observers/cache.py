@@ -101,7 +101,7 @@ def _version(dist: str) -> str:
 
 def _canon(x, out: list) -> None:
     """Append an exact, unambiguous encoding of ``x`` to ``out`` (strings); :class:`Uncacheable` if none."""
-    if x is None or isinstance(x, (bool, str)):
+    if x is None or isinstance(x, (bool, np.bool_, str)):
         out.append(f"{type(x).__name__}:{x!r}")
     elif isinstance(x, (int, np.integer)):
         out.append(f"int:{int(x)}")

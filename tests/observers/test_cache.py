@@ -100,6 +100,7 @@ def test_the_key_covers_each_number_exactly():
     assert key != cache.design_key("x", a=np.nextafter(0.1, 1.0), b=[1, 2.0], c={"p": (1j, None)}, d=np.arange(3.0))
     assert key != cache.design_key("x", a=0.1, b=[1, 2.0], c={"p": (1j, None)}, d=np.arange(3.0, dtype=np.float32))
     assert key != cache.design_key("y", a=0.1, b=[1, 2.0], c={"p": (1j, None)}, d=np.arange(3.0))
+    assert cache.design_key("x", t=True) != cache.design_key("x", t=np.True_) != cache.design_key("x", t=1)
     assert cache.design_key("x", f=lambda: 0) is None  # cannot be encoded: not cached
 
 
