@@ -91,9 +91,9 @@ LEAD = 0.3
 STEER_MOVING = np.deg2rad(2.0)
 #: longest lag a real steering / tyre / sensor chain has [s]
 TAU_PLAUSIBLE = 0.2
-#: braking or accelerating hard enough to move axle load: peak |a_x| at least this [m/s^2] (about 0.2 g)
+#: braking or accelerating hard enough to move axle load: peak ``|a_x|`` at least this [m/s^2] (about 0.2 g)
 AX_HIGH = 2.0
-#: on the straight: peak |road-wheel steer| below this [rad] and peak |a_y| below :data:`STRAIGHT_AY` [m/s^2]
+#: on the straight: peak ``|road-wheel steer|`` below this [rad] and peak ``|a_y|`` below :data:`STRAIGHT_AY` [m/s^2]
 STRAIGHT_STEER = np.deg2rad(0.5)
 STRAIGHT_AY = 0.5
 #: the signature of a residual is fitted over its episode and this long either side [s]

@@ -1,7 +1,7 @@
 """The detrended rolling median and MAD of :func:`~.quality.find_spikes`, one pass and no window copies.
 
 :func:`rolling_base_mad` gives, for each sample ``i`` and its window ``w`` (``2 h + 1`` samples of the
-signal padded with its edge values, NaN for a non-finite value):
+signal padded with its edge values, NaN for a non-finite value)::
 
     s_i    = (median(w[h+1:]) - median(w[:h])) / (h + 1)        robust slope of the window
     d_ij   = w_j - s_i * (j - h)                                  the window detrended
